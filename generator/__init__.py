@@ -1,0 +1,12 @@
+"""zetagen: verified C controllers for robot arms from a simplified dynamic model.
+
+Implements and extends Bartoszewicz, "Robust Robot Control Based on Simplified
+Dynamic Model", Purdue TR-EE 92-21 (1992).
+"""
+__version__ = "0.1.0"
+
+from .errors import InputError  # noqa: E402
+from .model import ExactModel, exact_model  # noqa: E402
+from .robot import Robot, load_robot, shipped_robots  # noqa: E402
+
+__all__ = ["InputError", "ExactModel", "Robot", "exact_model", "load_robot", "shipped_robots", "__version__"]

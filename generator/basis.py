@@ -1,0 +1,247 @@
+"""Basis decomposition: every d_ij, h_ijk, g_i written exactly as sum_l k_l phi_l(q).
+
+The canonical functions are, for revolute coordinates, cosines and sines of
+integer combinations of the joint angles and, for prismatic coordinates,
+monomials (and their products with the trigonometric terms).
+
+Why this is exact and not a fit: D(q) is a trigonometric polynomial of degree
+<= 2 in every revolute angle and an ordinary polynomial of degree <= 2 in every
+prismatic coordinate (each link's pose is a product of one rotation/translation
+per joint, and D_ij is a product of two columns of pose Jacobians); it does
+not depend on q_1 at all (moving the first joint moves the whole arm rigidly,
+which leaves kinetic energy unchanged). The potential energy has degree <= 1.
+Sampling such a function on a grid of 2d+1 equispaced angles (d+1 nodes for a
+polynomial coordinate) determines its coefficients uniquely, and the discrete
+Fourier transform (a Vandermonde solve for polynomial coordinates) recovers
+them up to floating-point rounding (about 1e-16 relative). The h_ijk
+(Christoffel symbols) and g_i are then obtained by differentiating the basis
+expansions of D and of the potential energy term by term, which is exact.
+The build checks the expansion against the CasADi model at random states.
+
+All coefficients are computed per entry of theta, so K is linear in the
+inertial parameters: K = K_theta @ theta.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import Symbolic
+
+# Relative size below which a computed coefficient is rounding noise (the
+# transforms are accurate to ~1e-15 of the largest value of the function).
+ROUNDING = 1e-11
+
+
+@dataclass(frozen=True, order=True)
+class Term:
+    """One basis function: prod_j q_j^power_j  *  trig(sum_j freq_j q_j)."""
+
+    powers: tuple[int, ...]  # per joint (nonzero only for prismatic joints)
+    freq: tuple[int, ...]  # per joint (nonzero only for revolute joints)
+    trig: str  # "cos" or "sin"; cos with freq == 0 is the plain monomial
+
+    def sort_key(self) -> tuple:
+        degree = sum(self.powers) + sum(abs(f) for f in self.freq)
+        return (degree, self.trig == "sin", tuple(-p for p in self.powers), tuple(-abs(f) for f in self.freq), tuple(-f for f in self.freq))
+
+    def name(self) -> str:
+        mono = []
+        for j, p in enumerate(self.powers):
+            if p:
+                mono.append(f"q{j + 1}" if p == 1 else f"q{j + 1}**{p}")
+        if any(self.freq):
+            arg = ""
+            for j, f in enumerate(self.freq):
+                if not f:
+                    continue
+                sign = "-" if f < 0 else "+"
+                mag = "" if abs(f) == 1 else f"{abs(f)}*"
+                arg += (f"-{mag}q{j + 1}" if f < 0 else f"{mag}q{j + 1}") if not arg else f" {sign} {mag}q{j + 1}"
+            mono.append(f"{self.trig}({arg})")
+        return "*".join(mono) if mono else "1"
+
+
+def canonical_terms(coeffs: dict[tuple[tuple[int, ...], tuple[int, ...]], np.ndarray], n: int) -> dict[Term, np.ndarray]:
+    """Turn complex coefficients c[(powers, freq)] of a real function into cos/sin terms."""
+    out: dict[Term, np.ndarray] = {}
+    for (powers, freq), c in coeffs.items():
+        nz = [f for f in freq if f]
+        if nz and nz[0] < 0:
+            continue  # the conjugate partner carries it
+        if not nz:
+            out[Term(powers, freq, "cos")] = np.real(c)
+            continue
+        # c e^{i n.q} + conj(c) e^{-i n.q} = 2 Re(c) cos(n.q) - 2 Im(c) sin(n.q)
+        out[Term(powers, freq, "cos")] = 2.0 * np.real(c)
+        out[Term(powers, freq, "sin")] = -2.0 * np.imag(c)
+    return out
+
+
+def derivative(series: dict[Term, np.ndarray], k: int) -> dict[Term, np.ndarray]:
+    """d/dq_k of sum_T c_T T(q), term by term."""
+    out: dict[Term, np.ndarray] = {}
+
+    def add(t: Term, c: np.ndarray) -> None:
+        out[t] = out[t] + c if t in out else c
+
+    for t, c in series.items():
+        fk = t.freq[k]
+        if fk:
+            # d/dq cos(n.q) = -n_k sin(n.q); d/dq sin(n.q) = n_k cos(n.q)
+            add(Term(t.powers, t.freq, "sin" if t.trig == "cos" else "cos"), (-fk if t.trig == "cos" else fk) * c)
+        pk = t.powers[k]
+        if pk:
+            p = list(t.powers)
+            p[k] -= 1
+            add(Term(tuple(p), t.freq, t.trig), pk * c)
+    return out
+
+
+def sample_and_transform(fn: ca.Function, degrees: list[int], revolute: np.ndarray, n_out: int) -> dict:
+    """Exact coefficients of a vector function of q that has the given degree per coordinate.
+
+    fn maps q (n,) to a dense (n_out, 1) column (for us: one value per theta entry
+    and per model entry). Returns {(powers, freq): complex (n_out,)}.
+    """
+    n = len(degrees)
+    axes = []
+    for j, d in enumerate(degrees):
+        if revolute[j]:
+            m = 2 * d + 1
+            axes.append(2 * np.pi * np.arange(m) / m)
+        else:
+            axes.append(np.linspace(-1.0, 1.0, d + 1) if d else np.zeros(1))
+    shape = [len(a) for a in axes]
+    grid = np.array(list(itertools.product(*axes))).T  # (n, N)
+    values = np.array(fn.map(grid.shape[1])(grid)).T.reshape(*shape, n_out)
+
+    data = values.astype(complex)
+    for j, d in enumerate(degrees):
+        if revolute[j]:
+            data = np.fft.fft(data, axis=j) / shape[j]
+        elif d:
+            vander = np.vander(axes[j], d + 1, increasing=True)  # columns q^0..q^d
+            data = np.moveaxis(np.tensordot(np.linalg.inv(vander), np.moveaxis(data, j, 0), axes=1), 0, j)
+    out = {}
+    for idx in itertools.product(*[range(s) for s in shape]):
+        powers = tuple(0 if revolute[j] else idx[j] for j in range(n))
+        # FFT index i stands for frequency i (i <= d) or i - m (i > d)
+        freq = tuple((idx[j] if idx[j] <= degrees[j] else idx[j] - shape[j]) if revolute[j] else 0 for j in range(n))
+        out[(powers, freq)] = data[idx]
+    return out
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """The exact expansion of the model's position-dependent coefficients, linear in theta."""
+
+    terms: tuple[Term, ...]  # the canonical basis phi_1..phi_p
+    coefficients: tuple[str, ...]  # "d11", "h123", "g2" (1-based), the ordered set a
+    indices: tuple[tuple[str, tuple[int, ...]], ...]  # ("d", (i, j)) etc., 0-based, j <= k for h
+    K_theta: np.ndarray  # (r, p, n_theta)
+    K: np.ndarray  # (r, p) at the nominal theta, rounding-level cancellations set to 0
+
+
+def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decomposition:
+    """Basis decomposition of D, h, G (see the module docstring for why it is exact)."""
+    n = sym.q.shape[0]
+    n_theta = sym.theta.shape[0]
+    upper = [(i, j) for i in range(n) for j in range(i, n)]
+    d_entries = ca.vertcat(*[sym.D[i, j] for i, j in upper])
+    # The model is linear in theta, so d(entry)/d(theta) is the per-parameter function.
+    jd = ca.Function("jd", [sym.q], [ca.vec(ca.jacobian(d_entries, sym.theta).T)])
+    jp = ca.Function("jp", [sym.q], [ca.jacobian(sym.potential, sym.theta).T])
+
+    d_series = _clean(canonical_terms(sample_and_transform(jd, [0] + [2] * (n - 1), revolute, len(upper) * n_theta), n), len(upper), n_theta)
+    p_series = _clean(canonical_terms(sample_and_transform(jp, [1] * n, revolute, n_theta), n), 1, n_theta)
+    # The largest coefficient in each family sets the rounding level.
+    d_scale = max(np.abs(c).max() for c in d_series.values())
+    p_scale = max(np.abs(c).max() for c in p_series.values())
+    p_series = {t: c[0] for t, c in p_series.items()}
+
+    def entry(series: dict[Term, np.ndarray], row: int) -> dict[Term, np.ndarray]:
+        return {t: c[row] for t, c in series.items()}
+
+    d_of = {ij: entry(d_series, r) for r, ij in enumerate(upper)}
+    d_of.update({(j, i): s for (i, j), s in list(d_of.items())})
+    dd = {(i, j, k): derivative(d_of[(i, j)], k) for i in range(n) for j in range(i, n) for k in range(n)}
+    dd.update({(j, i, k): s for (i, j, k), s in list(dd.items())})
+
+    names: list[str] = []
+    indices: list[tuple[str, tuple[int, ...]]] = []
+    series_list: list[dict[Term, np.ndarray]] = []
+    for i, j in upper:
+        names.append(f"d{i + 1}{j + 1}")
+        indices.append(("d", (i, j)))
+        series_list.append(d_of[(i, j)])
+    for i in range(n):
+        for j in range(n):
+            for k in range(j, n):  # h_ijk = h_ikj
+                s: dict[Term, np.ndarray] = {}
+                # Eq. 1's h_ijk: Christoffel symbol 1/2 (d_ij,k + d_ik,j - d_jk,i)
+                for part, sign in ((dd[(i, j, k)], 0.5), (dd[(i, k, j)], 0.5), (dd[(j, k, i)], -0.5)):
+                    for t, c in part.items():
+                        s[t] = s[t] + sign * c if t in s else sign * c
+                names.append(f"h{i + 1}{j + 1}{k + 1}")
+                indices.append(("h", (i, j, k)))
+                series_list.append(s)
+    pot = p_series
+    for i in range(n):
+        names.append(f"g{i + 1}")
+        indices.append(("g", (i,)))
+        series_list.append(derivative(pot, i))
+
+    # The Christoffel sums can leave rounding residue where terms cancel exactly.
+    all_terms = sorted({t for s in series_list for t in s}, key=Term.sort_key)
+    col = {t: l for l, t in enumerate(all_terms)}
+    kt = np.zeros((len(series_list), len(all_terms), n_theta))
+    for m, s in enumerate(series_list):
+        for t, c in s.items():
+            kt[m, col[t]] = c
+    scale = np.array([p_scale if kind == "g" else d_scale for kind, _ in indices])[:, None, None]
+    kt[np.abs(kt) <= ROUNDING * scale] = 0.0
+    # A term whose parameters cancel at the nominal values (to rounding) is absent for this robot.
+    k_nom = kt @ theta
+    k_nom[np.abs(k_nom) <= ROUNDING * (np.abs(kt) @ np.abs(theta))] = 0.0
+
+    used_rows = [m for m in range(len(series_list)) if np.any(k_nom[m])]
+    used_cols = [l for l in range(len(all_terms)) if np.any(k_nom[:, l])]
+    return Decomposition(
+        terms=tuple(all_terms[l] for l in used_cols),
+        coefficients=tuple(names[m] for m in used_rows),
+        indices=tuple(indices[m] for m in used_rows),
+        K_theta=kt[np.ix_(used_rows, used_cols)],
+        K=k_nom[np.ix_(used_rows, used_cols)],
+    )
+
+
+def _clean(series: dict[Term, np.ndarray], rows: int, n_theta: int) -> dict[Term, np.ndarray]:
+    """Reshape to (rows, n_theta) and zero what is rounding noise.
+
+    The noise level is set by the largest coefficient of the family: a parameter
+    the family does not depend on at all (Ixx of a planar link) has only noise.
+    """
+    series = {t: c.reshape(rows, n_theta) for t, c in series.items()}
+    scale = max(np.abs(c).max() for c in series.values())
+    out = {}
+    for t, c in series.items():
+        c = np.where(np.abs(c) <= ROUNDING * scale, 0.0, c)
+        if np.any(c):
+            out[t] = c
+    return out
+
+
+def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:
+    """phi(q): (p,) for q (n,), or (N, p) for q (N, n)."""
+    q = np.asarray(q, dtype=float)
+    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
+    powers = np.array([t.powers for t in terms], dtype=float).reshape(len(terms), -1)
+    is_sin = np.array([t.trig == "sin" for t in terms])
+    arg = q @ freq.T
+    trig = np.where(is_sin, np.sin(arg), np.cos(arg))
+    mono = np.prod(np.power(q[..., None, :], powers), axis=-1)
+    return trig * mono

@@ -1,0 +1,82 @@
+"""Text and JSON reports of a model, rendered from the Jinja2 templates in templates/."""
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+import numpy as np
+
+from .model import ExactModel
+
+
+def environment() -> jinja2.Environment:
+    """The template environment: StrictUndefined, so a missing name fails instead of printing nothing."""
+    try:
+        root = resources.files("generator.templates")
+        loader: jinja2.BaseLoader = jinja2.FileSystemLoader(str(root))
+        if not (Path(str(root)) / "inspect.txt.j2").is_file():
+            raise FileNotFoundError
+    except (ModuleNotFoundError, FileNotFoundError, TypeError):
+        # running from a source checkout: templates/ sits beside generator/
+        loader = jinja2.FileSystemLoader(str(Path(__file__).resolve().parent.parent / "templates"))
+    return jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+
+
+def inspect_data(m: ExactModel) -> dict:
+    """Everything `zetagen inspect` shows, as plain data (the JSON form)."""
+    r = m.robot
+    counts = m.term_counts
+    return {
+        "robot": r.name,
+        "description": r.description,
+        "source": r.source,
+        "n": r.n,
+        "joints": [
+            {
+                "index": i + 1,
+                "name": j.name,
+                "type": j.kind,
+                "position_limits": list(j.position_limits),
+                "velocity_limit": j.velocity_limit,
+                "acceleration_limit": j.acceleration_limit,
+                "armature": j.armature,
+            }
+            for i, j in enumerate(r.joints)
+        ],
+        "p": m.p,
+        "basis": m.basis,
+        "coefficients": [{"name": c, "terms": counts[c]} for c in m.coefficients],
+        "total_terms": int(sum(counts.values())),
+        "max_terms": int(max(counts.values())),
+        "n_theta": int(len(m.theta)),
+    }
+
+
+def inspect_text(m: ExactModel) -> str:
+    data = inspect_data(m)
+    # Lay the coefficient table out in columns here, not in the template.
+    cells = [f"{c['name']:<6}{c['terms']:>4}" for c in data["coefficients"]]
+    per_row = 6
+    rows = ["   ".join(cells[k : k + per_row]) for k in range(0, len(cells), per_row)]
+    width = len(str(len(data["basis"])))
+    basis_rows = [f"{k + 1:>{width}}  {b}" for k, b in enumerate(data["basis"])]
+    joint_rows = [
+        f"{j['index']:>2}  {j['name']:<10} {j['type']:<9} [{j['position_limits'][0]:+.4g}, {j['position_limits'][1]:+.4g}]"
+        f"  {j['velocity_limit']:.4g}  {j['acceleration_limit']:.4g}  {j['armature']:.4g}"
+        for j in data["joints"]
+    ]
+    return environment().get_template("inspect.txt.j2").render(
+        data=data, coefficient_rows=rows, basis_rows=basis_rows, joint_rows=joint_rows
+    )
+
+
+def inspect_json(m: ExactModel) -> str:
+    return json.dumps(inspect_data(m), indent=2, default=_plain) + "\n"
+
+
+def _plain(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(type(x))

@@ -1,0 +1,46 @@
+"""Build a Pinocchio model from a zetagen Robot: the independent rigid-body library of the tests."""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from generator.robot import Robot
+
+
+def pinocchio_model(robot: Robot) -> pin.Model:
+    model = pin.Model()
+    parent = 0
+    for joint, body in zip(robot.joints, robot.bodies()):
+        if joint.kind == "revolute":
+            jm = pin.JointModelRevoluteUnaligned(*joint.axis)
+        else:
+            jm = pin.JointModelPrismaticUnaligned(*joint.axis)
+        placement = pin.SE3(joint.placement[:3, :3].copy(), joint.placement[:3, 3].copy())
+        jid = model.addJoint(parent, jm, placement, joint.name)
+        m, h, i_origin = body.mass, body.first_moment, body.inertia_origin
+        c = h / m if m > 0 else np.zeros(3)
+        i_com = i_origin - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+        model.appendBodyToJoint(jid, pin.Inertia(m, c, i_com), pin.SE3.Identity())
+        parent = jid
+    model.armature = np.array(robot.armature)
+    model.gravity.linear = np.array(robot.gravity)
+    return model
+
+
+def pinocchio_tau(model: pin.Model, robot: Robot, q, qd, qdd) -> np.ndarray:
+    """tau = D qdd + C qd + G + B qd with Pinocchio's RNEA (armature added explicitly)."""
+    data = model.createData()
+    tau = pin.rnea(model, data, q, qd, qdd)
+    # Whether rnea adds the armature differs between Pinocchio versions: check with CRBA.
+    return tau + robot.viscous_friction @ qd
+
+
+def armature_in_rnea(model: pin.Model) -> bool:
+    data = model.createData()
+    q = pin.neutral(model)
+    z = np.zeros(model.nv)
+    a = np.ones(model.nv)
+    t_with = pin.rnea(model, data, q, z, a) - pin.rnea(model, data, q, z, z)
+    d = pin.crba(model, data, q)
+    d = np.triu(d) + np.triu(d, 1).T
+    return bool(np.allclose(t_with, d @ a))
