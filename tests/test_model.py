@@ -1,0 +1,240 @@
+"""Properties of the exact model, and agreement with independent implementations."""
+import numpy as np
+import pytest
+from conftest import ROBOTS, random_states
+
+import generator
+from firmware_sim import rk4_step
+
+
+def model_coefficients(m, q):
+    """The coefficients of a taken straight from the CasADi model, (N, r)."""
+    D, h, G = m.D(q), m.h(q), m.G(q)
+    cols = []
+    for kind, idx in m.indices:
+        cols.append(D[:, idx[0], idx[1]] if kind == "d" else h[:, idx[0], idx[1], idx[2]] if kind == "h" else G[:, idx[0]])
+    return np.stack(cols, axis=1)
+
+
+def test_basis_reconstruction_is_exact(model):
+    # 1000 random states anywhere (not only inside the limits): the expansion is exact, not a fit.
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-np.pi, np.pi, (1000, model.n)) * 2
+    exact = model_coefficients(model, q)
+    approx = model.alpha(q)
+    # 1e-12 relative to the coefficient's size (|g| reaches ~1e2 N m on the PUMA)
+    scale = np.maximum(1.0, np.abs(exact).max(axis=0))
+    assert np.abs(approx - exact).max(axis=0).max() < 1e-12 * scale.max()
+    assert (np.abs(approx - exact) / scale).max() < 1e-12
+
+
+def test_every_model_entry_is_covered(model):
+    """Coefficients left out of a (duplicates, zeros) are really duplicates or zeros."""
+    n = model.n
+    rng = np.random.default_rng(2)
+    q = rng.uniform(-3, 3, (50, n))
+    D, h, G = model.D(q), model.h(q), model.G(q)
+    have = {(kind, idx) for kind, idx in model.indices}
+    for i in range(n):
+        assert np.allclose(D[:, i, :], D[:, :, i], atol=1e-12)
+        assert (("g", (i,)) in have) or np.abs(G[:, i]).max() < 1e-12
+        for j in range(n):
+            a, b = min(i, j), max(i, j)
+            assert (("d", (a, b)) in have) or np.abs(D[:, i, j]).max() < 1e-12
+            for k in range(n):
+                assert np.allclose(h[:, i, j, k], h[:, i, k, j], atol=1e-12)
+                jj, kk = min(j, k), max(j, k)
+                assert (("h", (i, jj, kk)) in have) or np.abs(h[:, i, j, k]).max() < 1e-12
+    assert len(set(model.coefficients)) == len(model.coefficients)
+    assert model.K.shape == (len(model.coefficients), model.p)
+    assert all(np.count_nonzero(row) > 0 for row in model.K)
+    assert all(np.count_nonzero(col) > 0 for col in model.K.T)
+
+
+def test_basis_is_linearly_independent(model):
+    rng = np.random.default_rng(3)
+    phi = model.phi(rng.uniform(-np.pi, np.pi, (4 * model.p, model.n)))
+    assert np.linalg.matrix_rank(phi) == model.p
+
+
+def test_K_is_linear_in_theta(model):
+    assert np.allclose(model.K_theta @ model.theta, model.K, rtol=0, atol=1e-10 * np.abs(model.K).max())
+
+
+def test_D_symmetric_positive_definite(model):
+    q, _, _ = random_states(model.robot, 500, 4)
+    D = model.D(q)
+    assert np.abs(D - D.transpose(0, 2, 1)).max() < 1e-12
+    assert np.linalg.eigvalsh(D).min() > 0
+
+
+def test_Ddot_minus_2C_is_skew(model):
+    q, qd, _ = random_states(model.robot, 200, 5)
+    eps = 1e-6
+    # Ddot along the motion by a central difference: error O(eps^2 |D'''|) ~ 1e-11
+    Ddot = (model.D(q + eps * qd) - model.D(q - eps * qd)) / (2 * eps)
+    N = Ddot - 2 * model.C(q, qd)
+    scale = np.abs(Ddot).max() + np.abs(model.C(q, qd)).max()
+    assert np.abs(N + N.transpose(0, 2, 1)).max() < 1e-7 * scale
+
+
+def test_tau_agrees_with_pinocchio(model):
+    pytest.importorskip("pinocchio")
+    from pinocchio_ref import pinocchio_model, pinocchio_tau
+
+    pm = pinocchio_model(model.robot)
+    q, qd, qdd = random_states(model.robot, 200, 6)
+    ours = model.tau(q, qd, qdd)
+    ref = np.array([pinocchio_tau(pm, model.robot, *s) for s in zip(q, qd, qdd)])
+    rel = np.abs(ours - ref).max(axis=1) / np.abs(ref).max(axis=1)
+    assert rel.max() < 1e-9
+
+
+@pytest.mark.parametrize("name,links", [("puma560", 6), ("puma560_3", 3)])
+def test_puma_agrees_with_robotics_toolbox(name, links):
+    """The shipped PUMA files reproduce the toolbox's Puma560 (Corke & Armstrong-Helouvry 1994).
+
+    Coulomb friction is off on both sides; armature J_m G^2 and viscous B_m G^2 are on.
+    """
+    rtb = pytest.importorskip("roboticstoolbox")
+    ref = rtb.models.DH.Puma560().nofriction(coulomb=True, viscous=False)
+    if links < 6:
+        ref = rtb.DHRobot(ref.links[:links])
+    m = generator.exact_model(name)
+    q, qd, qdd = random_states(m.robot, 100, 7)
+    for s in zip(q, qd, qdd):
+        expected = ref.rne(*s)
+        assert np.abs(m.tau(*s) - expected).max() < 1e-9 * np.abs(expected).max()
+
+
+def test_regressor_times_theta_is_tau(model):
+    q, qd, qdd = random_states(model.robot, 100, 8)
+    Y = model.Y(q, qd, qdd)
+    assert Y.shape == (100, model.n, len(model.theta))
+    tau = model.tau(q, qd, qdd)
+    assert np.abs(Y @ model.theta - tau).max() < 1e-10 * np.abs(tau).max()
+    # 10 inertial parameters per link, an armature and a viscous b_ii per joint, nonzero b_ij
+    assert len(model.theta_names) == len(model.theta) == 12 * model.n + np.count_nonzero(np.triu(model.B, 1))
+
+
+def test_power_balance(model):
+    """d/dt (kinetic + potential) = qd^T (tau - B qd) along a simulated motion.
+
+    The work integral rides along in the RK4 state, so both sides carry only the
+    integrator's error (h = 1 ms, ~1e-10 relative).
+    """
+    r = model.robot
+    n = r.n
+    mid = r.position_limits.mean(axis=1)
+    rng = np.random.default_rng(9)
+    amp = 0.5 * np.abs(model.G(mid)).max() + 1.0
+    w = rng.uniform(1, 3, n)
+
+    def tau(t):
+        return amp * np.sin(w * t) + model.G(mid)
+
+    def f(s):
+        t, x = s[0], s[1:]
+        q, qd = x[:n], x[n : 2 * n]
+        u = tau(t)
+        qdd = model.forward_dynamics(q, qd, u)
+        return np.concatenate([[1.0], qd, qdd, [qd @ (u - model.B @ qd)]])
+
+    s = np.concatenate([[0.0], mid, 0.3 * r.velocity_limits, [0.0]])
+    energy0 = model.kinetic_energy(s[1 : n + 1], s[n + 1 : 2 * n + 1]) + model.potential_energy(s[1 : n + 1])
+    for _ in range(500):
+        s = rk4_step(f, s, 1e-3)
+    q, qd, work = s[1 : n + 1], s[n + 1 : 2 * n + 1], s[-1]
+    energy1 = model.kinetic_energy(q, qd) + model.potential_energy(q)
+    assert abs((energy1 - energy0) - work) < 1e-7 * (abs(energy0) + abs(energy1) + abs(work))
+    assert abs(work) > 1e-3  # the motion did exchange energy
+
+
+def test_batch_and_single_agree(model):
+    q, qd, qdd = random_states(model.robot, 3, 10)
+    assert np.allclose(model.tau(q, qd, qdd)[1], model.tau(q[1], qd[1], qdd[1]), rtol=0, atol=1e-12)
+    assert np.allclose(model.D(q)[2], model.D(q[2]), rtol=0, atol=1e-14)
+    assert model.phi(q).shape == (3, model.p) and model.phi(q[0]).shape == (model.p,)
+
+
+def test_sizes_checked_at_the_boundary():
+    m = generator.exact_model("planar2")
+    with pytest.raises(ValueError, match=r"expected \(2,\)"):
+        m.D(np.zeros(3))
+    with pytest.raises(ValueError, match="like the others"):
+        m.tau(np.zeros((4, 2)), np.zeros((3, 2)), np.zeros((4, 2)))
+
+
+def test_planar2_by_hand():
+    """The two-link arm's coefficients, derived by hand in planar2.toml's header."""
+    m = generator.exact_model("planar2")
+    q = np.random.default_rng(11).uniform(-3, 3, (20, 2))
+    a = dict(zip(m.coefficients, m.alpha(q).T))
+    c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])
+    g = 9.81
+    expected = {
+        "d11": 5 / 3 + c2,
+        "d12": 1 / 3 + c2 / 2,
+        "d22": np.full(20, 1 / 3),
+        "h112": -s2 / 2,
+        "h122": -s2 / 2,
+        "h211": s2 / 2,
+        "g1": g * (1.5 * np.cos(q[:, 0]) + 0.5 * np.cos(q[:, 0] + q[:, 1])),
+        "g2": g * 0.5 * np.cos(q[:, 0] + q[:, 1]),
+    }
+    assert set(a) == set(expected)
+    for name, v in expected.items():
+        assert np.allclose(a[name], v, rtol=0, atol=1e-12), name
+
+
+def test_bartoszewicz3_structure_matches_the_notes():
+    """NOTES.md: d11 has five terms, d22 and d23 two, d33 one, g2 two and g3 one."""
+    m = generator.exact_model("bartoszewicz3")
+    counts = m.term_counts
+    assert (counts["d11"], counts["d22"], counts["d23"], counts["d33"], counts["g2"], counts["g3"]) == (5, 2, 2, 1, 2, 1)
+    d11 = {m.basis[l] for l in np.flatnonzero(m.K[m.coefficients.index("d11")])}
+    assert d11 == {"1", "cos(2*q2)", "cos(2*q2 + q3)", "cos(2*q2 + 2*q3)", "cos(q3)"}
+    assert {m.basis[l] for l in np.flatnonzero(m.K[m.coefficients.index("g2")])} == {"cos(q2)", "cos(q2 + q3)"}
+    assert "g1" not in m.coefficients  # joint 1 is vertical: no gravity torque
+
+
+def test_prismatic_joint_exact(tmp_path):
+    """A prismatic joint enters as monomials; the expansion is still exact."""
+    text = (ROBOT_RP := """
+name = "rp"
+gravity = [0.0, 0.0, -9.81]
+viscous_friction = [0.0, 0.0, 0.0]
+[[joints]]
+name = "a"
+type = "revolute"
+mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }
+limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
+link = { mass = 2.0, com = [0.1, 0.0, 0.05], inertia = [0.02, 0.02, 0.01, 0.0, 0.0, 0.0] }
+[[joints]]
+name = "b"
+type = "prismatic"
+mdh = { a = 0.2, alpha = -1.5707963267948966, d = 0.1, theta = 0.0 }
+limits = { position = [0.0, 0.5], velocity = 0.5, acceleration = 2.0 }
+link = { mass = 1.5, com = [0.0, 0.02, -0.1], inertia = [0.01, 0.012, 0.004, 0.001, 0.0, 0.0] }
+[[joints]]
+name = "c"
+type = "revolute"
+origin = { xyz = [0.0, 0.05, 0.0], rpy = [0.3, 0.0, 0.2] }
+axis = [0.0, 1.0, 1.0]
+limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
+link = { mass = 0.8, com = [0.05, 0.0, 0.02], inertia = [0.003, 0.002, 0.002, 0.0, 0.0005, 0.0] }
+""")
+    p = tmp_path / "rp.toml"
+    p.write_text(text)
+    m = generator.exact_model(str(p), use_cache=False)
+    assert any("q2" in b and "cos" not in b and "sin" not in b for b in m.basis)
+    q = np.random.default_rng(12).uniform(-1, 1, (300, 3))
+    exact = model_coefficients(m, q)
+    assert np.abs(m.alpha(q) - exact).max() < 1e-12 * max(1.0, np.abs(exact).max())
+    pytest.importorskip("pinocchio")
+    from pinocchio_ref import pinocchio_model, pinocchio_tau
+
+    pm = pinocchio_model(m.robot)
+    for s in zip(q, q[::-1], q[:, ::-1]):
+        ref = pinocchio_tau(pm, m.robot, *s)
+        assert np.abs(m.tau(*s) - ref).max() < 1e-9 * np.abs(ref).max()
