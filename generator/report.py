@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-from importlib import resources
 from pathlib import Path
 
 import jinja2
@@ -13,14 +12,13 @@ from .model import ExactModel
 
 def environment() -> jinja2.Environment:
     """The template environment: StrictUndefined, so a missing name fails instead of printing nothing."""
-    try:
-        root = resources.files("generator.templates")
-        loader: jinja2.BaseLoader = jinja2.FileSystemLoader(str(root))
-        if not (Path(str(root)) / "inspect.txt.j2").is_file():
-            raise FileNotFoundError
-    except (ModuleNotFoundError, FileNotFoundError, TypeError):
-        # running from a source checkout: templates/ sits beside generator/
-        loader = jinja2.FileSystemLoader(str(Path(__file__).resolve().parent.parent / "templates"))
+    # Installed: templates/ is package data at generator/templates; in a source
+    # checkout it sits beside generator/.
+    here = Path(__file__).resolve().parent
+    root = here / "templates"
+    if not root.is_dir():
+        root = here.parent / "templates"
+    loader = jinja2.FileSystemLoader(str(root))
     return jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
 
 

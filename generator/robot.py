@@ -237,7 +237,7 @@ class _Parser:
         top = {"name", "description", "angle_unit", "gravity", "viscous_friction", "joints", "payload"}
         self.table(doc, "", top, {"name", "gravity", "viscous_friction", "joints"})
         name = doc["name"]
-        if not isinstance(name, str) or not _NAME.match(name):
+        if not isinstance(name, str) or not _NAME.fullmatch(name):
             raise self.err("name", name, "an identifier (letters, digits, _; not starting with a digit), used as the C prefix")
         description = doc.get("description", "")
         if not isinstance(description, str):
@@ -290,7 +290,7 @@ class _Parser:
         allowed = {"name", "type", "dh", "mdh", "origin", "axis", "limits", "armature", "link"}
         self.table(jd, f, allowed, {"name", "type", "limits", "link"})
         name = jd["name"]
-        if not isinstance(name, str) or not _NAME.match(name):
+        if not isinstance(name, str) or not _NAME.fullmatch(name):
             raise self.err(f"{f}.name", name, "an identifier (letters, digits, _)")
         kind = jd["type"]
         if kind not in JOINT_TYPES:

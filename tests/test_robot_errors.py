@@ -183,7 +183,8 @@ def test_toml_syntax_error(tmp_path):
     with pytest.raises(generator.InputError) as info:
         generator.load_robot(path)
     msg = str(info.value)
-    assert msg.startswith(f"{path}: (syntax) = '"), msg
+    assert msg.startswith(f"{path}: (syntax) = "), msg
+    assert "Expected '=' after a key" in msg, msg
     assert "line 2" in msg, msg
     assert msg.endswith(": expected valid TOML"), msg
     assert "\n" not in msg
@@ -234,7 +235,8 @@ def test_accept_nonphysical_is_still_needed(tmp_path):
     expect_error(path, "joints[2].link.mass", "0.0", "a positive mass")
 
 
-@pytest.mark.parametrize("reason, shown", [('""', "''"), ('"   "', "'   '"), ("true", "True")])
+# (the message collapses runs of whitespace inside the shown value, so "   " is shown as ' ')
+@pytest.mark.parametrize("reason, shown", [('""', "''"), ('"   "', "' '"), ("true", "True")])
 def test_accept_nonphysical_empty_reason_rejected(tmp_path, reason, shown):
     bad = (
         "link = { mass = 0.0, com = [0.5, 0.0, 0.0], inertia = [0.001, 0.01, 0.0833, 0.0, 0.0, 0.0],"
@@ -249,6 +251,18 @@ def test_non_symmetric_viscous_friction(tmp_path):
     bad = "viscous_friction = [[0.1, 0.05], [0.0, 0.2]]"
     path = write(tmp_path, edit("viscous_friction = [0.1, 0.2]", bad))
     expect_error(path, "viscous_friction", "[[0.1, 0.05], [0.0, 0.2]]", "a symmetric matrix")
+
+
+# names: `name` is the C prefix and joint names become C identifiers, so a trailing
+# newline (which `re.match(r"...$")` lets through) must be rejected too
+def test_robot_name_with_trailing_newline_rejected(tmp_path):
+    path = write(tmp_path, edit('name = "arm2"', 'name = "arm2\\n"'))
+    expect_error(path, "name", "'arm2\\n'", "an identifier")
+
+
+def test_joint_name_with_trailing_newline_rejected(tmp_path):
+    path = write(tmp_path, edit('name = "j2"', 'name = "j2\\n"'))
+    expect_error(path, "joints[2].name", "'j2\\n'", "an identifier")
 
 
 # ---- the message is one line, whatever the bad value held

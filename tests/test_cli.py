@@ -1,0 +1,60 @@
+"""The command line and the installed package."""
+import json
+import subprocess
+import sys
+import zipfile
+
+from conftest import ROBOTS, ROOT
+
+import generator
+
+
+def zetagen(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "generator", *args], cwd=cwd, capture_output=True, text=True)
+
+
+def test_models_lists_every_shipped_robot():
+    out = zetagen("models")
+    assert out.returncode == 0
+    names = [line.split()[0] for line in out.stdout.splitlines()]
+    assert names == ROBOTS == ["bartoszewicz3", "planar2", "puma560", "puma560_3"]
+
+
+def test_inspect_text_shows_n_p_basis_and_counts():
+    out = zetagen("inspect", "bartoszewicz3")
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    m = generator.exact_model("bartoszewicz3")
+    assert f"n = 3 joints, p = {m.p} basis functions" in text
+    for b in m.basis:
+        assert f"  {b}\n" in text
+    assert "d11      5" in text and "g3       1" in text
+
+
+def test_inspect_json_matches_the_model():
+    out = zetagen("inspect", "puma560", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    m = generator.exact_model("puma560")
+    assert data["n"] == 6 and data["p"] == m.p and data["basis"] == m.basis
+    assert [c["name"] for c in data["coefficients"]] == m.coefficients
+    assert {c["name"]: c["terms"] for c in data["coefficients"]} == m.term_counts
+    assert data["max_terms"] == max(m.term_counts.values())
+
+
+def test_wheel_carries_templates_and_robots(tmp_path):
+    """`pip install .` must give a working zetagen: the wheel holds the package data."""
+    out = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(ROOT)],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    (wheel,) = tmp_path.glob("zetagen-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for robot in ROBOTS:
+        assert f"generator/robots/{robot}.toml" in names
+    assert "generator/templates/inspect.txt.j2" in names
+    assert "firmware_sim/plant.py" in names
+    entry = next(n for n in names if n.endswith("entry_points.txt"))
+    assert "zetagen = generator.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
