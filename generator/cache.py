@@ -29,8 +29,17 @@ def directory() -> Path:
     return Path(base) / "zetagen"
 
 
+def _code_digest() -> str:
+    # The modules the decomposition depends on: an edited checkout never reads a stale cache.
+    h = hashlib.sha256()
+    for name in ("robot.py", "geometry.py", "dynamics.py", "basis.py"):
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()
+
+
 def key(robot: Robot) -> str:
-    return hashlib.sha256(f"{robot.digest}|{__version__}|{FORMAT}".encode()).hexdigest()[:32]
+    """sha256 of the robot file, the generator version (and its code) and the cache format."""
+    return hashlib.sha256(f"{robot.digest}|{__version__}|{_code_digest()}|{FORMAT}".encode()).hexdigest()[:32]
 
 
 def path(robot: Robot) -> Path:

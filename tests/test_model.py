@@ -238,3 +238,53 @@ link = { mass = 0.8, com = [0.05, 0.0, 0.02], inertia = [0.003, 0.002, 0.002, 0.
     for s in zip(q, q[::-1], q[:, ::-1]):
         ref = pinocchio_tau(pm, m.robot, *s)
         assert np.abs(m.tau(*s) - ref).max() < 1e-9 * np.abs(ref).max()
+
+
+def test_payload_is_lumped_into_the_last_link(tmp_path):
+    """A payload gives the same model as the last link with the payload's inertia added by hand,
+    and agrees with Pinocchio."""
+    base = (generator.robot.resources.files("generator.robots") / "planar2.toml").read_text()
+    with_payload = base + '\n[payload]\nmass = 0.7\ncom = [0.9, 0.1, 0.0]\ninertia = [0.001, 0.002, 0.003, 0.0, 0.0, 0.0]\n'
+    p = tmp_path / "payload.toml"
+    p.write_text(with_payload)
+    m = generator.exact_model(str(p), use_cache=False)
+    plain = generator.exact_model("planar2")
+    # by hand: point mass 0.7 at (0.9, 0.1) in link 2's frame, plus its own Izz = 0.003
+    q = np.random.default_rng(13).uniform(-3, 3, (20, 2))
+    l1 = np.stack([np.cos(q[:, 0]), np.sin(q[:, 0])], 1)
+    ang = q[:, 0] + q[:, 1]
+    rot = np.stack([np.stack([np.cos(ang), -np.sin(ang)], 1), np.stack([np.sin(ang), np.cos(ang)], 1)], 1)
+    pos = l1 + np.einsum("nij,j->ni", rot, [0.9, 0.1])
+    # gravity torque of the payload: -d/dq (m g y)
+    dy_dq1 = pos[:, 0]
+    dy_dq2 = pos[:, 0] - l1[:, 0]
+    extra_g = 0.7 * 9.81 * np.stack([dy_dq1, dy_dq2], 1)
+    assert np.allclose(m.G(q) - plain.G(q), extra_g, rtol=0, atol=1e-12)
+    assert m.D(q)[0, 1, 1] - plain.D(q)[0, 1, 1] == pytest.approx(0.7 * (0.81 + 0.01) + 0.003, abs=1e-12)
+    pytest.importorskip("pinocchio")
+    from pinocchio_ref import pinocchio_model, pinocchio_tau
+
+    pm = pinocchio_model(m.robot)
+    for s in zip(q, q[::-1], -q):
+        ref = pinocchio_tau(pm, m.robot, *s)
+        assert np.abs(m.tau(*s) - ref).max() < 1e-9 * np.abs(ref).max()
+
+
+def test_cache_warm_start_and_corrupt_file(tmp_path, monkeypatch):
+    monkeypatch.setenv("ZETAGEN_CACHE_DIR", str(tmp_path))
+    from generator import cache
+
+    robot = generator.load_robot("bartoszewicz3")
+    cold = generator.exact_model(robot)
+    path = cache.path(robot)
+    assert path.is_file() and not list(tmp_path.glob("*.tmp"))
+    warm = generator.exact_model(robot)
+    assert warm.basis == cold.basis and warm.coefficients == cold.coefficients and warm.indices == cold.indices
+    assert np.array_equal(warm.K, cold.K) and np.array_equal(warm.K_theta, cold.K_theta)
+    path.write_bytes(b"not an npz")  # a damaged cache is rebuilt, never trusted
+    again = generator.exact_model(robot)
+    assert np.array_equal(again.K, cold.K)
+    # a different file (one number changed) gets a different key
+    text = (generator.robot.resources.files("generator.robots") / "bartoszewicz3.toml").read_text().replace("mass = 3.5", "mass = 3.6")
+    other = generator.robot.parse_robot(text.encode(), "other.toml")
+    assert cache.key(other) != cache.key(robot)
