@@ -24,6 +24,26 @@ def _inspect(args: argparse.Namespace) -> None:
     sys.stdout.write(inspect_json(m) if args.json else inspect_text(m))
 
 
+def _simplify(args: argparse.Namespace) -> None:
+    from .model import exact_model
+    from .report import simplify_json, simplify_text
+    from .simplify import simplify
+    from .trajectory import default_trajectory, load_trajectory
+
+    m = exact_model(args.robot)
+    if not 1 <= args.zeta <= m.p:
+        raise InputError("command line", "--zeta", args.zeta, f"an integer in 1..{m.p} (p for {m.robot.name})")
+    name = args.trajectory
+    if name is None:
+        if m.robot.source.endswith("(shipped)"):
+            name = default_trajectory(m.robot.name)
+        else:
+            raise InputError("command line", "--trajectory", "(missing)", "a trajectory file for a robot that is not shipped")
+    traj = load_trajectory(name, m.robot)
+    s = simplify(m, args.zeta, traj)
+    sys.stdout.write(simplify_json(s, traj) if args.json else simplify_text(s, traj))
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
     p.add_argument("--version", action="version", version=f"zetagen {__version__}")
@@ -34,6 +54,12 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
     s.add_argument("--json", action="store_true", help="print the same as JSON")
     s.set_defaults(run=_inspect)
+    s = sub.add_parser("simplify", help="the paper's trajectory-specific simplification with zeta functions")
+    s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
+    s.add_argument("--zeta", type=int, required=True, help="number of basis functions to keep (1..p)")
+    s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
+    s.add_argument("--json", action="store_true", help="print the same as JSON")
+    s.set_defaults(run=_simplify)
     return p
 
 

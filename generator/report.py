@@ -49,7 +49,17 @@ def inspect_data(m: ExactModel) -> dict:
         "total_terms": int(sum(counts.values())),
         "max_terms": int(max(counts.values())),
         "n_theta": int(len(m.theta)),
+        "default_trajectory": _default_trajectory(m),
     }
+
+
+def _default_trajectory(m: ExactModel) -> str | None:
+    from .trajectory import default_trajectory, shipped_trajectories
+
+    name = f"{m.robot.name}_default"
+    if m.robot.source.endswith("(shipped)") and name in shipped_trajectories():
+        return default_trajectory(m.robot.name)
+    return None
 
 
 def inspect_text(m: ExactModel) -> str:
@@ -78,3 +88,41 @@ def _plain(x):
     if isinstance(x, np.generic):
         return x.item()
     raise TypeError(type(x))
+
+
+def simplify_data(s, traj) -> dict:
+    """Everything `zetagen simplify` shows, as plain data."""
+    m = s.model
+    rows = []
+    for r, name in enumerate(m.coefficients):
+        terms = {m.basis[l]: float(s.K[r, l]) for l in np.flatnonzero(s.K[r])}
+        rows.append({"name": name, "simplified": r in s.simplified, "terms": terms, "bound": float(s.bounds["alpha"][r])})
+    return {
+        "robot": m.robot.name,
+        "trajectory": traj.name,
+        "tf": float(traj.tf),
+        "zeta": s.zeta,
+        "p": m.p,
+        "selected": [{"index": int(l), "function": m.basis[l]} for l in s.selected],
+        "coefficients": rows,
+        "simplified_count": len(s.simplified),
+        "functions_evaluated": len(s.used_functions()),
+        "terms": int(np.count_nonzero(s.K)),
+        "exact_terms": int(np.count_nonzero(m.K)),
+        "largest_bound": float(s.bounds["alpha"].max()),
+    }
+
+
+def simplify_text(s, traj) -> str:
+    data = simplify_data(s, traj)
+    coefficient_rows = []
+    for c in data["coefficients"]:
+        form = " ".join(f"{v:+.6g}*{f}" if f != "1" else f"{v:+.6g}" for f, v in c["terms"].items())
+        tag = "simplified" if c["simplified"] else "exact"
+        coefficient_rows.append(f"{c['name']:<6} {tag:<10} |err| <= {c['bound']:.3e}   {form}")
+    selected_rows = [f"{k + 1:>3}  phi_{e['index'] + 1} = {e['function']}" for k, e in enumerate(data["selected"])]
+    return environment().get_template("simplify.txt.j2").render(data=data, coefficient_rows=coefficient_rows, selected_rows=selected_rows)
+
+
+def simplify_json(s, traj) -> str:
+    return json.dumps(simplify_data(s, traj), indent=2) + "\n"

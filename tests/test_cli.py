@@ -54,7 +54,35 @@ def test_wheel_carries_templates_and_robots(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     for robot in ROBOTS:
         assert f"generator/robots/{robot}.toml" in names
+        assert f"generator/trajectories/{generator.default_trajectory(robot)}.toml" in names
     assert "generator/templates/inspect.txt.j2" in names
     assert "firmware_sim/plant.py" in names
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     assert "zetagen = generator.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
+
+
+def test_inspect_names_the_default_trajectory():
+    out = zetagen("inspect", "puma560")
+    assert "default trajectory: puma560_default" in out.stdout
+
+
+def test_simplify_json_matches_the_api():
+    out = zetagen("simplify", "bartoszewicz3", "--zeta", "3", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory(generator.default_trajectory("bartoszewicz3"), m.robot)
+    s = generator.simplify(m, 3, traj)
+    assert [e["index"] for e in data["selected"]] == list(s.selected)
+    assert [c["bound"] for c in data["coefficients"]] == [float(b) for b in s.bounds["alpha"]]
+    text = zetagen("simplify", "bartoszewicz3", "--zeta", "3").stdout
+    for e in data["selected"]:
+        assert e["function"] in text
+
+
+def test_simplify_zeta_out_of_range_exits_2():
+    for bad in ("0", "12"):
+        out = zetagen("simplify", "bartoszewicz3", "--zeta", bad)
+        assert out.returncode == 2
+        assert out.stderr.count("\n") == 1 and "--zeta" in out.stderr and "1..11" in out.stderr
+        assert "Traceback" not in out.stderr

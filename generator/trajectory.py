@@ -1,0 +1,369 @@
+"""Reference trajectories q(t), qd(t), qdd(t): file formats, validation and limit checks.
+
+Three formats (docs/trajectory-format.md):
+
+* TOML ``kind = "quintic"``: waypoints joined by rest-to-rest quintic segments;
+* TOML ``kind = "fourier"``: the finite Fourier series excitation trajectory of Swevers et al.;
+* CSV ``t,q1..qn,qd1..qdn,qdd1..qddn``: a piecewise quintic Hermite spline through the samples.
+
+The quintic kind is the piecewise quintic Hermite spline with qd = qdd = 0 at every
+waypoint, so it shares the CSV evaluator.  Units: s, rad (m for prismatic joints),
+rad/s, rad/s^2.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .errors import InputError
+
+if TYPE_CHECKING:
+    from .robot import Robot
+
+__all__ = ["Trajectory", "load_trajectory", "shipped_trajectories", "default_trajectory"]
+
+KINDS = ("quintic", "fourier")
+_PACKAGE = "generator.trajectories"
+_MIN_POINTS = 10_000  # the limit check samples at least this many points ...
+_MAX_STEP = 1e-3  # ... and at least one every millisecond (s)
+_CHUNK = 20_000  # points evaluated at once by the limit check
+_SLACK = 1e-9  # relative rounding slack on the limits (a waypoint exactly on a limit is allowed)
+
+Samples = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _frozen(a: ArrayLike) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+# --------------------------------------------------------------------------- evaluators
+# Each takes t of shape (N,) (inside [0, tf]) and returns q, qd, qdd of shape (N, n).
+
+
+@dataclass(frozen=True, eq=False)
+class _Hermite:
+    """Piecewise quintic Hermite spline: matches q, qd, qdd at every knot, hence C2.
+
+    knots (M+1,) s.  On [t_i, t_i+1], with h = t_i+1 - t_i and s = (t - t_i) / h in [0, 1],
+    q = sum_k coef[i, k] s^k; coef is (M, 6, n).
+    """
+
+    knots: np.ndarray
+    coef: np.ndarray
+
+    @staticmethod
+    def build(knots: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> "_Hermite":
+        """knots (M+1,); q, qd, qdd (M+1, n): the values the spline takes at the knots."""
+        h = np.diff(knots)[:, None]
+        d = q[1:] - q[:-1]
+        v0, v1 = qd[:-1] * h, qd[1:] * h  # derivatives with respect to s
+        a0, a1 = qdd[:-1] * h**2, qdd[1:] * h**2
+        coef = np.stack(
+            [
+                q[:-1],
+                v0,
+                a0 / 2,
+                10 * d - 6 * v0 - 4 * v1 - (3 * a0 - a1) / 2,
+                -15 * d + 8 * v0 + 7 * v1 + (3 * a0 - 2 * a1) / 2,
+                6 * d - 3 * v0 - 3 * v1 - (a0 - a1) / 2,
+            ],
+            axis=1,
+        )
+        return _Hermite(_frozen(knots), _frozen(coef))
+
+    def __call__(self, t: np.ndarray) -> Samples:
+        # A time on a knot uses the segment that starts there (s = 0: the sample itself).
+        i = np.clip(np.searchsorted(self.knots, t, side="right") - 1, 0, len(self.knots) - 2)
+        h = (self.knots[i + 1] - self.knots[i])[:, None]
+        s = (t - self.knots[i])[:, None] / h
+        c = self.coef[i]  # (N, 6, n)
+        q, dq, ddq = c[:, 5], 5 * c[:, 5], 20 * c[:, 5]  # Horner for p, p', p''
+        for k in (4, 3, 2, 1, 0):
+            q = q * s + c[:, k]
+            if k >= 1:
+                dq = dq * s + k * c[:, k]
+            if k >= 2:
+                ddq = ddq * s + k * (k - 1) * c[:, k]
+        return q, dq / h, ddq / h**2
+
+
+@dataclass(frozen=True, eq=False)
+class _Fourier:
+    """q_j = q0_j + sum_k a_jk/(omega k) sin(omega k t) - b_jk/(omega k) cos(omega k t)."""
+
+    omega: float  # rad/s
+    q0: np.ndarray  # (n,)
+    a: np.ndarray  # (n, K)
+    b: np.ndarray  # (n, K)
+
+    def __call__(self, t: np.ndarray) -> Samples:
+        w = self.omega * np.arange(1, self.a.shape[1] + 1)  # (K,) rad/s
+        x = t[:, None] * w
+        s, c = np.sin(x), np.cos(x)  # (N, K)
+        q = self.q0 + s @ (self.a / w).T - c @ (self.b / w).T
+        qd = c @ self.a.T + s @ self.b.T
+        qdd = -s @ (self.a * w).T + c @ (self.b * w).T
+        return q, qd, qdd
+
+
+# --------------------------------------------------------------------------- the trajectory
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A validated reference trajectory on [0, tf]. Immutable.
+
+    Positions in rad (m for prismatic joints), velocities in rad/s, accelerations in rad/s^2.
+    """
+
+    name: str  # shipped name, or the file's stem
+    source: str  # where it was read from (shown in error messages)
+    kind: str  # "quintic" | "fourier" | "csv"
+    n: int  # number of joints
+    tf: float  # duration, s
+    description: str
+    robot_name: str | None  # the file's `robot` field: which robot it was written for
+    breakpoints: np.ndarray  # (M+1,) s: waypoints / CSV samples where pieces join; [0, tf] for fourier
+    _curve: Callable[[np.ndarray], Samples] = field(repr=False)
+
+    def sample(self, t: float | ArrayLike) -> Samples:
+        """q, qd, qdd at time(s) t (s).
+
+        t a scalar gives three (n,) arrays; t of shape (N,) gives three (N, n) arrays.
+        Raises ValueError for a time outside [0, tf].
+        """
+        ts = np.asarray(t, dtype=float)
+        if ts.ndim > 1:
+            raise ValueError(f"trajectory {self.name}: t must be a scalar or a 1-D array of times, not shape {ts.shape}")
+        flat = np.atleast_1d(ts)
+        outside = ~((flat >= 0.0) & (flat <= self.tf))
+        if outside.any():
+            bad = float(flat[np.argmax(outside)])
+            raise ValueError(f"trajectory {self.name}: t = {bad!r} s is outside [0, tf] = [0, {self.tf!r}] s")
+        q, qd, qdd = self._curve(flat)
+        return (q[0], qd[0], qdd[0]) if ts.ndim == 0 else (q, qd, qdd)
+
+    def check(self, robot: "Robot") -> None:
+        """Raise InputError unless this trajectory fits `robot`: its joint count, and its
+        position, velocity and acceleration limits at every one of at least 10^4 points
+        (at least one per ms) plus the breakpoints.  The first violation in time is reported."""
+        if robot.n != self.n:
+            raise InputError(self.source, "joint count", self.n, f"{robot.n}, the joints of robot {robot.name}")
+        lim = robot.position_limits
+        span = lim[:, 1] - lim[:, 0]
+        lo, hi = lim[:, 0] - _SLACK * span, lim[:, 1] + _SLACK * span
+        vmax, amax = robot.velocity_limits * (1 + _SLACK), robot.acceleration_limits * (1 + _SLACK)
+        count = max(_MIN_POINTS, math.ceil(self.tf / _MAX_STEP) + 1)
+        times = np.union1d(np.linspace(0.0, self.tf, count), self.breakpoints)
+        for start in range(0, len(times), _CHUNK):
+            t = times[start : start + _CHUNK]
+            q, qd, qdd = self._curve(t)
+            bad = ((q < lo) | (q > hi), np.abs(qd) > vmax, np.abs(qdd) > amax)
+            rows = np.flatnonzero(np.any(bad[0] | bad[1] | bad[2], axis=1))
+            if rows.size:
+                r = rows[0]
+                for what, b, x in zip(("position", "velocity", "acceleration"), bad, (q, qd, qdd)):
+                    if b[r].any():
+                        j = int(np.argmax(b[r]))
+                        raise self._limit_error(robot, what, j, float(t[r]), float(x[r, j]))
+
+    def _limit_error(self, robot: "Robot", what: str, j: int, t: float, value: float) -> InputError:
+        unit = "rad" if robot.revolute[j] else "m"
+        where = f"joints[{j + 1}].limits.{what}"
+        if what == "position":
+            lo, hi = robot.position_limits[j]
+            expected = f"within [{lo:.4g}, {hi:.4g}] {unit} ({where})"
+        elif what == "velocity":
+            expected = f"within +-{robot.velocity_limits[j]:.4g} {unit}/s ({where})"
+        else:
+            expected = f"within +-{robot.acceleration_limits[j]:.4g} {unit}/s^2 ({where})"
+        shown = f"{t:.4f}".rstrip("0").rstrip(".")  # to 0.1 ms: finer than the sampling
+        field_ = f"{robot.joint_names[j]} (joints[{j + 1}]) {what} at t = {shown} s"
+        return InputError(self.source, field_, value, expected)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def shipped_trajectories() -> list[str]:
+    """Names of the trajectories shipped with zetagen."""
+    return sorted(p.name[:-5] for p in resources.files(_PACKAGE).iterdir() if p.name.endswith(".toml"))
+
+
+def default_trajectory(robot_name: str) -> str:
+    """The name of the shipped default trajectory of a shipped robot ("<robot>_default")."""
+    name = f"{robot_name}_default"
+    shipped = shipped_trajectories()
+    if name not in shipped:
+        have = ", ".join(s[: -len("_default")] for s in shipped if s.endswith("_default"))
+        raise InputError(str(robot_name), "robot", robot_name, f"a robot with a shipped default trajectory ({have})")
+    return name
+
+
+def load_trajectory(name_or_path: str | Path, robot: "Robot | None" = None) -> Trajectory:
+    """Load a shipped trajectory by name (see `shipped_trajectories()`) or a .toml / .csv file.
+
+    If `robot` is given, also `Trajectory.check(robot)` (joint count and limits).
+    Raises `InputError` (one line: file, field, value, expected) on any bad input.
+    """
+    text = str(name_or_path)
+    if text in shipped_trajectories():
+        data = (resources.files(_PACKAGE) / f"{text}.toml").read_bytes()
+        traj = parse_trajectory(data, f"{text}.toml (shipped)", text, "toml")
+    else:
+        path = Path(text)
+        if path.suffix.lower() not in (".toml", ".csv") or not path.is_file():
+            names = ", ".join(shipped_trajectories())
+            raise InputError(text, "trajectory", text, f"a path to a .toml or .csv trajectory file or a shipped name ({names})")
+        traj = parse_trajectory(path.read_bytes(), str(path), path.stem, path.suffix.lower()[1:])
+    if robot is not None:
+        traj.check(robot)
+    return traj
+
+
+def parse_trajectory(data: bytes, source: str, name: str, fmt: str) -> Trajectory:
+    """Parse and validate the bytes of a trajectory file; fmt is "toml" or "csv"."""
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(source, "(file)", f"byte {e.start}", "UTF-8 text") from None
+    return _csv(text, source, name) if fmt == "csv" else _toml(text, source, name)
+
+
+# ---- small typed readers; each names the field it reads
+
+
+def _number(src: str, value: Any, f: str, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(src, f, value, "a number")
+    if not math.isfinite(value):
+        raise InputError(src, f, value, "a finite number")
+    if positive and value <= 0:
+        raise InputError(src, f, value, "a positive number")
+    return float(value)
+
+
+def _vector(src: str, value: Any, f: str, size: int, what: str = "numbers") -> np.ndarray:
+    if not isinstance(value, list) or len(value) != size:
+        raise InputError(src, f, value, f"a list of {size} {what}")
+    return np.array([_number(src, v, f"{f}[{k}]") for k, v in enumerate(value)])
+
+
+def _rows(src: str, value: Any, f: str, rows: int | None, what: str, cols: int | None = None) -> np.ndarray:
+    """A list of `rows` lists of `cols` numbers each; None takes the size from the data."""
+    if not isinstance(value, list) or not value or (rows is not None and len(value) != rows):
+        raise InputError(src, f, value, f"a list of {rows if rows is not None else 'one or more'} {what}")
+    first = value[0]
+    if cols is None:
+        if not isinstance(first, list) or not first:
+            raise InputError(src, f"{f}[0]", first, "a non-empty list of numbers")
+        cols = len(first)
+    return np.array([_vector(src, row, f"{f}[{i}]", cols) for i, row in enumerate(value)])
+
+
+def _toml(text: str, src: str, name: str) -> Trajectory:
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(src, "(syntax)", str(e), "valid TOML") from None
+    if "kind" not in doc:
+        raise InputError(src, "kind", "(missing)", 'this required field: "quintic" or "fourier"')
+    kind = doc["kind"]
+    if kind not in KINDS:
+        raise InputError(src, "kind", kind, '"quintic" or "fourier" (sampled data goes in a .csv file)')
+    required = {"quintic": {"waypoints", "durations"}, "fourier": {"q0", "a", "b", "tf"}}[kind]
+    allowed = required | {"kind", "robot", "description"} | ({"omega", "period"} if kind == "fourier" else set())
+    for key in doc:
+        if key not in allowed:
+            raise InputError(src, key, doc[key], f"no such field for kind = {kind!r}; allowed: {', '.join(sorted(allowed))}")
+    for key in sorted(required):
+        if key not in doc:
+            raise InputError(src, key, "(missing)", f"this required field of kind = {kind!r}")
+    description = doc.get("description", "")
+    if not isinstance(description, str):
+        raise InputError(src, "description", description, "a string")
+    robot = doc.get("robot")
+    if robot is not None and (not isinstance(robot, str) or not robot):
+        raise InputError(src, "robot", robot, "the name of the robot this trajectory is for")
+
+    if kind == "quintic":
+        wp = _rows(src, doc["waypoints"], "waypoints", None, "waypoints, each a list of n joint positions (rad or m)")
+        if len(wp) < 2:
+            raise InputError(src, "waypoints", doc["waypoints"], "at least 2 waypoints")
+        what = f"durations (s), one per segment between the {len(wp)} waypoints"
+        dur = _vector(src, doc["durations"], "durations", len(wp) - 1, what)
+        for i, d in enumerate(dur):
+            if d <= 0:
+                raise InputError(src, f"durations[{i}]", float(d), "a positive duration (s)")
+        knots = np.concatenate([[0.0], np.cumsum(dur)])
+        zero = np.zeros_like(wp)
+        curve: Callable[[np.ndarray], Samples] = _Hermite.build(knots, wp, zero, zero)
+        n, tf, breaks = wp.shape[1], float(knots[-1]), knots
+    else:
+        if ("omega" in doc) == ("period" in doc):
+            shown = [doc["omega"], doc["period"]] if "omega" in doc else "(missing)"
+            raise InputError(src, "omega/period", shown, "exactly one of omega (base angular frequency, rad/s) or period (s)")
+        if "omega" in doc:
+            omega = _number(src, doc["omega"], "omega", positive=True)
+        else:
+            omega = 2 * math.pi / _number(src, doc["period"], "period", positive=True)
+        q0 = doc["q0"]
+        if not isinstance(q0, list) or not q0:
+            raise InputError(src, "q0", q0, "a non-empty list of n joint offsets (rad or m)")
+        n = len(q0)
+        q0v = _vector(src, q0, "q0", n)
+        a = _rows(src, doc["a"], "a", n, "rows (one per joint) of K harmonic coefficients (rad/s)")
+        b = _rows(src, doc["b"], "b", n, "rows (one per joint) of K harmonic coefficients (rad/s)", a.shape[1])
+        tf = _number(src, doc["tf"], "tf", positive=True)
+        curve, breaks = _Fourier(omega, _frozen(q0v), _frozen(a), _frozen(b)), np.array([0.0, tf])
+    return Trajectory(name, src, kind, n, tf, description, robot, _frozen(breaks), curve)
+
+
+def _csv(text: str, src: str, name: str) -> Trajectory:
+    lines = text.splitlines()
+    head = lines[0].strip() if lines else ""
+    cells = head.split(",")
+    n = max(1, (len(cells) - 1) // 3)
+    cols = ["t"] + [f"{p}{j}" for p in ("q", "qd", "qdd") for j in range(1, n + 1)]
+    if cells != cols:
+        want = ",".join(cols) if (len(cells) - 1) % 3 == 0 else "t,q1,..,qn,qd1,..,qdn,qdd1,..,qddn"
+        raise InputError(src, "header (line 1)", head, f"exactly {want}")
+    rows, where = [], []
+    for k, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue  # blank lines are ignored
+        parts = line.split(",")
+        if len(parts) != len(cols):
+            raise InputError(src, f"line {k}", line.strip(), f"{len(cols)} comma-separated numbers ({','.join(cols)})")
+        row = []
+        for col, cell in zip(cols, parts):
+            try:
+                x = float(cell)
+            except ValueError:
+                raise InputError(src, f"line {k}, {col}", cell.strip(), "a number") from None
+            if not math.isfinite(x):
+                raise InputError(src, f"line {k}, {col}", x, "a finite number")
+            row.append(x)
+        rows.append(row)
+        where.append(k)
+    if len(rows) < 2:
+        raise InputError(src, "samples", len(rows), "at least 2 sample rows after the header")
+    data = np.array(rows)
+    t = data[:, 0]
+    if t[0] != 0.0:
+        raise InputError(src, f"line {where[0]}, t", float(t[0]), "0 (the first sample is at t = 0 s)")
+    for i in range(1, len(t)):
+        if not t[i] > t[i - 1]:
+            raise InputError(src, f"line {where[i]}, t", float(t[i]), f"a time after {float(t[i - 1])!r} s (strictly increasing)")
+    q, qd, qdd = data[:, 1 : 1 + n], data[:, 1 + n : 1 + 2 * n], data[:, 1 + 2 * n :]
+    curve = _Hermite.build(t, q, qd, qdd)
+    return Trajectory(name, src, "csv", n, float(t[-1]), "", None, _frozen(t), curve)
