@@ -72,6 +72,7 @@ def load(robot: Robot) -> Decomposition | None:
 
 def store(robot: Robot, dec: Decomposition) -> None:
     target = path(robot)
+    tmp = None
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         index = np.full((len(dec.indices), 3), -1, dtype=np.int64)
@@ -93,7 +94,5 @@ def store(robot: Robot, dec: Decomposition) -> None:
         os.replace(tmp, target)
     except OSError:
         # A read-only or full disk only costs the next run its warm start.
-        try:
-            os.unlink(tmp)  # type: ignore[possibly-undefined]
-        except (OSError, NameError):
-            pass
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)

@@ -28,19 +28,13 @@ def pinocchio_model(robot: Robot) -> pin.Model:
 
 
 def pinocchio_tau(model: pin.Model, robot: Robot, q, qd, qdd) -> np.ndarray:
-    """tau = D qdd + C qd + G + B qd with Pinocchio's RNEA (armature added explicitly)."""
-    data = model.createData()
-    tau = pin.rnea(model, data, q, qd, qdd)
-    # Whether rnea adds the armature differs between Pinocchio versions: check with CRBA.
-    return tau + robot.viscous_friction @ qd
+    """tau = D qdd + C qd + G + B qd with Pinocchio's RNEA (which includes model.armature)."""
+    return pin.rnea(model, model.createData(), q, qd, qdd) + robot.viscous_friction @ qd
 
 
-def armature_in_rnea(model: pin.Model) -> bool:
-    data = model.createData()
-    q = pin.neutral(model)
-    z = np.zeros(model.nv)
-    a = np.ones(model.nv)
-    t_with = pin.rnea(model, data, q, z, a) - pin.rnea(model, data, q, z, z)
-    d = pin.crba(model, data, q)
-    d = np.triu(d) + np.triu(d, 1).T
-    return bool(np.allclose(t_with, d @ a))
+def assert_matches_pinocchio(m, states, rel: float = 1e-9) -> None:
+    """m.tau equals Pinocchio's at every (q, qd, qdd) in states, to `rel` of the largest torque."""
+    pm = pinocchio_model(m.robot)
+    for q, qd, qdd in states:
+        ref = pinocchio_tau(pm, m.robot, q, qd, qdd)
+        assert np.abs(m.tau(q, qd, qdd) - ref).max() < rel * np.abs(ref).max()

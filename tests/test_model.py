@@ -80,14 +80,10 @@ def test_Ddot_minus_2C_is_skew(model):
 
 def test_tau_agrees_with_pinocchio(model):
     pytest.importorskip("pinocchio")
-    from pinocchio_ref import pinocchio_model, pinocchio_tau
+    from pinocchio_ref import assert_matches_pinocchio
 
-    pm = pinocchio_model(model.robot)
     q, qd, qdd = random_states(model.robot, 200, 6)
-    ours = model.tau(q, qd, qdd)
-    ref = np.array([pinocchio_tau(pm, model.robot, *s) for s in zip(q, qd, qdd)])
-    rel = np.abs(ours - ref).max(axis=1) / np.abs(ref).max(axis=1)
-    assert rel.max() < 1e-9
+    assert_matches_pinocchio(model, zip(q, qd, qdd))
 
 
 @pytest.mark.parametrize("name,links", [("puma560", 6), ("puma560_3", 3)])
@@ -200,7 +196,7 @@ def test_bartoszewicz3_structure_matches_the_notes():
 
 def test_prismatic_joint_exact(tmp_path):
     """A prismatic joint enters as monomials; the expansion is still exact."""
-    text = (ROBOT_RP := """
+    text = """
 name = "rp"
 gravity = [0.0, 0.0, -9.81]
 viscous_friction = [0.0, 0.0, 0.0]
@@ -223,7 +219,7 @@ origin = { xyz = [0.0, 0.05, 0.0], rpy = [0.3, 0.0, 0.2] }
 axis = [0.0, 1.0, 1.0]
 limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
 link = { mass = 0.8, com = [0.05, 0.0, 0.02], inertia = [0.003, 0.002, 0.002, 0.0, 0.0005, 0.0] }
-""")
+"""
     p = tmp_path / "rp.toml"
     p.write_text(text)
     m = generator.exact_model(str(p), use_cache=False)
@@ -232,12 +228,9 @@ link = { mass = 0.8, com = [0.05, 0.0, 0.02], inertia = [0.003, 0.002, 0.002, 0.
     exact = model_coefficients(m, q)
     assert np.abs(m.alpha(q) - exact).max() < 1e-12 * max(1.0, np.abs(exact).max())
     pytest.importorskip("pinocchio")
-    from pinocchio_ref import pinocchio_model, pinocchio_tau
+    from pinocchio_ref import assert_matches_pinocchio
 
-    pm = pinocchio_model(m.robot)
-    for s in zip(q, q[::-1], q[:, ::-1]):
-        ref = pinocchio_tau(pm, m.robot, *s)
-        assert np.abs(m.tau(*s) - ref).max() < 1e-9 * np.abs(ref).max()
+    assert_matches_pinocchio(m, zip(q, q[::-1], q[:, ::-1]))
 
 
 def test_payload_is_lumped_into_the_last_link(tmp_path):
@@ -262,12 +255,9 @@ def test_payload_is_lumped_into_the_last_link(tmp_path):
     assert np.allclose(m.G(q) - plain.G(q), extra_g, rtol=0, atol=1e-12)
     assert m.D(q)[0, 1, 1] - plain.D(q)[0, 1, 1] == pytest.approx(0.7 * (0.81 + 0.01) + 0.003, abs=1e-12)
     pytest.importorskip("pinocchio")
-    from pinocchio_ref import pinocchio_model, pinocchio_tau
+    from pinocchio_ref import assert_matches_pinocchio
 
-    pm = pinocchio_model(m.robot)
-    for s in zip(q, q[::-1], -q):
-        ref = pinocchio_tau(pm, m.robot, *s)
-        assert np.abs(m.tau(*s) - ref).max() < 1e-9 * np.abs(ref).max()
+    assert_matches_pinocchio(m, zip(q, q[::-1], -q))
 
 
 def test_cache_warm_start_and_corrupt_file(tmp_path, monkeypatch):
