@@ -239,9 +239,11 @@ def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:
     """phi(q): (p,) for q (n,), or (N, p) for q (N, n)."""
     q = np.asarray(q, dtype=float)
     freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
-    powers = np.array([t.powers for t in terms], dtype=float).reshape(len(terms), -1)
+    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
     is_sin = np.array([t.trig == "sin" for t in terms])
-    arg = q @ freq.T
-    trig = np.where(is_sin, np.sin(arg), np.cos(arg))
-    mono = np.prod(np.power(q[..., None, :], powers), axis=-1)
-    return trig * mono
+    out = np.empty(q.shape[:-1] + (len(terms),))
+    out[..., ~is_sin] = np.cos(q @ freq[~is_sin].T)
+    out[..., is_sin] = np.sin(q @ freq[is_sin].T)
+    for j in np.flatnonzero(powers.any(axis=0)):  # prismatic coordinates only
+        out *= q[..., j, None] ** powers[:, j]
+    return out

@@ -166,3 +166,23 @@ def exact_model(robot: Robot | str, use_cache: bool = True) -> ExactModel:
     if not isinstance(robot, Robot):
         robot = load_robot(robot)
     return ExactModel(robot, use_cache=use_cache)
+
+
+def assemble(m: ExactModel, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """D (.., n, n), h (.., n, n, n), G (.., n) from coefficient values alpha (.., r)."""
+    n = m.n
+    lead = alpha.shape[:-1]
+    D = np.zeros(lead + (n, n))
+    h = np.zeros(lead + (n, n, n))
+    G = np.zeros(lead + (n,))
+    for col, (kind, idx) in enumerate(m.indices):
+        v = alpha[..., col]
+        if kind == "d":
+            i, j = idx
+            D[..., i, j] = D[..., j, i] = v
+        elif kind == "h":
+            i, j, k = idx
+            h[..., i, j, k] = h[..., i, k, j] = v
+        else:
+            G[..., idx[0]] = v
+    return D, h, G

@@ -1,10 +1,12 @@
-"""Trajectory-specific simplification: the paper's Gram-Schmidt selection of zeta functions (Eqs. 2-9).
+"""The simplifier: the paper's Gram-Schmidt selection of zeta basis functions (Eqs. 2-9).
 
-The inner product is <f, g> = int_0^tf f(q_r(t)) g(q_r(t)) dt, computed with a
-composite Gauss-Legendre rule (see `quadrature`). The orthogonalisation is the
-modified Gram-Schmidt form of Eqs. 6-7 (each remaining function is made
-orthogonal to the newly selected one as soon as it is chosen), done twice per
-step ("twice is enough") so that rounding does not build up over p steps.
+The inner product is along a desired trajectory or over the joint-limit box
+(see `metric`). The orthogonalisation is the modified Gram-Schmidt form of
+Eqs. 6-7 (each remaining function is made orthogonal to the newly selected one
+as soon as it is chosen), done twice per step ("twice is enough") so that
+rounding does not build up over p steps. It runs on the p coordinates given by
+the metric's factor R rather than on N quadrature samples: the same computation
+in an orthonormal basis of span(phi).
 """
 from __future__ import annotations
 
@@ -12,8 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .model import ExactModel
-from .quadrature import gauss_legendre
+from .metric import Metric, trajectory_metric, workspace_metric
+from .model import ExactModel, assemble
+from .search import BoxMax, TrajectoryMax
 
 # A function whose remaining part has a squared norm below this fraction of its
 # original one is (numerically) a combination of those already selected.
@@ -23,37 +26,27 @@ DEPENDENT = 1e-20
 TIE = 1e-12
 
 
-def multipliers(m: ExactModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> list[np.ndarray]:
-    """For each coefficient of a, the variables U_mi that multiply it in Eq. 1, each (N,).
-
-    d_ij (i < j) multiplies qdd_j in row i and qdd_i in row j; h_ijk (j < k) multiplies
-    qd_j qd_k twice (as h_ijk and h_ikj); g_i multiplies 1.
-    """
-    out = []
-    for kind, idx in m.indices:
-        if kind == "d":
-            i, j = idx
-            out.append([qdd[:, j]] if i == j else [qdd[:, j], qdd[:, i]])
-        elif kind == "h":
-            _, j, k = idx
-            u = qd[:, j] * qd[:, k]
-            out.append([u] if j == k else [u, u])
-        else:
-            out.append([np.ones(q.shape[0])])
-    return out
-
-
 @dataclass(frozen=True)
 class Simplified:
-    """A simplified model: the exact model's coefficients with those of a replaced (Eq. 8)."""
+    """A simplified model: the exact model's coefficients with those of a replaced (Eq. 8).
+
+    The bounds (see `simplify`) are in the model's units: kg m^2 (or kg, kg m for
+    prismatic joints) for D and h, N m (N) for G, N m s (N s) for C and B.
+    """
 
     model: ExactModel
     zeta: int
+    domain: str  # "trajectory" or "workspace"
     selected: tuple[int, ...]  # indices into model.basis, in selection order
     simplified: tuple[int, ...]  # indices into model.coefficients of the set a (more than zeta terms)
     K: np.ndarray  # (r, p): alpha_simplified(q) = K @ phi(q)
     weights: np.ndarray  # (len(simplified),) omega_m of Eq. 2
+    per_coefficient: tuple[tuple[int, ...], ...] | None  # the functions of each simplified row, if chosen separately
+    fits: tuple[tuple[int, ...], ...]  # per simplified row: the functions its estimate is the least-squares fit on
+    metric: Metric  # the inner product the estimates are least-squares fits in
+    trajectory: object | None  # the trajectory (None over the workspace)
     bounds: dict = field(default_factory=dict)
+    search: object = field(default=None, repr=False, compare=False)  # max |e(q)| over the domain, for more bounds
 
     def alpha(self, q: np.ndarray) -> np.ndarray:
         """Simplified coefficients, (r,) or (N, r)."""
@@ -64,36 +57,20 @@ class Simplified:
         return [int(l) for l in np.flatnonzero(np.any(self.K != 0, axis=0))]
 
     def D(self, q: np.ndarray) -> np.ndarray:
+        """Simplified inertia matrix, (n, n) or (N, n, n)."""
         return assemble(self.model, self.alpha(q))[0]
 
     def h(self, q: np.ndarray) -> np.ndarray:
+        """Simplified h_ijk, (n, n, n) or (N, n, n, n)."""
         return assemble(self.model, self.alpha(q))[1]
 
     def G(self, q: np.ndarray) -> np.ndarray:
+        """Simplified gravity torques, (n,) or (N, n)."""
         return assemble(self.model, self.alpha(q))[2]
 
     def C(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Simplified C(q, qd) with c_ij = sum_k h_ijk qd_k (Eq. 29), (n, n) or (N, n, n)."""
         return np.einsum("...ijk,...k->...ij", self.h(q), np.asarray(qd, dtype=float))
-
-
-def assemble(m: ExactModel, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """D (.., n, n), h (.., n, n, n), G (.., n) from coefficient values alpha (.., r)."""
-    n = m.n
-    lead = alpha.shape[:-1]
-    D = np.zeros(lead + (n, n))
-    h = np.zeros(lead + (n, n, n))
-    G = np.zeros(lead + (n,))
-    for col, (kind, idx) in enumerate(m.indices):
-        v = alpha[..., col]
-        if kind == "d":
-            i, j = idx
-            D[..., i, j] = D[..., j, i] = v
-        elif kind == "h":
-            i, j, k = idx
-            h[..., i, j, k] = h[..., i, k, j] = v
-        else:
-            G[..., idx[0]] = v
-    return D, h, G
 
 
 def gram_schmidt(phi: np.ndarray, alpha: np.ndarray, omega: np.ndarray, w: np.ndarray, zeta: int) -> tuple[list[int], np.ndarray]:
@@ -103,16 +80,30 @@ def gram_schmidt(phi: np.ndarray, alpha: np.ndarray, omega: np.ndarray, w: np.nd
     with weights w (N,); omega (r,) the Eq. 2 weights. Returns the selected indices
     and S (r, p): each simplified coefficient in the original basis (Eq. 8).
     """
-    sw = np.sqrt(w)[:, None]
-    f = phi * sw  # phi_l^(j), weighted so that <f, g> = f . g
-    a = alpha * sw  # alpha_m^(j)
-    p = phi.shape[1]
+    selected, history = select(phi * np.sqrt(w)[:, None], alpha * np.sqrt(w)[:, None], omega, zeta)
+    return selected, history[-1] if history else np.zeros((alpha.shape[1], phi.shape[1]))
+
+
+def select(f: np.ndarray, a: np.ndarray, omega: np.ndarray, steps: int) -> tuple[list[int], list[np.ndarray]]:
+    """The Gram-Schmidt selection on coordinates: <f_a, f_b> = f[:, a] . f[:, b].
+
+    f (N, p) the basis functions, a (N, r) the coefficients to simplify, in any
+    coordinates where the inner product is the dot product (weighted samples, or
+    the columns of a factor R of the Gram matrix). Runs `steps` steps and returns
+    the selected indices and, after each step j, S_j (r, p): the simplified
+    coefficients with the first j functions, in the original basis (Eq. 8).
+    The selection is greedy, so the first j entries are the answer for zeta = j.
+    """
+    f = np.array(f, dtype=float)
+    a = np.array(a, dtype=float)
+    p = f.shape[1]
     T = np.eye(p)  # phi_l^(j) = sum_i T[l, i] phi_i
-    S = np.zeros((alpha.shape[1], p))
+    S = np.zeros((a.shape[1], p))
+    history: list[np.ndarray] = []
     norm0 = np.einsum("nl,nl->l", f, f)
     free = np.ones(p, dtype=bool)
     selected: list[int] = []
-    for _ in range(zeta):
+    for _ in range(steps):
         norms = np.einsum("nl,nl->l", f, f)
         free &= norms > DEPENDENT * np.maximum(norm0, 1e-300)
         if not free.any():
@@ -135,80 +126,158 @@ def gram_schmidt(phi: np.ndarray, alpha: np.ndarray, omega: np.ndarray, w: np.nd
             c = np.where(free, (fu @ f) / nu, 0.0)
             f -= fu[:, None] * c[None, :]
             T -= c[:, None] * T[u][None, :]
-    return selected, S
+        history.append(S.copy())
+    return selected, history
 
 
-def certified_max(f, t0: float, t1: float, samples: int = 20001, refine: int = 8) -> np.ndarray:
-    """max over [t0, t1] of |f(t)| per column, f vectorised: (N,) -> (N, r).
-
-    Dense sampling, then golden-section refinement around the `refine` largest
-    local maxima of each column; the result is the larger of the sampled and the
-    refined values, so it never falls below what the dense sampling saw.
-    """
-    t = np.linspace(t0, t1, samples)
-    v = np.abs(f(t))
-    best = v.max(axis=0)
-    dt = t[1] - t[0]
-    cols, centres = [], []
-    for col in range(v.shape[1]):
-        c = v[:, col]
-        peaks = np.flatnonzero((c >= np.roll(c, 1)) & (c >= np.roll(c, -1)))
-        for k in peaks[np.argsort(c[peaks])[::-1][:refine]]:
-            cols.append(col)
-            centres.append(t[k])
-    if not cols:
-        return best
-    cols = np.array(cols)
-    lo = np.maximum(t0, np.array(centres) - dt)
-    hi = np.minimum(t1, np.array(centres) + dt)
-    golden = (np.sqrt(5.0) - 1.0) / 2.0
-    pick = np.arange(len(cols))
-
-    def g(x):
-        return np.abs(f(x))[pick, cols]
-
-    # all intervals at once: golden-section search for the local maximum
-    x1, x2 = hi - golden * (hi - lo), lo + golden * (hi - lo)
-    f1, f2 = g(x1), g(x2)
-    for _ in range(40):
-        left = f1 >= f2
-        hi = np.where(left, x2, hi)
-        lo = np.where(left, lo, x1)
-        x1n = np.where(left, hi - golden * (hi - lo), x2)
-        x2n = np.where(left, x1, lo + golden * (hi - lo))
-        fx = g(np.where(left, x1n, x2n))
-        f1, f2 = np.where(left, fx, f2), np.where(left, f1, fx)
-        x1, x2 = x1n, x2n
-    refined = np.maximum(np.maximum(f1, f2), g(0.5 * (lo + hi)))
-    np.maximum.at(best, cols, refined)
-    return best
 
 
-def simplify(m: ExactModel, zeta: int, trajectory, nodes: int = 4000) -> Simplified:
-    """The paper's trajectory-specific simplification with zeta functions.
+class _Problem:
+    """What every zeta shares: the metric, the coordinates of the coefficients, the max search."""
 
-    bounds: "alpha" (r,) delta alpha_max of Eq. 9 for every coefficient (0 for the
-    exact ones); "D" (n, n), "h" (n, n, n), "G" (n,) the same arranged as the model;
-    "C" (n, n) = sum_k Dh_ijk max|qd_k| with the joints' velocity limits (Eq. 30).
-    """
-    if not isinstance(zeta, (int, np.integer)) or not 1 <= zeta <= m.p:
+    def __init__(self, m: ExactModel, trajectory, workspace: bool, nodes: int) -> None:
+        if workspace == (trajectory is not None):
+            raise ValueError("simplify: give either a trajectory or workspace=True")
+        self.m, self.trajectory = m, trajectory
+        self.metric: Metric = workspace_metric(m) if workspace else trajectory_metric(m, trajectory, nodes)
+        self.coords = self.metric.R @ m.K.T  # (p, r): alpha_m in the metric's orthonormal coordinates
+        self.counts = np.count_nonzero(m.K, axis=1)
+        self.search = BoxMax(m) if workspace else TrajectoryMax(m, trajectory)
+
+    def rows(self, zeta: int) -> np.ndarray:
+        """The set a: coefficients with more than zeta terms (step 1)."""
+        return np.flatnonzero(self.counts > zeta)
+
+    def estimates(self, zetas: list[int], per_coefficient: bool) -> dict[int, tuple]:
+        """The paper's estimates: zeta -> (rows, selected, S (len(rows), p), per-row selections or None).
+
+        The set a only changes where zeta crosses a coefficient's term count, and
+        for a fixed a the greedy selection for zeta is the first zeta steps of the
+        one for any larger zeta; so one Gram-Schmidt run per distinct a serves all
+        the zetas that share it (and one run per coefficient when they are
+        simplified separately).
+        """
+        m, out = self.m, {}
+        if per_coefficient:
+            runs = {}
+            for r in self.rows(min(zetas)):
+                runs[r] = select(self.metric.R, self.coords[:, [r]], np.ones(1), max(zetas))
+            for z in zetas:
+                rows = self.rows(z)
+                S = np.zeros((len(rows), m.p))
+                per = []
+                for i, r in enumerate(rows):
+                    sel, hist = runs[r]
+                    j = min(z, len(hist))
+                    per.append(tuple(sel[:j]))
+                    S[i] = hist[j - 1][0] if j else 0.0
+                order = list(dict.fromkeys(u for sel in per for u in sel))  # first use, row by row
+                out[z] = (rows, order, S, tuple(per))
+            return out
+        groups: dict[tuple[int, ...], list[int]] = {}
+        for z in zetas:
+            groups.setdefault(tuple(self.rows(z)), []).append(z)
+        for rows_t, zs in groups.items():
+            rows = np.array(rows_t, dtype=int)
+            sel, hist = select(self.metric.R, self.coords[:, rows], self.metric.omega[rows], max(zs)) if len(rows) else ([], [])
+            for z in zs:
+                j = min(z, len(hist))
+                out[z] = (rows, sel[:j], hist[j - 1] if j else np.zeros((len(rows), m.p)), None)
+        return out
+
+
+def _check_zeta(m: ExactModel, zeta) -> int:
+    if isinstance(zeta, bool) or not isinstance(zeta, (int, np.integer)) or not 1 <= zeta <= m.p:
         raise ValueError(f"simplify: zeta = {zeta!r}: expected an integer in 1..{m.p} (p for {m.robot.name})")
-    t, w = gauss_legendre(0.0, float(trajectory.tf), nodes)
-    q, qd, qdd = trajectory.sample(t)
-    phi = m.phi(q)
-    counts = np.count_nonzero(m.K, axis=1)
-    a_rows = np.flatnonzero(counts > zeta)
-    alpha = phi @ m.K[a_rows].T
-    omega = np.array([sum(float(w @ (u * u)) for u in us) for us in (multipliers(m, q, qd, qdd)[r] for r in a_rows)])  # Eq. 2
-    K = m.K.copy()
-    selected: list[int] = []
-    if len(a_rows):
-        selected, S = gram_schmidt(phi, alpha, omega, w, zeta)
-        K[a_rows] = S
-    err = np.zeros(len(m.coefficients))
-    if len(a_rows):
-        dk = (m.K - K)[a_rows]
-        err[a_rows] = certified_max(lambda tt: m.phi(trajectory.sample(tt)[0]) @ dk.T, 0.0, float(trajectory.tf))
-    bD, bh, bG = assemble(m, err)
-    bounds = {"alpha": err, "D": bD, "h": bh, "G": bG, "C": bh @ m.robot.velocity_limits}
-    return Simplified(m, int(zeta), tuple(selected), tuple(int(r) for r in a_rows), K, omega, bounds)
+    return int(zeta)
+
+
+def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool) -> dict[int, Simplified]:
+    """Simplified models for the given zetas (for monotone, every zeta from 1 up is computed)."""
+    m = prob.m
+    chain = list(range(1, max(zetas) + 1)) if monotone else sorted(set(zetas))
+    est = prob.estimates(chain, per_coefficient)
+    out: dict[int, Simplified] = {}
+    prev_K = prev_err = prev_fit = None
+    for z in chain:
+        rows, sel, S, per = est[z]
+        fit = {int(r): (per[i] if per is not None else tuple(sel)) for i, r in enumerate(rows)}
+        K = m.K.copy()
+        K[rows] = S
+        err = np.zeros(len(m.coefficients))
+        if len(rows):
+            err[rows] = prob.search((m.K - K)[rows])  # Eq. 9
+        if monotone and prev_K is not None:
+            # An estimate of zeta - 1 that uses only functions still selected is a
+            # valid estimate for zeta; keep it where its certified bound is smaller.
+            for i, r in enumerate(rows):
+                allowed = set(per[i]) if per is not None else set(sel)
+                if prev_err[r] < err[r] and set(np.flatnonzero(prev_K[r])) <= allowed:
+                    K[r], err[r], fit[int(r)] = prev_K[r], prev_err[r], prev_fit[int(r)]
+        prev_K, prev_err, prev_fit = K, err, fit
+        out[z] = Simplified(m, z, prob.metric.domain, tuple(int(u) for u in sel), tuple(int(r) for r in rows), K,
+                            prob.metric.omega[rows], per, tuple(fit[int(r)] for r in rows), prob.metric, prob.trajectory,
+                            {"alpha": err}, prob.search)
+    return out
+
+
+def simplify(m: ExactModel, zeta: int, trajectory=None, *, workspace: bool = False, per_coefficient: bool = False,
+             monotone: bool = True, nodes: int = 4000, friction_uncertainty=0.0, errors=None,
+             payload: tuple[float, float] | None = None) -> Simplified:
+    """The paper's simplification with zeta functions, along a trajectory or over the workspace.
+
+    trajectory: an object with .tf (s) and .sample(t) -> q, qd, qdd (N, n) each;
+    workspace=True instead uses the joint-limit box (and the velocity and
+    acceleration limits for Eq. 2). per_coefficient=True simplifies every
+    coefficient of a separately with its own zeta functions (the look-up-table
+    remark at the end of Section 2). nodes: Gauss-Legendre nodes along the trajectory.
+
+    The selection is always the paper's. The estimates are the paper's (Eqs. 4, 8:
+    the least-squares fit on the selected functions), except that with monotone=True
+    a coefficient keeps the estimate it had at zeta - 1 when that one uses only
+    functions still selected and has a smaller maximum error: a least-squares fit
+    on more functions has a smaller mean-square error but can have a larger
+    maximum, and the maximum is what the controller's bounds use.
+
+    bounds (see `generator.bounds`):
+      "alpha" (r,)   delta alpha_max of Eq. 9 for every coefficient (0 for the exact
+                     ones), the maximum over the trajectory or the box;
+      "Dalpha" (r,)  Eq. 10 over the tracking-error set `errors` (a bounds.ErrorSet), if given;
+      "payload", "payload_shortcut" (r,)  Eq. 44 over the last-link mass scales
+                     payload = (low, high), by the search and by the k_m factor, if given;
+      "D" (n, n), "h" (n, n, n), "G" (n,), "C" (n, n), "B" (n, n)  Eqs. 26-33 from
+                     the widest of these that was computed (named by "source");
+                     "B" = friction_uncertainty * |B| (relative, a number or (n, n)).
+    """
+    from . import bounds as eqs  # the bounds build on Simplified
+
+    zeta = _check_zeta(m, zeta)
+    s = _run(_Problem(m, trajectory, workspace, nodes), [zeta], per_coefficient, monotone)[zeta]
+    widest, source = s.bounds["alpha"], "Eq. 9"
+    if errors is not None:
+        widest = s.bounds["Dalpha"] = eqs.tracking_bounds(s, errors)
+        source = "Eq. 10"
+    if payload is not None:
+        low, high = payload
+        widest = s.bounds["payload"] = eqs.payload_search(s, low, high, errors=errors)
+        s.bounds["payload_shortcut"] = eqs.payload_shortcut(s, low, high, errors=errors)
+        source = "Eq. 44"
+    s.bounds.update(eqs.model_bounds(s, widest, friction_uncertainty))
+    s.bounds["source"] = source
+    return s
+
+
+def sweep(m: ExactModel, trajectory=None, *, workspace: bool = False, per_coefficient: bool = False, zetas=None,
+          monotone: bool = True, nodes: int = 4000) -> list[Simplified]:
+    """[simplify(m, zeta, ...) for zeta in zetas] (default 1..p), sharing the work between the zetas.
+
+    The bounds are Eq. 9's, with the matrices of Eqs. 26-33 (known friction).
+    """
+    from . import bounds as eqs
+
+    zetas = list(range(1, m.p + 1)) if zetas is None else [_check_zeta(m, z) for z in zetas]
+    out = _run(_Problem(m, trajectory, workspace, nodes), zetas, per_coefficient, monotone)
+    for s in out.values():
+        s.bounds.update(eqs.model_bounds(s))
+        s.bounds["source"] = "Eq. 9"
+    return [out[z] for z in zetas]

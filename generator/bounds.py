@@ -1,0 +1,207 @@
+"""The bounds Section 3 needs from a simplified model.
+
+- Eq. 10: the error over the set E_q of position tracking errors. Since
+  alpha_m^(zeta+1)(q_r) = alpha_m(q_r) - alpha_m_(q_r), the expression of Eq. 10
+  is the simplification error at q_r + q_e: Delta alpha_m = max |e_m(q_r(t) + q_e)|.
+- Eqs. 41-43: E_q = {q_e : 1/2 q_e^T P_qq q_e <= V_max} from bounds on the
+  initial errors and the gains.
+- Eqs. 26-33: the matrices Delta D, Delta h, Delta G, Delta C (Eq. 30, with the
+  joints' velocity limits as max |qd_k|) and Delta B (Eq. 32) from an assumed
+  relative friction uncertainty.
+- Eq. 44: the bounds over a payload set (the last link with its payload having
+  `low`..`high` times its nominal mass, with its mass distribution unchanged),
+  by a maximum search and by the paper's k_m factor.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .model import assemble
+from .search import BoxMax, TrajectoryMax, tube_max
+
+if TYPE_CHECKING:
+    from .simplify import Simplified
+
+
+def gain_matrix(name: str, value, n: int) -> np.ndarray:
+    """A gain given as a number (times I), a list (the diagonal) or rows, as (n, n); must be symmetric positive definite."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = a * np.eye(n)
+    elif a.ndim == 1 and a.shape == (n,):
+        a = np.diag(a)
+    if a.shape != (n, n) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} = {value!r}: expected a number, {n} diagonal entries or {n} rows of {n}")
+    if not np.allclose(a, a.T, rtol=1e-12, atol=0.0) or np.linalg.eigvalsh(0.5 * (a + a.T)).min() <= 0:
+        raise ValueError(f"{name} = {value!r}: expected a symmetric positive definite matrix")
+    return 0.5 * (a + a.T)
+
+
+@dataclass(frozen=True)
+class ErrorSet:
+    """E_q = {q_e : 1/2 q_e^T P_qq q_e <= V_max} (Eq. 42); angles in rad (m for prismatic joints)."""
+
+    V_max: float  # Eq. 41
+    Pqq: np.ndarray  # (n, n)
+    margin: float  # Eq. 43: (V_max - 1/2 qe0^T P_qq qe0) / (1/2 qe0^T P_qq qe0), should be << 1
+
+    @property
+    def shape(self) -> np.ndarray:
+        """(n, n) A with E_q = {A u : |u| <= 1}."""
+        vals, vecs = np.linalg.eigh(self.Pqq)
+        return np.sqrt(2.0 * self.V_max) * (vecs / np.sqrt(vals)) @ vecs.T
+
+    @property
+    def radius(self) -> np.ndarray:
+        """(n,) the largest |q_e,i| in E_q: sqrt(2 V_max (P_qq^-1)_ii)."""
+        return np.sqrt(2.0 * self.V_max * np.diag(np.linalg.inv(self.Pqq)))
+
+
+def error_set(s_or_model, q0: np.ndarray, qe0, qde0=0.0, Pqq=4.0, Omega=1.0) -> ErrorSet:
+    """E_q from the initial-error bounds |q_e(0)| <= qe0, |qd_e(0)| <= qde0 and the gains (Eqs. 41-43).
+
+    q0 (n,) the desired initial position q_r(0); qe0, qde0 a number or (n,).
+    V(0) = 1/2 (s^T D(q(0)) s + q_e^T P_qq q_e) with s = qd_e + P_12 q_e and
+    P_12 = P_qq^-1 Omega (Eq. 14). It is a convex quadratic in the errors for a
+    fixed D, so its maximum over the box of initial errors is at a vertex; D is
+    evaluated at each vertex's own position q_r(0) + q_e(0). The defaults are the
+    paper's P_qq = 4I, Omega = I.
+    """
+    m = getattr(s_or_model, "model", s_or_model)
+    n = m.n
+    P = gain_matrix("Pqq", Pqq, n)
+    Om = gain_matrix("Omega", Omega, n)
+    P12 = np.linalg.solve(P, Om)
+    qe0 = np.broadcast_to(np.asarray(qe0, dtype=float), (n,))
+    qde0 = np.broadcast_to(np.asarray(qde0, dtype=float), (n,))
+    if np.any(qe0 < 0) or np.any(qde0 < 0):
+        raise ValueError(f"error_set: initial error bounds must be >= 0, got {qe0.tolist()} and {qde0.tolist()}")
+    if n > 8:
+        raise ValueError(f"error_set: {n} joints: the vertex search handles at most 8")
+    signs = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))
+    qe = signs * qe0  # (2^n, n)
+    D = m.D(np.asarray(q0, dtype=float) + qe)  # (2^n, n, n)
+    sv = (signs * qde0)[None, :, :] + (qe @ P12.T)[:, None, :]  # (2^n q_e, 2^n qd_e, n)
+    kinetic = np.einsum("aki,aij,akj->ak", sv, D, sv)
+    potential = np.einsum("ai,ij,aj->a", qe, P, qe)
+    V = 0.5 * (kinetic + potential[:, None])
+    V_max = float(V.max())
+    base = 0.5 * float(qe0 @ P @ qe0)
+    margin = (V_max - base) / base if base > 0 else float("inf")
+    return ErrorSet(V_max, P, margin)
+
+
+def _search(s: Simplified, errors: ErrorSet | None):
+    if errors is None:
+        if s.search is not None:
+            return s.search
+        return BoxMax(s.model) if s.trajectory is None else TrajectoryMax(s.model, s.trajectory)
+    if s.trajectory is None:
+        raise ValueError("bounds: Eq. 10 needs the trajectory; a workspace simplification already bounds the whole box")
+    return lambda dk: tube_max(s.model, s.trajectory, dk, errors.shape)
+
+
+def tracking_bounds(s: Simplified, errors: ErrorSet) -> np.ndarray:
+    """Delta alpha_max of Eq. 10 (r,): the error over [0, tf] x E_q (0 for the exact coefficients)."""
+    out = np.zeros(len(s.model.coefficients))
+    rows = list(s.simplified)
+    if rows:
+        out[rows] = _search(s, errors)((s.model.K - s.K)[rows])
+    return out
+
+
+def model_bounds(s: Simplified, alpha: np.ndarray | None = None, friction_uncertainty=0.0) -> dict[str, np.ndarray]:
+    """The matrices of Eqs. 26-33 from per-coefficient bounds (default: Eq. 9's s.bounds["alpha"]).
+
+    "D" (n, n), "h" (n, n, n), "G" (n,), "C" (n, n) = sum_k Delta h_ijk max|qd_k|
+    (Eq. 30, max|qd_k| the velocity limits), "B" (n, n) = friction_uncertainty * |B|
+    (a number or (n, n), relative).
+    """
+    m = s.model
+    alpha = s.bounds["alpha"] if alpha is None else np.asarray(alpha, dtype=float)
+    fu = np.broadcast_to(np.asarray(friction_uncertainty, dtype=float), (m.n, m.n))
+    if np.any(fu < 0) or not np.all(np.isfinite(fu)):
+        raise ValueError(f"friction_uncertainty = {friction_uncertainty!r}: expected a relative uncertainty >= 0")
+    D, h, G = assemble(m, alpha)
+    return {"D": D, "h": h, "G": G, "C": h @ m.robot.velocity_limits, "B": fu * np.abs(m.B)}
+
+
+def payload_scaled_K(s: Simplified, scale: float) -> np.ndarray:
+    """(r, p) exact coefficients with the last link (and payload) scaled by `scale`."""
+    m = s.model
+    theta = m.theta.copy()
+    last = slice(10 * (m.n - 1), 10 * m.n)
+    theta[last] *= scale
+    return m.K_theta @ theta
+
+
+def _refit(s: Simplified, K: np.ndarray) -> np.ndarray:
+    """The simplified model's estimates redone for exact coefficients K (r, p): each row fitted on its own functions."""
+    out = K.copy()
+    R = s.metric.R
+    for row, fns in zip(s.simplified, s.fits):
+        out[row] = 0.0
+        if fns:
+            cols = list(fns)
+            x, *_ = np.linalg.lstsq(R[:, cols], R @ K[row], rcond=None)
+            out[row, cols] = x
+    return out
+
+
+def payload_search(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None,
+                   grid: int = 5) -> np.ndarray:
+    """Eq. 44 by the maximum search (r,): max over the motion and `grid` scales in [low, high].
+
+    refit=False: the simplified model keeps its nominal estimates (the robust law);
+    every coefficient then has an error, the exact ones too. refit=True: the
+    estimates are redone for each payload on the same functions (the bounds the
+    adaptive law needs). The error is affine in the scale, so its maximum over
+    the interval is at an end; the grid includes both ends.
+    """
+    if not 0 < low <= 1 <= high:
+        raise ValueError(f"payload set [{low}, {high}]: expected 0 < low <= 1 <= high")
+    scales = np.unique(np.concatenate([np.linspace(low, high, grid), [1.0]]))
+    r = len(s.model.coefficients)
+    dks = []
+    for c in scales:
+        K = payload_scaled_K(s, float(c))
+        dks.append(K - (_refit(s, K) if refit else s.K))
+    values = _search(s, errors)(np.vstack(dks)).reshape(len(scales), r)
+    return values.max(axis=0)
+
+
+def payload_shortcut(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None) -> np.ndarray:
+    """Eq. 44 by the paper's k_m factor (r,), without a search over the payload set.
+
+    k_m = 1 + max_i |1 - k_i| over the parameters i whose factor k_i multiplies a
+    function that alpha_m contains and the simplified model omits (here the last
+    link's ten inertial parameters vary by k_i in [low, high]; where none of
+    them does, e_varied below is zero and k_m = 1 changes nothing). The paper
+    multiplies the nominal bound by k_m; that is only a bound when the whole
+    error comes from the varied parameters (an error made of a fixed part and a
+    varied part that partly cancel can grow by more than k_m). So the factor is
+    applied to the varied part, and the parts are added (triangle inequality):
+
+      refit=True:  max|e_fixed| + k_m max|e_varied|    (e = e_fixed + k e_varied, re-estimated)
+      refit=False: delta alpha_m + (k_m - 1) max|alpha_m,varied|   (nominal estimates)
+
+    Both reduce to the paper's k_m * delta alpha_m when the error is all varied,
+    and to delta alpha_m when alpha_m does not depend on the varied parameters.
+    """
+    if not 0 < low <= 1 <= high:
+        raise ValueError(f"payload set [{low}, {high}]: expected 0 < low <= 1 <= high")
+    m = s.model
+    kappa = max(abs(1 - low), abs(high - 1))
+    varied = payload_scaled_K(s, 2.0) - m.K  # the last link's part of every coefficient (linear in theta)
+    search = _search(s, errors)
+    if refit:
+        e_var = varied - _refit(s, varied)
+        e_fix = (m.K - varied) - _refit(s, m.K - varied)
+        both = search(np.vstack([e_fix, e_var])).reshape(2, -1)
+        return both[0] + (1 + kappa) * both[1]  # k_m = 1 + kappa >= every scale in the set
+    nominal = search(m.K - s.K)
+    return nominal + kappa * search(varied)
