@@ -247,3 +247,43 @@ def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:
     for j in np.flatnonzero(powers.any(axis=0)):  # prismatic coordinates only
         out *= q[..., j, None] ** powers[:, j]
     return out
+
+
+def evaluate_derivatives(terms: tuple[Term, ...], q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """phi (N, p), its gradient (N, p, n) and its Hessian (N, p, n, n) at q (N, n).
+
+    phi = M(q) T(f.q) with the monomial M = prod q_j^P_j and T = cos or sin:
+    the product rule with dT = T'(f.q) f, d2T = T''(f.q) f f^T.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
+    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
+    is_sin = np.array([t.trig == "sin" for t in terms])
+    arg = q @ freq.T
+    c, s = np.cos(arg), np.sin(arg)
+    T = np.where(is_sin, s, c)
+    T1 = np.where(is_sin, c, -s)  # T'
+    T2 = -T  # T''
+    dT = T1[..., None] * freq
+    d2T = T2[..., None, None] * freq[:, :, None] * freq[:, None, :]
+    if not powers.any():
+        return T, dT, d2T
+    n = q.shape[1]
+    qp = q[:, None, :] ** powers  # (N, p, n) per-coordinate factors
+    M = np.prod(qp, axis=-1)
+    dfac = np.where(powers > 0, powers * q[:, None, :] ** np.maximum(powers - 1, 0), 0.0)
+    d2fac = np.where(powers > 1, powers * (powers - 1) * q[:, None, :] ** np.maximum(powers - 2, 0), 0.0)
+    dM = np.zeros(M.shape + (n,))
+    d2M = np.zeros(M.shape + (n, n))
+    for j in range(n):
+        others = np.prod(np.delete(qp, j, axis=-1), axis=-1)
+        dM[..., j] = dfac[..., j] * others
+        d2M[..., j, j] = d2fac[..., j] * others
+        for k in range(j + 1, n):
+            rest = np.prod(np.delete(qp, [j, k], axis=-1), axis=-1)
+            d2M[..., j, k] = d2M[..., k, j] = dfac[..., j] * dfac[..., k] * rest
+    phi = M * T
+    dphi = dM * T[..., None] + M[..., None] * dT
+    d2phi = (d2M * T[..., None, None] + dM[..., :, None] * dT[..., None, :] + dT[..., :, None] * dM[..., None, :]
+             + M[..., None, None] * d2T)
+    return phi, dphi, d2phi

@@ -90,39 +90,77 @@ def _plain(x):
     raise TypeError(type(x))
 
 
-def simplify_data(s, traj) -> dict:
+def simplify_data(s, traj, errors=None, payload=None, friction_uncertainty=0.0) -> dict:
     """Everything `zetagen simplify` shows, as plain data."""
     m = s.model
+    b = s.bounds
+    extra = [key for key in ("Dalpha", "payload", "payload_shortcut") if key in b]
+    fits = dict(zip(s.simplified, s.fits))
     rows = []
     for r, name in enumerate(m.coefficients):
         terms = {m.basis[l]: float(s.K[r, l]) for l in np.flatnonzero(s.K[r])}
-        rows.append({"name": name, "simplified": r in s.simplified, "terms": terms, "bound": float(s.bounds["alpha"][r])})
-    return {
+        row = {"name": name, "simplified": r in s.simplified, "terms": terms, "bound": float(b["alpha"][r])}
+        if r in fits:
+            row["fitted_on"] = [m.basis[l] for l in fits[r]]
+        row.update({key: float(b[key][r]) for key in extra})
+        rows.append(row)
+    data = {
         "robot": m.robot.name,
-        "trajectory": traj.name,
-        "tf": float(traj.tf),
+        "domain": s.domain,
+        "trajectory": traj.name if traj is not None else None,
+        "tf": float(traj.tf) if traj is not None else None,
         "zeta": s.zeta,
         "p": m.p,
+        "per_coefficient": s.per_coefficient is not None,
         "selected": [{"index": int(l), "function": m.basis[l]} for l in s.selected],
         "coefficients": rows,
         "simplified_count": len(s.simplified),
         "functions_evaluated": len(s.used_functions()),
         "terms": int(np.count_nonzero(s.K)),
         "exact_terms": int(np.count_nonzero(m.K)),
-        "largest_bound": float(s.bounds["alpha"].max()),
+        "largest_bound": float(b["alpha"].max()),
+        "matrices_from": b["source"],
+        "friction_uncertainty": float(friction_uncertainty),
+        "matrices": {key: b[key].tolist() for key in ("D", "G", "C", "B")},
+        "h": b["h"].tolist(),
     }
+    if errors is not None:
+        data["error_set"] = {"V_max": errors.V_max, "Pqq": errors.Pqq.tolist(), "radius": errors.radius.tolist(), "eq43_ratio": errors.margin}
+        data["largest_tracking_bound"] = float(b["Dalpha"].max())
+    if payload is not None:
+        data["payload"] = {"low": payload[0], "high": payload[1]}
+    return data
 
 
-def simplify_text(s, traj) -> str:
-    data = simplify_data(s, traj)
-    coefficient_rows = []
+def _matrix_rows(name: str, value) -> list[str]:
+    a = np.atleast_2d(np.asarray(value))
+    return [f"{name if i == 0 else '':<8}" + " ".join(f"{v:10.3e}" for v in row) for i, row in enumerate(a)]
+
+
+def simplify_text(s, traj, errors=None, payload=None, friction_uncertainty=0.0) -> str:
+    data = simplify_data(s, traj, errors, payload, friction_uncertainty)
+    heads = [("bound", "Eq. 9"), ("Dalpha", "Eq. 10"), ("payload", "Eq. 44"), ("payload_shortcut", "Eq. 44 k_m")]
+    heads = [(k, h) for k, h in heads if k == "bound" or k in data["coefficients"][0]]
+    coefficient_rows = ["name   kind       " + " ".join(f"{h:>11}" for _, h in heads) + "   form"]
     for c in data["coefficients"]:
         form = " ".join(f"{v:+.6g}*{f}" if f != "1" else f"{v:+.6g}" for f, v in c["terms"].items())
         tag = "simplified" if c["simplified"] else "exact"
-        coefficient_rows.append(f"{c['name']:<6} {tag:<10} |err| <= {c['bound']:.3e}   {form}")
+        coefficient_rows.append(f"{c['name']:<6} {tag:<10} " + " ".join(f"{c[k]:11.3e}" for k, _ in heads) + f"   {form}")
     selected_rows = [f"{k + 1:>3}  phi_{e['index'] + 1} = {e['function']}" for k, e in enumerate(data["selected"])]
-    return environment().get_template("simplify.txt.j2").render(data=data, coefficient_rows=coefficient_rows, selected_rows=selected_rows)
+    matrix_rows = []
+    for key, label in (("D", "Delta D"), ("G", "Delta G"), ("C", "Delta C"), ("B", "Delta B")):
+        matrix_rows += _matrix_rows(label, data["matrices"][key])
+    where = f"along {data['trajectory']} (tf = {data['tf']} s)" if traj is not None else "over the joint-limit box"
+    notes = []
+    if errors is not None:
+        e = data["error_set"]
+        notes.append(f"tracking errors (Eqs. 41-43): V_max = {e['V_max']:.4g}, |q_e,i| <= {max(e['radius']):.4g} rad, "
+                     f"Eq. 43 ratio {e['eq43_ratio']:.3g}; largest Eq. 10 bound {data['largest_tracking_bound']:.3e}")
+    if payload is not None:
+        notes.append(f"payload set (Eq. 44): last-link mass {payload[0]:g} to {payload[1]:g} of nominal")
+    return environment().get_template("simplify.txt.j2").render(
+        data=data, where=where, notes=notes, coefficient_rows=coefficient_rows, selected_rows=selected_rows, matrix_rows=matrix_rows)
 
 
-def simplify_json(s, traj) -> str:
-    return json.dumps(simplify_data(s, traj), indent=2) + "\n"
+def simplify_json(s, traj, errors=None, payload=None, friction_uncertainty=0.0) -> str:
+    return json.dumps(simplify_data(s, traj, errors, payload, friction_uncertainty), indent=2) + "\n"

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .basis import evaluate_derivatives
 from .model import ExactModel
 
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
@@ -90,40 +91,35 @@ def halton(count: int, dim: int) -> np.ndarray:
     return out
 
 
-def local_ascent(fun, x: np.ndarray, project, iterations: int = 40, step: float = 1e-2) -> tuple[np.ndarray, np.ndarray]:
+def local_ascent(fgh, x: np.ndarray, project, iterations: int = 30, radius: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """Maximise from the starts x (K, d), keeping each point feasible (project (K, d) -> (K, d)).
 
-    fun(points (M, d), owner (M,)) -> (M,) evaluates the objective of start
-    owner[i] at points[i] (each start may have its own objective).
-
-    Central-difference gradient steps with a per-start step size that grows on
-    success and shrinks on failure; a step is taken only if it increases fun,
-    so the returned values are never below fun(x).
+    fgh(points (K, d)) -> value (K,), gradient (K, d), Hessian (K, d, d) of each
+    start's own objective. Trust-region Newton: the step s = (mu I - H)^-1 g with
+    mu = max(0, lambda_max(H)) + |g| / radius is an ascent step no longer than the
+    radius, and the plain Newton step near a maximum; a step is taken only if it
+    increases the value, so the result is never below the start's value.
     """
     x = project(np.array(x, dtype=float))
     K, d = x.shape
-    own = np.arange(K)
-    fx = fun(x, own)
-    h = np.full(K, step)
-    eps = 1e-6
-    rows = np.repeat(own, d)
+    f, g, H = fgh(x)
+    rad = np.full(K, radius)
+    eye = np.eye(d)
     for _ in range(iterations):
-        # central differences between projected probes, so that no probe leaves the domain
-        shift = eps * np.eye(d)[None]
-        plus = project((x[:, None, :] + shift).reshape(-1, d))
-        minus = project((x[:, None, :] - shift).reshape(-1, d))
-        span = (plus - minus).reshape(K, d, d)[:, np.arange(d), np.arange(d)]
-        diff = (fun(plus, rows) - fun(minus, rows)).reshape(K, d)
-        grad = np.where(span > 0, diff / np.where(span > 0, span, 1.0), 0.0)
-        norm = np.linalg.norm(grad, axis=1)
-        direction = np.where(norm[:, None] > 0, grad / np.where(norm, norm, 1.0)[:, None], 0.0)
-        trial = project(x + h[:, None] * direction)
-        ft = fun(trial, own)
-        up = ft > fx
+        lam = np.linalg.eigvalsh(H)[:, -1]
+        gn = np.linalg.norm(g, axis=1)
+        # the last term keeps mu I - H regular where g = 0 and H is singular (a flat direction)
+        mu = np.maximum(lam, 0.0) + gn / rad + 1e-12 * (1.0 + np.abs(H).sum(axis=(1, 2)))
+        step = np.linalg.solve(mu[:, None, None] * eye - H, g[..., None])[..., 0]
+        trial = project(x + step)
+        ft, gt, Ht = fgh(trial)
+        up = ft > f
         x = np.where(up[:, None], trial, x)
-        fx = np.where(up, ft, fx)
-        h = np.where(up, 1.5 * h, 0.5 * h)
-    return x, fx
+        f = np.where(up, ft, f)
+        g = np.where(up[:, None], gt, g)
+        H = np.where(up[:, None, None], Ht, H)
+        rad = np.where(up, 2.0 * rad, 0.25 * rad)
+    return x, f
 
 
 class BoxMax:
@@ -146,12 +142,16 @@ class BoxMax:
         self.phi = m.phi(pts)
 
     def __call__(self, dk: np.ndarray) -> np.ndarray:
-        return _max_over_points(self.m.phi, np.atleast_2d(dk), self.points, lambda x: np.clip(x, self.lo, self.hi),
-                                self.refine, step=0.05 * float(np.min(self.hi - self.lo)), values=self.phi)
+        terms = self.m.decomposition.terms
+        return _max_over_points(self.m.phi, lambda x: evaluate_derivatives(terms, x), np.atleast_2d(dk), self.points,
+                                lambda x: np.clip(x, self.lo, self.hi), self.refine, values=self.phi)
 
 
-def _max_over_points(phi, dk: np.ndarray, pts: np.ndarray, project, refine: int, step: float, values: np.ndarray | None = None) -> np.ndarray:
-    """max |phi(x) @ dk.T| per column over the points (M, d), then local ascent from the best of each column."""
+def _max_over_points(phi, derivs, dk: np.ndarray, pts: np.ndarray, project, refine: int, values: np.ndarray | None = None) -> np.ndarray:
+    """max |phi(x) @ dk.T| per column over the points (M, d), then local ascent from the best of each column.
+
+    derivs(x) -> phi, dphi/dx, d2phi/dx2 at x (K, d), for the ascent.
+    """
     r = dk.shape[0]
     # the best `refine` points per column, kept across blocks
     keep_v = np.full((refine, r), -1.0)
@@ -171,11 +171,15 @@ def _max_over_points(phi, dk: np.ndarray, pts: np.ndarray, project, refine: int,
     cols, starts = cols[active], starts[active]
     if len(cols) == 0:
         return best
+    c = dk[cols]
+    sign = np.sign(np.einsum("kp,kp->k", phi(starts), c))  # maximise the signed error: smooth where |e| peaks
 
-    def fun(x: np.ndarray, owner: np.ndarray) -> np.ndarray:
-        return np.abs(np.einsum("kp,kp->k", phi(x), dk[cols[owner]]))
+    def fgh(x: np.ndarray):
+        f, df, d2f = derivs(x)
+        return (sign * np.einsum("kp,kp->k", f, c), sign[:, None] * np.einsum("kpi,kp->ki", df, c),
+                sign[:, None, None] * np.einsum("kpij,kp->kij", d2f, c))
 
-    _, fx = local_ascent(fun, starts, project, step=step)
+    _, fx = local_ascent(fgh, starts, project)
     np.maximum.at(best, cols, fx)
     return best
 
@@ -200,9 +204,19 @@ def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times
     def to_q(x: np.ndarray) -> np.ndarray:
         return trajectory.sample(x[:, 0])[0] + x[:, 1:] @ shape.T
 
+    def derivs(x: np.ndarray):
+        # q(t, u) = q_r(t) + A u: dq/dt = qd_r, d2q/dt2 = qdd_r, dq/du = A
+        qr, qdr, qddr = trajectory.sample(x[:, 0])
+        f, df, d2f = evaluate_derivatives(m.decomposition.terms, qr + x[:, 1:] @ shape.T)
+        J = np.concatenate([qdr[:, :, None], np.broadcast_to(shape, (len(x), n, n))], axis=2)  # (K, n, 1 + n)
+        dx = np.einsum("kpi,kij->kpj", df, J)
+        d2x = np.einsum("kia,kpij,kjb->kpab", J, d2f, J)
+        d2x[:, :, 0, 0] += np.einsum("kpi,ki->kp", df, qddr)
+        return f, dx, d2x
+
     def project(x: np.ndarray) -> np.ndarray:
         u = x[:, 1:]
         norm = np.linalg.norm(u, axis=1, keepdims=True)
         return np.hstack([np.clip(x[:, :1], 0.0, tf), np.where(norm > 1.0, u / np.where(norm > 0, norm, 1.0), u)])
 
-    return _max_over_points(lambda x: m.phi(to_q(x)), dk, pts, project, refine, step=0.02)
+    return _max_over_points(lambda x: m.phi(to_q(x)), derivs, dk, pts, project, refine)

@@ -195,7 +195,9 @@ def _check_zeta(m: ExactModel, zeta) -> int:
 def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool) -> dict[int, Simplified]:
     """Simplified models for the given zetas (for monotone, every zeta from 1 up is computed)."""
     m = prob.m
-    chain = list(range(1, max(zetas) + 1)) if monotone else sorted(set(zetas))
+    # beyond the largest term count nothing is simplified and there is nothing to chain
+    top = max([z for z in zetas if len(prob.rows(z))], default=0)
+    chain = sorted(set(range(1, top + 1)) | set(zetas)) if monotone else sorted(set(zetas))
     est = prob.estimates(chain, per_coefficient)
     out: dict[int, Simplified] = {}
     prev_K = prev_err = prev_fit = None
