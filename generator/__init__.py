@@ -8,10 +8,10 @@ __version__ = "0.1.0"
 from .errors import InputError  # noqa: E402
 from .model import ExactModel, exact_model  # noqa: E402
 from .robot import Robot, load_robot, shipped_robots  # noqa: E402
-from .simplify import Simplified, simplify  # noqa: E402
+from .simplify import Simplified, simplify, sweep  # noqa: E402
 from .trajectory import Trajectory, default_trajectory, load_trajectory, shipped_trajectories  # noqa: E402
 
 __all__ = [
     "InputError", "ExactModel", "Robot", "Simplified", "Trajectory", "default_trajectory", "exact_model",
-    "load_robot", "load_trajectory", "shipped_robots", "shipped_trajectories", "simplify", "__version__",
+    "load_robot", "load_trajectory", "shipped_robots", "shipped_trajectories", "simplify", "sweep", "__version__",
 ]

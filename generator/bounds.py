@@ -152,26 +152,25 @@ def _refit(s: Simplified, K: np.ndarray) -> np.ndarray:
     return out
 
 
-def payload_search(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None,
-                   grid: int = 5) -> np.ndarray:
-    """Eq. 44 by the maximum search (r,): max over the motion and `grid` scales in [low, high].
+def payload_search(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None) -> np.ndarray:
+    """Eq. 44 by the maximum search (r,): max over the motion and the mass scales in [low, high].
 
     refit=False: the simplified model keeps its nominal estimates (the robust law);
     every coefficient then has an error, the exact ones too. refit=True: the
     estimates are redone for each payload on the same functions (the bounds the
-    adaptive law needs). The error is affine in the scale, so its maximum over
-    the interval is at an end; the grid includes both ends.
+    adaptive law needs). At every point of the motion the error is affine in the
+    scale (alpha is linear in theta, and so is the refit), so its largest
+    magnitude over [low, high] is at low or at high: the search over the payload
+    set is exactly the search over the motion at the two ends.
     """
     if not 0 < low <= 1 <= high:
         raise ValueError(f"payload set [{low}, {high}]: expected 0 < low <= 1 <= high")
-    scales = np.unique(np.concatenate([np.linspace(low, high, grid), [1.0]]))
     r = len(s.model.coefficients)
     dks = []
-    for c in scales:
+    for c in (low, high):
         K = payload_scaled_K(s, float(c))
         dks.append(K - (_refit(s, K) if refit else s.K))
-    values = _search(s, errors)(np.vstack(dks)).reshape(len(scales), r)
-    return values.max(axis=0)
+    return _search(s, errors)(np.vstack(dks)).reshape(2, r).max(axis=0)
 
 
 def payload_shortcut(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None) -> np.ndarray:

@@ -143,14 +143,20 @@ class BoxMax:
 
     def __call__(self, dk: np.ndarray) -> np.ndarray:
         terms = self.m.decomposition.terms
-        return _max_over_points(self.m.phi, lambda x: evaluate_derivatives(terms, x), np.atleast_2d(dk), self.points,
+        return _max_over_points(self.m.phi, lambda x, c: _combine(evaluate_derivatives(terms, x), c), np.atleast_2d(dk), self.points,
                                 lambda x: np.clip(x, self.lo, self.hi), self.refine, values=self.phi)
+
+
+def _combine(derivatives, c: np.ndarray):
+    """e = phi . c, its gradient and Hessian, from those of phi (K, p), (K, p, d), (K, p, d, d) and c (K, p)."""
+    f, df, d2f = derivatives
+    return np.einsum("kp,kp->k", f, c), np.einsum("kpi,kp->ki", df, c), np.einsum("kpij,kp->kij", d2f, c)
 
 
 def _max_over_points(phi, derivs, dk: np.ndarray, pts: np.ndarray, project, refine: int, values: np.ndarray | None = None) -> np.ndarray:
     """max |phi(x) @ dk.T| per column over the points (M, d), then local ascent from the best of each column.
 
-    derivs(x) -> phi, dphi/dx, d2phi/dx2 at x (K, d), for the ascent.
+    derivs(x, c) -> e, de/dx, d2e/dx2 of e = phi(x) @ c[k] at each x[k] (K, d), for the ascent.
     """
     r = dk.shape[0]
     # the best `refine` points per column, kept across blocks
@@ -175,9 +181,8 @@ def _max_over_points(phi, derivs, dk: np.ndarray, pts: np.ndarray, project, refi
     sign = np.sign(np.einsum("kp,kp->k", phi(starts), c))  # maximise the signed error: smooth where |e| peaks
 
     def fgh(x: np.ndarray):
-        f, df, d2f = derivs(x)
-        return (sign * np.einsum("kp,kp->k", f, c), sign[:, None] * np.einsum("kpi,kp->ki", df, c),
-                sign[:, None, None] * np.einsum("kpij,kp->kij", d2f, c))
+        f, df, d2f = derivs(x, c)
+        return sign * f, sign[:, None] * df, sign[:, None, None] * d2f
 
     _, fx = local_ascent(fgh, starts, project)
     np.maximum.at(best, cols, fx)
@@ -187,32 +192,35 @@ def _max_over_points(phi, derivs, dk: np.ndarray, pts: np.ndarray, project, refi
 def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times: int = 1001, directions: int = 32, refine: int = 4) -> np.ndarray:
     """max over t in [0, tf] and q_e in E_q of |e_m(q_r(t) + q_e)| (Eq. 10).
 
-    E_q = {shape @ u : |u| <= 1} (an ellipsoid, `shape` (n, n)). The maximum of a
-    function that is not constant is attained on the boundary or inside, so the
-    dense set holds the centre, the ends of the principal axes and Halton
-    directions on the sphere, at every one of `times` instants; local ascent then
-    moves (t, u) jointly, with t clipped to [0, tf] and u to the unit ball.
+    E_q = {shape @ u : |u| <= 1} (an ellipsoid, `shape` (n, n)). The dense set
+    holds, at every one of `times` instants, the centre, the ends of the axes,
+    the pair diagonals (+-e_i +- e_j)/sqrt 2 and `directions` Halton directions on
+    the sphere; local ascent then moves (t, u) jointly, with t clipped to
+    [0, tf] and u to the unit ball.
     """
     dk = np.atleast_2d(dk)
     n = m.n
     tf = float(trajectory.tf)
     g = halton(directions, n) * 2.0 - 1.0
-    dirs = np.vstack([np.zeros(n), np.eye(n), -np.eye(n), g / np.linalg.norm(g, axis=1, keepdims=True)])
+    # the coefficients depend on few joints at a time, so the axes and the pair diagonals come first
+    pairs = [np.eye(n)[i] * a + np.eye(n)[j] * b for i in range(n) for j in range(i + 1, n) for a in (-1, 1) for b in (-1, 1)]
+    pairs = np.array(pairs).reshape(-1, n) / np.sqrt(2.0)
+    dirs = np.vstack([np.zeros(n), np.eye(n), -np.eye(n), pairs, g / np.linalg.norm(g, axis=1, keepdims=True)])
     t = np.linspace(0.0, tf, times)
     pts = np.hstack([np.repeat(t, len(dirs))[:, None], np.tile(dirs, (times, 1))])
 
     def to_q(x: np.ndarray) -> np.ndarray:
         return trajectory.sample(x[:, 0])[0] + x[:, 1:] @ shape.T
 
-    def derivs(x: np.ndarray):
+    def derivs(x: np.ndarray, c: np.ndarray):
         # q(t, u) = q_r(t) + A u: dq/dt = qd_r, d2q/dt2 = qdd_r, dq/du = A
         qr, qdr, qddr = trajectory.sample(x[:, 0])
-        f, df, d2f = evaluate_derivatives(m.decomposition.terms, qr + x[:, 1:] @ shape.T)
+        e, de, d2e = _combine(evaluate_derivatives(m.decomposition.terms, qr + x[:, 1:] @ shape.T), c)
         J = np.concatenate([qdr[:, :, None], np.broadcast_to(shape, (len(x), n, n))], axis=2)  # (K, n, 1 + n)
-        dx = np.einsum("kpi,kij->kpj", df, J)
-        d2x = np.einsum("kia,kpij,kjb->kpab", J, d2f, J)
-        d2x[:, :, 0, 0] += np.einsum("kpi,ki->kp", df, qddr)
-        return f, dx, d2x
+        dx = np.einsum("ki,kia->ka", de, J)
+        d2x = np.einsum("kia,kib->kab", J, np.einsum("kij,kjb->kib", d2e, J))
+        d2x[:, 0, 0] += np.einsum("ki,ki->k", de, qddr)
+        return e, dx, d2x
 
     def project(x: np.ndarray) -> np.ndarray:
         u = x[:, 1:]

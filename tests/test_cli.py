@@ -86,3 +86,44 @@ def test_simplify_zeta_out_of_range_exits_2():
         assert out.returncode == 2
         assert out.stderr.count("\n") == 1 and "--zeta" in out.stderr and "1..11" in out.stderr
         assert "Traceback" not in out.stderr
+
+
+def test_simplify_workspace_per_coefficient_and_bounds_in_json():
+    out = zetagen("simplify", "puma560_3", "--zeta", "2", "--workspace", "--per-coefficient", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    m = generator.exact_model("puma560_3")
+    s = generator.simplify(m, 2, workspace=True, per_coefficient=True)
+    assert data["domain"] == "workspace" and data["per_coefficient"] and data["trajectory"] is None
+    assert [c["bound"] for c in data["coefficients"]] == [float(b) for b in s.bounds["alpha"]]
+    assert data["matrices"]["D"] == s.bounds["D"].tolist()
+    fitted = [c["fitted_on"] for c in data["coefficients"] if c["simplified"]]
+    assert fitted == [[m.basis[l] for l in f] for f in s.fits]
+
+
+def test_simplify_tracking_and_payload_columns():
+    out = zetagen("simplify", "bartoszewicz3", "--zeta", "2", "--initial-error", "0.2", "--payload", "0.8,1.2",
+                  "--friction-uncertainty", "0.1", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["matrices_from"] == "Eq. 44" and data["error_set"]["V_max"] > 0.24
+    for c in data["coefficients"]:
+        assert c["Dalpha"] >= c["bound"] and c["payload_shortcut"] >= c["payload"] * (1 - 1e-9)
+    text = zetagen("simplify", "bartoszewicz3", "--zeta", "2", "--initial-error", "0.2", "--payload", "0.8,1.2").stdout
+    assert "Eq. 10" in text and "Eq. 44 k_m" in text and "Delta C" in text
+
+
+def test_simplify_bad_options_exit_2_with_one_line():
+    cases = [
+        (["--workspace", "--trajectory", "bartoszewicz3_default"], "--trajectory"),
+        (["--workspace", "--initial-error", "0.2"], "--initial-error"),
+        (["--payload", "1.2,0.8"], "--payload"),
+        (["--payload", "0.8"], "--payload"),
+        (["--initial-error", "0.1,0.2"], "--initial-error"),
+        (["--initial-error", "x"], "--initial-error"),
+        (["--friction-uncertainty", "-1"], "--friction-uncertainty"),
+    ]
+    for extra, field in cases:
+        out = zetagen("simplify", "bartoszewicz3", "--zeta", "2", *extra)
+        assert out.returncode == 2, (extra, out.stderr)
+        assert out.stderr.count("\n") == 1 and field in out.stderr and "Traceback" not in out.stderr, out.stderr

@@ -146,9 +146,10 @@ def test_bounds_hold_at_fresh_points(swept):
     m, traj, res = swept
     t = np.random.default_rng(20).uniform(0, traj.tf, 100_000)
     q, _, _ = traj.sample(t)
-    exact = m.alpha(q)
+    phi = m.phi(q)
+    exact = phi @ m.K.T
     for s in res[: min(m.p, 12)]:
-        err = np.abs(s.alpha(q) - exact).max(axis=0)
+        err = np.abs(phi @ s.K.T - exact).max(axis=0)
         # the bound is a maximum of the same function: only rounding (1e-12 of alpha) separates them
         assert np.all(err <= s.bounds["alpha"] + 1e-12 * np.abs(exact).max())
         exact_rows = [r for r in range(len(m.coefficients)) if r not in s.simplified]
