@@ -1,11 +1,19 @@
-"""The plant: the exact model of Eq. 11 as an ODE, integrated with fixed-step RK4."""
+"""The plant: the exact model of Eq. 11 as an ODE, integrated with fixed-step RK4.
+
+The vector field is the recursive Newton-Euler form of the same arm
+(`generator.recursive`, equal to the Lagrange-Euler model to rounding), because
+it is some twenty times cheaper to evaluate; a whole zero-order-hold interval
+of RK4 steps is one compiled CasADi call.
+"""
 from __future__ import annotations
 
 from typing import Callable
 
+import casadi as ca
 import numpy as np
 
 from generator.model import ExactModel
+from generator.recursive import forward_dynamics
 
 
 def rk4_step(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float) -> np.ndarray:
@@ -18,19 +26,50 @@ def rk4_step(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float) -> 
 
 
 class Plant:
-    """State x = [q, qd] (2n,); `step(x, tau, h)` holds tau constant over the step (zero-order hold)."""
+    """The arm with state x = [q, qd] (2n,), its last link (with payload) at `payload_scale` times its nominal mass.
 
-    def __init__(self, model: ExactModel) -> None:
+    `step(x, tau, h)` is one RK4 step with tau held; `advance(x, tau, h, steps)`
+    runs `steps` of them (one zero-order-hold interval) in one call.
+    """
+
+    def __init__(self, model: ExactModel, payload_scale: float = 1.0) -> None:
+        if not np.isfinite(payload_scale) or payload_scale <= 0:
+            raise ValueError(f"Plant: payload_scale = {payload_scale!r}: expected a positive number")
         self.model = model
         self.n = model.n
+        self.payload_scale = float(payload_scale)
+        self._f = forward_dynamics(model.robot, model.B)
+        x, tau, h = ca.SX.sym("x", 2 * self.n), ca.SX.sym("tau", self.n), ca.SX.sym("h")
+        s = ca.DM(self.payload_scale)
+        xdot = self._f(x, tau, s)
+        self._xdot = ca.Function("xdot", [x, tau], [xdot])
+        step = rk4_step(lambda z: self._f(z, tau, s), x, h)
+        self._step = ca.Function("rk4", [x, tau, h], [step])
+        self._advance: dict[int, ca.Function] = {}
 
     def derivative(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        q, qd = x[: self.n], x[self.n :]
-        return np.concatenate([qd, self.model.forward_dynamics(q, qd, tau)])
+        """xdot = [qd, qdd] (2n,)."""
+        return np.asarray(self._xdot(x, tau)).ravel()
 
-    def step(self, x: np.ndarray, tau: np.ndarray, h: float) -> np.ndarray:
+    def _check(self, x, tau) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(x, dtype=float)
         tau = np.asarray(tau, dtype=float)
         if x.shape != (2 * self.n,) or tau.shape != (self.n,):
-            raise ValueError(f"Plant.step: x has shape {x.shape}, tau {tau.shape}; expected ({2 * self.n},) and ({self.n},)")
-        return rk4_step(lambda s: self.derivative(s, tau), x, h)
+            raise ValueError(f"Plant: x has shape {x.shape}, tau {tau.shape}; expected ({2 * self.n},) and ({self.n},)")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(tau))):
+            raise ValueError(f"Plant: x = {x.tolist()} or tau = {tau.tolist()} is not finite")
+        return x, tau
+
+    def step(self, x: np.ndarray, tau: np.ndarray, h: float) -> np.ndarray:
+        x, tau = self._check(x, tau)
+        return np.asarray(self._step(x, tau, h)).ravel()
+
+    def advance(self, x: np.ndarray, tau: np.ndarray, h: float, steps: int) -> np.ndarray:
+        """`steps` RK4 steps of size h (s) with tau held (zero-order hold); returns the final state (2n,)."""
+        x, tau = self._check(x, tau)
+        f = self._advance.get(steps)
+        if f is None:
+            xs, ts, hs = ca.SX.sym("x", 2 * self.n), ca.SX.sym("tau", self.n), ca.SX.sym("h")
+            acc = self._step.mapaccum("advance", steps, [0], [0])
+            f = self._advance[steps] = ca.Function("advance", [xs, ts, hs], [acc(xs, ts, hs)[:, -1]])
+        return np.asarray(f(x, tau, h)).ravel()

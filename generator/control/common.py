@@ -1,0 +1,89 @@
+"""What the laws share: input checks, the tracking errors and the Lyapunov function of Eq. 12."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gains import Gains
+
+
+def check_inputs(law: str, n: int, **arrays: np.ndarray) -> list[np.ndarray]:
+    """Each argument as a float (n,) array; a clear ValueError for a wrong size or a non-finite entry."""
+    out = []
+    for name, value in arrays.items():
+        a = np.asarray(value, dtype=float)
+        if a.shape != (n,):
+            raise ValueError(f"{law}: {name} has shape {a.shape}; expected ({n},)")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{law}: {name} = {a.tolist()} has a non-finite entry")
+        out.append(a)
+    return out
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """q_e = q - q_r, the sliding vector s = qd_e + P_12 q_e, and the law's a = qdd_r - P_12 qd_e, v = qd_r - P_12 q_e."""
+
+    qe: np.ndarray
+    qde: np.ndarray
+    s: np.ndarray
+    a: np.ndarray
+    v: np.ndarray
+
+
+def tracking(g: Gains, q, qd, qr, qdr, qddr) -> Tracking:
+    qe, qde = q - qr, qd - qdr
+    P12 = g.P12
+    return Tracking(qe, qde, qde + P12 @ qe, qddr - P12 @ qde, qdr - P12 @ qe)
+
+
+def lyapunov(D: np.ndarray, g: Gains, qe: np.ndarray, qde: np.ndarray) -> float:
+    """V of Eq. 12 (= Eq. 14): 1/2 s^T D(q) s + 1/2 q_e^T P_qq q_e, with s = qd_e + P_12 q_e."""
+    s = qde + g.P12 @ qe
+    return 0.5 * float(s @ D @ s + qe @ g.Pqq @ qe)
+
+
+def switch(s: np.ndarray, boundary_layer: float | None) -> np.ndarray:
+    """The diagonal of SG(s) (Eq. 35), or its saturation s/eps clipped to [-1, 1] with a boundary layer."""
+    if boundary_layer is None:
+        return np.sign(s)
+    return np.clip(s / boundary_layer, -1.0, 1.0)
+
+
+class Multipliers:
+    """U (n, r) with D_ a + C_(q, qd) v + G_ = U(qd, v, a) @ alpha: what multiplies each coefficient (Eq. 1's form).
+
+    d_ij (i <= j) adds a_j to row i and a_i to row j (i != j); h_ijk (j <= k) adds
+    qd_k v_j + qd_j v_k to row i (qd_j v_j when j = k); g_i adds 1 to row i.
+    """
+
+    def __init__(self, indices, n: int) -> None:
+        self.n, self.r = n, len(indices)
+        ra, ma, ja, rq, mq, jq, kq, rc, mc = ([] for _ in range(9))
+        for m, (kind, idx) in enumerate(indices):
+            if kind == "d":
+                i, j = idx
+                ra += [i]; ma += [m]; ja += [j]  # noqa: E702
+                if i != j:
+                    ra += [j]; ma += [m]; ja += [i]  # noqa: E702
+            elif kind == "h":
+                i, j, k = idx
+                rq += [i]; mq += [m]; jq += [j]; kq += [k]  # noqa: E702
+                if j != k:
+                    rq += [i]; mq += [m]; jq += [k]; kq += [j]  # noqa: E702
+            else:
+                rc += [idx[0]]; mc += [m]  # noqa: E702
+        self._a = (np.array(ra, dtype=int), np.array(ma, dtype=int), np.array(ja, dtype=int))
+        self._q = (np.array(rq, dtype=int), np.array(mq, dtype=int), np.array(jq, dtype=int), np.array(kq, dtype=int))
+        self._c = (np.array(rc, dtype=int), np.array(mc, dtype=int))
+
+    def __call__(self, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        U = np.zeros((self.n, self.r))
+        ra, ma, ja = self._a
+        np.add.at(U, (ra, ma), a[ja])
+        rq, mq, jq, kq = self._q
+        np.add.at(U, (rq, mq), v[jq] * qd[kq])
+        rc, mc = self._c
+        U[rc, mc] += 1.0
+        return U

@@ -1,0 +1,45 @@
+"""The exact-model law of Ham and Lee (Eq. 16)."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..model import ExactModel
+from .common import check_inputs, tracking
+from .gains import Gains
+
+
+def model_terms(m: ExactModel, theta=None) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """SX of D(q) a + C(q, qd) v + B qd + G(q) in symbols (q, qd, a, v, theta); theta numeric if given."""
+    s = m.symbolic
+    n = m.n
+    a, v = ca.SX.sym("a", n), ca.SX.sym("v", n)
+    C = ca.horzcat(*[s.h[:, j * n : (j + 1) * n] @ s.qd for j in range(n)])
+    expr = s.D @ a + C @ v + s.B @ s.qd + s.G
+    if theta is not None:
+        expr = ca.substitute(expr, s.theta, ca.DM(theta))
+    return expr, s.q, s.qd, a, v, s.theta
+
+
+class ExactLaw:
+    """tau = D(q)(qdd_r - P12 qd_e) + C(q, qd)(qd_r - P12 q_e) + B qd + G(q) - (W + Pqq Omega^-1 Pqq) s + Pqq q_e (Eq. 16)."""
+
+    name = "exact"
+
+    def __init__(self, m: ExactModel, gains: Gains) -> None:
+        if gains.n != m.n:
+            raise ValueError(f"exact: gains are for {gains.n} joints; the model has {m.n}")
+        self.model, self.gains, self.n = m, gains, m.n
+        expr, q, qd, a, v, _ = model_terms(m, m.theta)
+        self._f = ca.Function("exact_terms", [q, qd, a, v], [expr])
+        self._K = gains.K
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def step(self, state: np.ndarray, q, qd, qr, qdr, qddr, smooth: bool = False) -> np.ndarray:
+        """Torques (n,) in N m (N for prismatic joints) for the measured q (rad), qd (rad/s) and the reference."""
+        q, qd, qr, qdr, qddr = check_inputs(self.name, self.n, q=q, qd=qd, qr=qr, qdr=qdr, qddr=qddr)
+        e = tracking(self.gains, q, qd, qr, qdr, qddr)
+        model = np.asarray(self._f(q, qd, e.a, e.v)).ravel()
+        return model - self._K @ e.s + self.gains.Pqq @ e.qe  # Eq. 16

@@ -1,0 +1,42 @@
+"""The exact-model adaptive law (Eqs. 20, 21, 25): tau = Psi theta_hat + Psi_0, theta_hat' = -P_theta^-1 Psi^T s."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..model import ExactModel
+from .common import check_inputs, tracking
+from .exact import model_terms
+from .gains import Gains
+
+
+class ExactAdaptiveLaw:
+    """Eq. 21 with the regressor Psi = d(D a + C v + B qd + G)/d theta of the exact model; the state is theta_hat.
+
+    The estimates are integrated at the controller rate: theta_hat += dt * (-P_theta^-1 Psi^T s) (Eq. 25).
+    """
+
+    name = "exact-adaptive"
+
+    def __init__(self, m: ExactModel, gains: Gains, theta0: np.ndarray | None = None) -> None:
+        if gains.n != m.n:
+            raise ValueError(f"exact-adaptive: gains are for {gains.n} joints; the model has {m.n}")
+        self.model, self.gains, self.n = m, gains, m.n
+        expr, q, qd, a, v, theta = model_terms(m)
+        self._psi = ca.Function("psi", [q, qd, a, v], [ca.jacobian(expr, theta)])
+        self.theta0 = np.array(m.theta if theta0 is None else theta0, dtype=float)
+        self.Ptheta_inv = np.linalg.inv(gains.Ptheta(len(self.theta0)))
+        self._K = gains.K
+
+    def initial_state(self) -> np.ndarray:
+        """theta_hat(0): the nominal parameters (or theta0)."""
+        return self.theta0.copy()
+
+    def step(self, state: np.ndarray, q, qd, qr, qdr, qddr, smooth: bool = False) -> np.ndarray:
+        q, qd, qr, qdr, qddr = check_inputs(self.name, self.n, q=q, qd=qd, qr=qr, qdr=qdr, qddr=qddr)
+        e = tracking(self.gains, q, qd, qr, qdr, qddr)
+        psi = np.asarray(self._psi(q, qd, e.a, e.v))
+        tau = psi @ state - self._K @ e.s + self.gains.Pqq @ e.qe  # Eq. 21
+        if not smooth:  # smooth: the estimates frozen, for linearisation
+            state -= self.gains.dt * (self.Ptheta_inv @ (psi.T @ e.s))  # Eq. 25
+        return tau

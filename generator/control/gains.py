@@ -1,0 +1,111 @@
+"""The gain set shared by every law: W, P_qq, Omega, P_12 = P_qq^-1 Omega, P_theta (Eqs. 12, 16, 25).
+
+A gains file is TOML with the keys `W`, `Pqq`, `Omega`, `Ptheta` (each a number
+meaning that number times I, a list meaning the diagonal, or a list of rows)
+and optionally `dt` (the control sampling period T_s in s), `boundary_layer`
+(the width eps of the saturation that replaces sign in Eq. 35) and
+`payload_range` ([low, high] scales of the last link's mass for Eq. 44).
+Missing keys take the paper's values: W = 40I, P_qq = 4I, Omega = I, P_theta = I.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+KEYS = {"W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range"}
+
+
+def _matrix(value, n: int, source: str, field: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(source, field, value, f"a number, {n} diagonal entries or {n} rows of {n} numbers") from None
+    if a.ndim == 0:
+        a = a * np.eye(n)
+    elif a.ndim == 1 and a.shape == (n,):
+        a = np.diag(a)
+    if a.shape != (n, n) or not np.all(np.isfinite(a)):
+        raise InputError(source, field, value, f"a number, {n} diagonal entries or {n} rows of {n} finite numbers")
+    if np.abs(a - a.T).max() > 1e-12 * max(1.0, np.abs(a).max()) or np.linalg.eigvalsh(0.5 * (a + a.T)).min() <= 0:
+        raise InputError(source, field, value, "a symmetric positive definite matrix")
+    return 0.5 * (a + a.T)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Validated gains for an n-joint arm (matrices (n, n); P_theta as given, sized by each adaptive law)."""
+
+    W: np.ndarray
+    Pqq: np.ndarray
+    Omega: np.ndarray
+    ptheta_spec: object = 1.0
+    dt: float = 0.01  # s, the control sampling period T_s
+    boundary_layer: float | None = None  # eps of the saturation replacing sign (None: sign, Eq. 35)
+    payload_range: tuple[float, float] = (0.8, 1.2)
+    source: str = "defaults"
+
+    @property
+    def n(self) -> int:
+        return self.W.shape[0]
+
+    @property
+    def P12(self) -> np.ndarray:
+        """P_12 = P_qq^-1 Omega (Eq. 12)."""
+        return np.linalg.solve(self.Pqq, self.Omega)
+
+    @property
+    def K(self) -> np.ndarray:
+        """The feedback matrix W + P_qq Omega^-1 P_qq of Eq. 16."""
+        return self.W + self.Pqq @ np.linalg.solve(self.Omega, self.Pqq)
+
+    def Ptheta(self, size: int) -> np.ndarray:
+        """P_theta (size, size) for a law with `size` parameters."""
+        return _matrix(self.ptheta_spec, size, self.source, "Ptheta")
+
+
+def make_gains(n: int, W=40.0, Pqq=4.0, Omega=1.0, Ptheta=1.0, dt: float = 0.01, boundary_layer: float | None = None,
+               payload_range=(0.8, 1.2), source: str = "gains") -> Gains:
+    """Gains for n joints, validated: W, P_qq, Omega, P_theta symmetric positive definite, P_12 >= 0 entrywise."""
+    g = Gains(_matrix(W, n, source, "W"), _matrix(Pqq, n, source, "Pqq"), _matrix(Omega, n, source, "Omega"), Ptheta,
+              _positive(dt, source, "dt"), None if boundary_layer is None else _positive(boundary_layer, source, "boundary_layer"),
+              _payload(payload_range, source), source)
+    if isinstance(Ptheta, (int, float)) or np.ndim(Ptheta) == 0:
+        _matrix(Ptheta, 1, source, "Ptheta")
+    if np.any(g.P12 < -1e-12 * np.abs(g.P12).max()):
+        raise InputError(source, "Omega", Omega, f"P_12 = Pqq^-1 Omega with nonnegative entries (got {np.round(g.P12, 6).tolist()})")
+    return g
+
+
+def load_gains(path: str | Path, n: int) -> Gains:
+    """Gains from a TOML file (see the module docstring) for an n-joint arm."""
+    p = Path(path)
+    source = str(p)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise InputError(source, "(file)", str(p), f"a readable gains file ({e.strerror})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(source, "(syntax)", str(e), "valid TOML") from None
+    unknown = sorted(set(doc) - KEYS)
+    if unknown:
+        raise InputError(source, unknown[0], doc[unknown[0]], f"one of {', '.join(sorted(KEYS))}")
+    kw = {k: doc[k] for k in ("W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range") if k in doc}
+    return make_gains(n, source=source, **kw)
+
+
+def _positive(value, source: str, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+        raise InputError(source, field, value, "a positive number")
+    return float(value)
+
+
+def _payload(value, source: str) -> tuple[float, float]:
+    ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    if not ok or not 0 < value[0] <= 1 <= value[1] or not np.isfinite(value[1]):
+        raise InputError(source, "payload_range", value, "[low, high] with 0 < low <= 1 <= high")
+    return float(value[0]), float(value[1])

@@ -1,0 +1,116 @@
+"""Recursive Newton-Euler dynamics in CasADi SX: the same arm as `dynamics`, computed link by link.
+
+The Lagrange-Euler expressions of `dynamics` are what the basis decomposition
+needs, but they are large (tens of thousands of operations for six joints).
+The recursion below computes the same torques with a few hundred, so it is
+what the plant simulation integrates (and a candidate for code generation).
+
+Frames as in `robot`: B_i = B_{i-1} . placement_i . Motion(axis_i, q_i); the
+axis is the same vector in the joint frame and in B_i. Each body's inertia is
+its pseudo-inertia in B_i (`Robot.bodies`): mass m, first moment h = m c and
+inertia about the origin I_o = tr(S) 1 - S with S = int r r^T dm.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .robot import Robot
+
+
+def _rotation(axis: np.ndarray, q: ca.SX) -> ca.SX:
+    k = ca.DM(np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]))
+    return ca.DM.eye(3) + ca.sin(q) * k + (1 - ca.cos(q)) * (k @ k)
+
+
+def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scale=1.0, gravity: bool = True) -> ca.SX:
+    """tau (n, 1) = D(q) qdd + C(q, qd) qd + G(q) (+ armature, without friction), by the recursion.
+
+    payload_scale multiplies the inertia of the last link (with its payload): a
+    number or an SX symbol.
+    """
+    n = robot.n
+    bodies = robot.bodies()
+    g = ca.DM(robot.gravity) if gravity else ca.DM.zeros(3)
+    omega, domega = ca.DM.zeros(3), ca.DM.zeros(3)
+    acc = -g  # the base accelerates against gravity: the usual way to include it
+    frames = []
+    forces = []
+    for i, joint in enumerate(robot.joints):
+        a = ca.DM(joint.axis)
+        pl = joint.placement
+        Rp, p = ca.DM(pl[:3, :3]), ca.DM(pl[:3, 3])
+        if joint.kind == "revolute":
+            R = Rp @ _rotation(joint.axis, q[i])
+        else:
+            R = Rp
+            p = p + Rp @ a * q[i]
+        # quantities of the parent, carried to the child origin and frame
+        acc_i = R.T @ (acc + ca.cross(domega, p) + ca.cross(omega, ca.cross(omega, p)))
+        w_in = R.T @ omega
+        dw_in = R.T @ domega
+        if joint.kind == "revolute":
+            omega_i = w_in + a * qd[i]
+            domega_i = dw_in + a * qdd[i] + ca.cross(w_in, a * qd[i])
+        else:
+            omega_i, domega_i = w_in, dw_in
+            acc_i = acc_i + 2 * ca.cross(omega_i, a * qd[i]) + a * qdd[i]
+        body = bodies[i]
+        scale = payload_scale if i == n - 1 else 1.0
+        m = scale * body.mass
+        h = scale * ca.DM(body.first_moment)
+        Io = scale * ca.DM(body.inertia_origin)
+        F = m * acc_i + ca.cross(domega_i, h) + ca.cross(omega_i, ca.cross(omega_i, h))
+        N = Io @ domega_i + ca.cross(omega_i, Io @ omega_i) + ca.cross(h, acc_i)
+        frames.append((R, p, a, joint.kind))
+        forces.append((F, N))
+        omega, domega, acc = omega_i, domega_i, acc_i
+    tau = [None] * n
+    f_next = n_next = None
+    for i in reversed(range(n)):
+        F, N = forces[i]
+        f, nm = F, N
+        if f_next is not None:
+            R1, p1, _, _ = frames[i + 1]
+            f = f + R1 @ f_next
+            nm = nm + R1 @ n_next + ca.cross(p1, R1 @ f_next)
+        _, _, a, kind = frames[i]
+        tau[i] = ca.dot(a, nm if kind == "revolute" else f) + robot.armature[i] * qdd[i]
+        f_next, n_next = f, nm
+    return ca.vertcat(*tau)
+
+
+def forward_dynamics(robot: Robot, B: np.ndarray) -> ca.Function:
+    """F(x (2n), tau (n), payload_scale) -> xdot (2n): D qdd = tau - C qd - G - B qd.
+
+    D from n recursions with unit accelerations and no gravity or velocity (its
+    columns), the bias from one with qdd = 0, and qdd from a Cholesky
+    factorisation written out in SX (D is symmetric positive definite).
+    """
+    n = robot.n
+    x, tau, s = ca.SX.sym("x", 2 * n), ca.SX.sym("tau", n), ca.SX.sym("payload_scale")
+    q, qd = x[:n], x[n:]
+    zero = ca.SX.zeros(n)
+    bias = inverse_dynamics(robot, q, qd, zero, s) + ca.DM(B) @ qd
+    cols = [inverse_dynamics(robot, q, zero, ca.DM(np.eye(n)[:, j]), s, gravity=False) for j in range(n)]
+    D = ca.horzcat(*cols)
+    D = 0.5 * (D + D.T)
+    qdd = _cholesky_solve(D, tau - bias)
+    return ca.Function("forward_dynamics", [x, tau, s], [ca.vertcat(qd, qdd)], ["x", "tau", "payload_scale"], ["xdot"])
+
+
+def _cholesky_solve(A: ca.SX, b: ca.SX) -> ca.SX:
+    n = A.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = A[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0))
+        L[j][j] = ca.sqrt(d)
+        for i in range(j + 1, n):
+            L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = (b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))) / L[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
+    return ca.vertcat(*x)
