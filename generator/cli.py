@@ -79,6 +79,104 @@ def _simplify(args: argparse.Namespace) -> None:
     sys.stdout.write(simplify_json(s, traj, errors, payload, fu) if args.json else simplify_text(s, traj, errors, payload, fu))
 
 
+def _gains(args: argparse.Namespace, n: int):
+    from .control import load_gains, make_gains
+
+    g = load_gains(args.gains, n) if args.gains else make_gains(n)
+    if args.dt is not None:
+        if not args.dt > 0:
+            raise InputError("command line", "--dt", args.dt, "a positive sampling period in s")
+        g = make_gains(n, g.W, g.Pqq, g.Omega, g.ptheta_spec, args.dt, g.boundary_layer, g.payload_range, g.source)
+    return g
+
+
+def _trajectory_for(m, name):
+    from .trajectory import default_trajectory, load_trajectory
+
+    if name is None:
+        if not m.robot.source.endswith("(shipped)"):
+            raise InputError("command line", "--trajectory", "(missing)", "a trajectory file for a robot that is not shipped")
+        name = default_trajectory(m.robot.name)
+    return load_trajectory(name, m.robot)
+
+
+def _simulate(args: argparse.Namespace) -> None:
+    import json
+
+    from firmware_sim import plots
+    from firmware_sim.plant import Plant
+    from firmware_sim.runs import make_law, run
+    from firmware_sim.sampled import check
+
+    from .control import LAWS
+    from .model import exact_model
+
+    m = exact_model(args.robot)
+    if args.law not in LAWS:
+        raise InputError("command line", "--law", args.law, f"one of {', '.join(LAWS)}")
+    if args.zeta is not None and not 1 <= args.zeta <= m.p:
+        raise InputError("command line", "--zeta", args.zeta, f"an integer in 1..{m.p} (p for {m.robot.name})")
+    for field, v in (("--payload", args.payload), ("--t-final", args.t_final), ("--boundary-layer", args.boundary_layer)):
+        if v is not None and not (v > 0 and v < float("inf")):
+            raise InputError("command line", field, v, "a positive number")
+    if not 0 <= args.initial_error < float("inf"):
+        raise InputError("command line", "--initial-error", args.initial_error, "a number >= 0 (rad)")
+    traj = _trajectory_for(m, args.trajectory)
+    g = _gains(args, m.n)
+    payload = 1.0 if args.payload is None else args.payload
+    law = make_law(args.law, m, g, traj, args.zeta, args.initial_error, boundary_layer=args.boundary_layer)
+    verdict = check(Plant(m, payload), law, traj, g.dt)
+    t_final = args.t_final if args.t_final is not None else float(traj.tf)
+    cl, summary = run(args.law, m, g, traj, t_final, zeta=args.zeta, payload=payload, qe0=args.initial_error, law=law)
+    if args.plots:
+        from pathlib import Path
+
+        out = Path(args.plots)
+        plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
+        plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques")
+        for j in range(m.n):
+            plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: q_e{j + 1}")
+    row = summary.row()
+    row.update({"robot": m.robot.name, "trajectory": traj.name, "t_final": t_final, "sampled_check": verdict.__dict__ | {"stable": verdict.stable}})
+    if args.json:
+        sys.stdout.write(json.dumps(row, indent=2, default=float) + "\n")
+    else:
+        conv = "diverged" if summary.diverged else ("not within the run" if summary.converged_at is None else f"{summary.converged_at:.3f} s")
+        lines = [f"{m.robot.name}: law {args.law}, T_s = {g.dt * 1e3:g} ms, payload {payload:g}x, {t_final:g} s along {traj.name}",
+                 verdict.summary(),
+                 f"every |q_e| < 0.01 rad from: {conv}",
+                 f"max |q_e| after that: {'-' if summary.max_error_after is None else '%.4g rad' % summary.max_error_after}",
+                 f"max |q_e| over the last second: {summary.max_error_final_second:.4g} rad, RMS {summary.rms_error:.4g} rad",
+                 f"chattering (total variation of tau per second): {summary.chattering:.4g} N m/s, max |tau| {summary.max_torque:.4g} N m"]
+        print("\n".join(lines))
+    if not verdict.stable:
+        print(f"zetagen: warning: the sampled loop is predicted unstable at T_s = {g.dt * 1e3:g} ms "
+              f"(spectral radius {verdict.spectral_radius:.3f})", file=sys.stderr)
+
+
+def _paper(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from firmware_sim.paper import markdown, reproduce
+
+    if not args.t_final > 0:
+        raise InputError("command line", "--t-final", args.t_final, "a positive number of seconds")
+    out = Path(args.out)
+    result = reproduce(out, t_final=args.t_final)
+    (out / "reproduction.md").write_text(markdown(result))
+    if args.doc:
+        import os
+
+        doc = Path(args.doc)
+        prefix = os.path.relpath(out, doc.parent).replace(os.sep, "/") + "/"
+        tmp = doc.with_name(doc.name + ".tmp")
+        tmp.write_text(markdown(result, prefix))
+        tmp.replace(doc)
+    for c in result["claims"]:
+        print(f"{'yes' if c['holds'] else 'NO ':<4} {c['claim']} [{c['where']}]: {c['measured']}")
+    print(f"figures, data and reproduction.md in {out}")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
     p.add_argument("--version", action="version", version=f"zetagen {__version__}")
@@ -101,6 +199,25 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--friction-uncertainty", metavar="F", default="0", help="relative uncertainty of B for Delta B (default 0)")
     s.add_argument("--json", action="store_true", help="print the same as JSON")
     s.set_defaults(run=_simplify)
+    s = sub.add_parser("simulate", help="run a control law in closed loop against the simulated plant")
+    s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
+    s.add_argument("--law", required=True, help="exact, exact-adaptive, simplified, robust or adaptive")
+    s.add_argument("--zeta", type=int, help="functions of the simplified model (default: half the largest term count)")
+    s.add_argument("--payload", type=float, help="the plant's last-link mass as a multiple of nominal (default 1)")
+    s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")
+    s.add_argument("--t-final", type=float, metavar="T", help="seconds to simulate (default: the trajectory's t_f)")
+    s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
+    s.add_argument("--gains", help="a gains TOML file (W, Pqq, Omega, Ptheta, dt, boundary_layer, payload_range)")
+    s.add_argument("--dt", type=float, help="the control sampling period T_s in s (default 0.01)")
+    s.add_argument("--initial-error", type=float, default=0.2, help="initial position error on every joint, rad (default 0.2)")
+    s.add_argument("--plots", metavar="DIR", help="write PNG plots into DIR")
+    s.add_argument("--json", action="store_true", help="print the summary as JSON")
+    s.set_defaults(run=_simulate)
+    s = sub.add_parser("paper", help="reproduce the paper's Section 4: figures, data and the table of claims")
+    s.add_argument("--out", default="paper", help="folder for the figures and data (replaced; default ./paper)")
+    s.add_argument("--doc", help="also write the Markdown report here, linking the figures (e.g. docs/paper-reproduction.md)")
+    s.add_argument("--t-final", type=float, default=25.0, help="seconds per run (default 25)")
+    s.set_defaults(run=_paper)
     return p
 
 

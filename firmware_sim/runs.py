@@ -1,0 +1,105 @@
+"""Closed-loop runs by name: build a law, its plant and its bounds, run it, and measure what the paper claims."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from generator import bounds as eqs
+from generator.control import (ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, SimplifiedLaw, lyapunov)
+from generator.control import LAWS
+from generator.model import ExactModel
+from generator.simplify import simplify
+
+from .loop import ClosedLoop, simulate
+from .plant import Plant
+
+# |q_e| below this (rad) on every joint counts as converged (the paper's "about 1.5 s" reading)
+CONVERGED = 0.01
+
+
+def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | None = None, qe0: float = 0.2,
+             qde0: float = 0.0, boundary_layer: float | None = None):
+    """The law `name` (one of LAWS) for the model, with the simplified model and bounds the simplified laws need.
+
+    simplified: Eq. 34 with the Eq. 10 bounds over the E_q of the initial errors (Eqs. 41-43);
+    robust: the same with the Eq. 44 bounds over gains.payload_range (nominal estimates);
+    adaptive: Eqs. 46/49 with the Eq. 44 bounds of a model re-estimated per payload.
+    """
+    if name not in LAWS:
+        raise ValueError(f"law = {name!r}: expected one of {', '.join(LAWS)}")
+    if name == "exact":
+        return ExactLaw(m, gains)
+    if name == "exact-adaptive":
+        return ExactAdaptiveLaw(m, gains)
+    zeta = zeta if zeta is not None else default_zeta(m)
+    errors = eqs.error_set(m, trajectory.sample(0.0)[0], qe0, qde0, gains.Pqq, gains.Omega)
+    bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
+    if name == "simplified":
+        s = simplify(m, zeta, trajectory, errors=errors)
+        return SimplifiedLaw(s, gains, boundary_layer=bl)
+    s = simplify(m, zeta, trajectory)
+    low, high = gains.payload_range
+    alpha = eqs.payload_search(s, low, high, refit=(name == "adaptive"), errors=errors)
+    b = eqs.model_bounds(s, alpha)
+    if name == "robust":
+        return SimplifiedLaw(s, gains, bounds=b, boundary_layer=bl, name="robust")
+    return SimplifiedAdaptiveLaw(s, gains, bounds=b, boundary_layer=bl)
+
+
+def default_zeta(m: ExactModel) -> int:
+    """A middle zeta: half of the largest term count (2 for the paper's arm: d11 and four h's simplified)."""
+    return max(1, max(np.count_nonzero(m.K, axis=1)) // 2)
+
+
+@dataclass
+class Summary:
+    """The reproduction table's columns for one run."""
+
+    law: str
+    Ts: float  # s
+    payload: float
+    diverged: bool
+    converged_at: float | None  # s, from when on every |q_e| < CONVERGED (None: never)
+    max_error_after: float | None  # rad, max |q_e| after converged_at
+    max_error_final_second: float  # rad, max |q_e| over the last second
+    rms_error: float  # rad, RMS over the run and the joints
+    chattering: float  # N m / s, total variation of tau per second, summed over the joints
+    chattering_per_joint: list
+    max_torque: float  # N m
+    V_decrease: bool  # V (Eq. 12) ended below where it started
+
+    def row(self) -> dict:
+        return self.__dict__.copy()
+
+
+def summarize(name: str, run: ClosedLoop, m: ExactModel, gains: Gains, Ts: float, payload: float) -> Summary:
+    qe = np.abs(run.qe)
+    worst = qe.max(axis=1)
+    above = np.flatnonzero(worst >= CONVERGED)
+    if run.diverged or len(worst) == 0:
+        conv = None
+    elif len(above) == 0:
+        conv = 0.0
+    elif above[-1] + 1 < len(worst):
+        conv = float(run.t[above[-1] + 1])
+    else:
+        conv = None
+    after = float(worst[above[-1] + 1 :].max()) if conv is not None and len(above) else (float(worst.max()) if conv == 0.0 else None)
+    last = run.t >= run.t[-1] - 1.0 if len(run.t) else slice(0)
+    duration = max(run.t[-1] - run.t[0], Ts) if len(run.t) > 1 else Ts
+    tv = np.abs(np.diff(run.tau, axis=0)).sum(axis=0) / duration if len(run.t) > 1 else np.zeros(m.n)
+    D = m.D(run.q) if len(run.t) else np.zeros((0, m.n, m.n))
+    V = [lyapunov(D[k], gains, run.qe[k], run.qde[k]) for k in range(len(run.t))]
+    return Summary(name, Ts, payload, run.diverged, conv, after, float(worst[last].max()) if len(worst) else float("nan"),
+                   float(np.sqrt(np.mean(run.qe**2))) if len(run.t) else float("nan"), float(tv.sum()), tv.tolist(),
+                   float(np.abs(run.tau).max()) if len(run.t) else float("nan"), bool(len(V) > 1 and V[-1] < V[0]))
+
+
+def run(name: str, m: ExactModel, gains: Gains, trajectory, t_final: float, zeta: int | None = None, payload: float = 1.0,
+        qe0: float = 0.2, boundary_layer: float | None = None, h: float = 0.001, law=None) -> tuple[ClosedLoop, Summary]:
+    """One closed-loop run at gains.dt; the plant's last link at `payload` times its nominal mass."""
+    law = law or make_law(name, m, gains, trajectory, zeta, qe0, boundary_layer=boundary_layer)
+    state = law.initial_state()
+    cl = simulate(Plant(m, payload), law.step, trajectory, t_final, gains.dt, min(h, gains.dt), qe0, state=state)
+    return cl, summarize(name, cl, m, gains, gains.dt, payload)
