@@ -49,14 +49,19 @@ def _ms(ts: float) -> str:
     return f"{ts * 1e3:g} ms"
 
 
+# the CSV files keep one sample per CSV_STEP s (the figures use every sample)
+CSV_STEP = 0.05
+
+
 def _write_csv(path: Path, cl) -> None:
     n = cl.q.shape[1]
+    every = max(1, int(round(CSV_STEP / (cl.t[1] - cl.t[0])))) if len(cl.t) > 1 else 1
     head = ["t"] + [f"{k}{j + 1}" for k in ("q", "qr", "qe", "tau") for j in range(n)]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(head)
-        for k in range(len(cl.t)):
-            w.writerow([f"{cl.t[k]:.6g}"] + [f"{v:.9g}" for v in np.concatenate([cl.q[k], cl.qr[k], cl.qe[k], cl.tau[k]])])
+        for k in range(0, len(cl.t), every):
+            w.writerow([f"{cl.t[k]:.6g}"] + [f"{v:.6g}" for v in np.concatenate([cl.q[k], cl.qr[k], cl.qe[k], cl.tau[k]])])
 
 
 def decay_rate(cl, start: float = 2.0, floor: float = 1e-4) -> float | None:
@@ -228,33 +233,35 @@ def explanations(result: dict) -> list[str]:
     lim = result["limits"]["paper"]
     out.append(f"**10 ms sampling is unstable for this arm with the paper's gains.** The linearised sampled loop of the "
                f"exact law has spectral radius {ex10['spectral_radius']:.2f} at 10 ms: the continuous loop's fast mode is "
-               f"{ex10['fast']:.0f} 1/s (K = W + Pqq Omega^-1 Pqq = 56 acting on the small inertia of the outer joints), and "
-               f"|fast| T_s = {abs(ex10['fast']) * 0.01:.1f} is well past what a zero-order hold tolerates (about 2). "
+               f"{ex10['fast']:.0f} 1/s (K = W + Pqq Omega^-1 Pqq = 56 acting on the small inertia of the outer joints), so "
+               f"|fast| T_s = {abs(ex10['fast']) * 0.01:.1f}, where the limit below corresponds to "
+               f"|fast| T_s = {abs(ex10['fast']) * lim['exact@1']:.2f}. "
                f"The check puts the limit at {lim['exact@1'] * 1e3:.2f} ms for the exact law and "
                f"{min(lim.values()) * 1e3:.2f} ms for the slowest of the four; the 10 ms runs oscillate or diverge.")
     slow = result["slow_predicted"]
     stable = next((p for p in result["periods"] if "largest stable" in p["label"]), None)
     if stable is not None:
         ex = _row(stable, "exact@1")
-        out.append(f"**Convergence takes about {ex['converged_at']:.0f} s, not 1.5 s.** On the surface s = 0 the error decays as "
+        out.append(f"**Convergence is slow, not 1.5 s.** On the surface s = 0 the error decays as "
                    f"exp(-P12 t), and the continuous loop's slow mode is -(P12 - Pqq/K) = {slow:.3f} 1/s for the paper's "
                    f"gains whatever the arm: from 0.2 rad to 0.01 rad takes ln(20)/{abs(slow):.3f} = {math.log(20) / abs(slow):.1f} s. "
-                   f"Measured ({stable['label']}): decay rate {ex['decay_rate']:.3f} 1/s, converged at {ex['converged_at']:.1f} s. "
-                   f"The paper's 1.5 s needs a faster surface.")
+                   f"Measured ({stable['label']}): decay rate {_fmt(ex['decay_rate'], ' 1/s', '.3f')}, converged at "
+                   f"{_fmt(ex['converged_at'], ' s', '.1f')}. The paper's 1.5 s needs a faster surface.")
     fast = result.get("fast")
     if fast:
         fe = _row(fast, "exact@1")
-        out.append(f"**With P12 = 4I (Omega = 16I) the exact law converges in {fe['converged_at']:.2f} s** ({fast['label']}); "
-                   f"this is what the paper's figures look like, and suggests its printed gains are not the ones it simulated.")
+        out.append(f"**With P12 = 4I (Omega = 16I) the exact law converges in {_fmt(fe['converged_at'], ' s', '.2f')}** "
+                   f"({fast['label']}): convergence in about 1.5 s takes a surface that fast; the printed gains cannot give it.")
     fine = next((p for p in result["periods"] if "fine" in p["label"]), None)
     if fine is not None and stable is not None:
         rf, rs = _row(fine, "robust@1.2"), _row(stable, "robust@1.2")
-        out.append(f"**The sign term of Eq. 35 needs fine sampling.** At {stable['label']} the robust law's switching term "
-                   f"(bounds up to {rs['max_torque']:.0f} N m of torque) locks into a period-two oscillation with a steady error "
-                   f"(RMS {rs['rms_error']:.3f} rad); at 1 ms it slides and converges "
-                   f"({'at %.1f s' % rf['converged_at'] if rf['converged_at'] is not None else 'not within the run'}). A boundary "
-                   f"layer narrow enough to keep the error small is too stiff for the sampled loop at 4 ms (the check rejects "
-                   f"every width below the one listed), and a wide one leaves an error of about eps/P12.")
+        coarse = "converges at %.1f s" % rs["converged_at"] if rs["converged_at"] is not None else "does not converge"
+        out.append(f"**The sign term of Eq. 35 needs fine sampling.** It switches at most once per sample, so at a coarse "
+                   f"T_s its whole amplitude acts for a whole period. At {stable['label']} the robust law {coarse} "
+                   f"(RMS {rs['rms_error']:.3f} rad, chattering {rs['chattering']:.3g} N m/s); at 1 ms it converges at "
+                   f"{_fmt(rf['converged_at'], ' s', '.1f')} (RMS {rf['rms_error']:.3f} rad). A boundary layer narrow enough to "
+                   f"keep the error small is too stiff for the sampled loop (the check rejects every width below the one "
+                   f"listed), and a wide one leaves an error of about eps/P12.")
         af = _row(fine, "adaptive@1.2")
         out.append(f"**Adaptive control chatters less and converges more slowly, as the paper says** (1 ms: chattering "
                    f"{af['chattering']:.3g} vs {rf['chattering']:.3g} N m/s for robust; RMS error {af['rms_error']:.3f} vs "

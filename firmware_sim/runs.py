@@ -6,8 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from generator import bounds as eqs
-from generator.control import (ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, SimplifiedLaw, lyapunov)
-from generator.control import LAWS
+from generator.control import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, SimplifiedLaw, lyapunov
 from generator.model import ExactModel
 from generator.simplify import simplify
 

@@ -127,3 +127,38 @@ def test_simplify_bad_options_exit_2_with_one_line():
         out = zetagen("simplify", "bartoszewicz3", "--zeta", "2", *extra)
         assert out.returncode == 2, (extra, out.stderr)
         assert out.stderr.count("\n") == 1 and field in out.stderr and "Traceback" not in out.stderr, out.stderr
+
+
+def test_simulate_prints_the_summary_and_the_sampled_check(tmp_path):
+    out = zetagen("simulate", "bartoszewicz3", "--law", "exact", "--dt", "0.004", "--t-final", "1", "--json",
+                  "--plots", str(tmp_path / "plots"))
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["sampled_check"]["stable"] and data["Ts"] == 0.004 and not data["diverged"]
+    assert {p.name for p in (tmp_path / "plots").iterdir()} == {"trajectory.png", "torques.png", "error_q1.png", "error_q2.png", "error_q3.png"}
+    text = zetagen("simulate", "bartoszewicz3", "--law", "simplified", "--t-final", "0.5")
+    assert text.returncode == 0 and "predicted UNSTABLE" in text.stdout and "warning" in text.stderr
+
+
+def test_simulate_bad_options_exit_2(tmp_path):
+    bad = tmp_path / "g.toml"
+    bad.write_text("W = -1\n")
+    for extra, field in ((["--law", "pid"], "--law"), (["--law", "exact", "--payload", "0"], "--payload"),
+                         (["--law", "exact", "--gains", str(bad)], "W"), (["--law", "robust", "--zeta", "99"], "--zeta"),
+                         (["--law", "exact", "--dt", "-1"], "--dt")):
+        out = zetagen("simulate", "bartoszewicz3", *extra)
+        assert out.returncode == 2, (extra, out.stderr)
+        assert out.stderr.count("\n") == 1 and field in out.stderr and "Traceback" not in out.stderr
+
+
+def test_paper_writes_figures_data_and_the_table(tmp_path):
+    out = zetagen("paper", "--out", str(tmp_path / "paper"), "--doc", str(tmp_path / "repro.md"), "--t-final", "0.5")
+    assert out.returncode == 0, out.stderr
+    folder = tmp_path / "paper"
+    names = {p.name for p in folder.iterdir()}
+    for fig in ("fig2", "fig3", "fig4a", "fig4b", "fig4c", "fig5", "fig6a", "fig6b", "fig6c"):
+        assert f"ts10ms_{fig}.png" in names
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["limits"]["paper"]["exact@1"] < 0.01  # 10 ms is past the limit for this arm
+    doc = (tmp_path / "repro.md").read_text()
+    assert "](paper/ts10ms_fig2.png)" in doc and "| claim | where | measured | holds |" in doc

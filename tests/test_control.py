@@ -1,0 +1,211 @@
+"""The control laws (Section 3), the plant, the sampled-data loop and its linearised check."""
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROBOTS, random_states
+
+import generator
+from firmware_sim.loop import simulate
+from firmware_sim.plant import Plant
+from firmware_sim.runs import make_law, run
+from firmware_sim.sampled import check, stability_limit
+from generator import bounds as eqs
+from generator.control import LAWS, ExactAdaptiveLaw, lyapunov, load_gains, make_gains
+from generator.errors import InputError
+from generator.recursive import inverse_dynamics
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return generator.exact_model("bartoszewicz3"), generator.load_trajectory("bartoszewicz3_default")
+
+
+def V_of(m, g, cl):
+    D = m.D(cl.q)
+    return np.array([lyapunov(D[k], g, cl.qe[k], cl.qde[k]) for k in range(len(cl.t))])
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_recursive_dynamics_is_the_exact_model(name):
+    """The plant's recursion equals the Lagrange-Euler model (and its theta scaling of the last link) to rounding."""
+    m = generator.exact_model(name)
+    n = m.n
+    q, qd, qdd = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd"))
+    Q, QD, QDD = random_states(m.robot, 40, 11)
+    for scale in (1.0, 1.2):
+        f = ca.Function("id", [q, qd, qdd], [inverse_dynamics(m.robot, q, qd, qdd, scale)])
+        theta = m.theta.copy()
+        theta[10 * (n - 1) : 10 * n] *= scale
+        s = m.symbolic
+        ref = np.array(ca.Function("t", [s.q, s.qd, s.qdd, s.theta], [s.tau - s.B @ s.qd]).map(40)(Q.T, QD.T, QDD.T, theta)).T
+        got = np.array(f.map(40)(Q.T, QD.T, QDD.T)).T
+        assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
+    plant = Plant(m)
+    tau = m.tau(Q, QD, QDD)
+    for k in range(5):
+        xd = plant.derivative(np.concatenate([Q[k], QD[k]]), tau[k])
+        assert np.allclose(xd[n:], QDD[k], rtol=1e-9, atol=1e-9 * np.abs(QDD).max())
+
+
+def test_plant_interval_is_repeated_steps(arm):
+    m, _ = arm
+    p = Plant(m, 1.1)
+    x = np.r_[0.3, -0.2, 0.5, 0.1, 0.0, -0.3]
+    tau = np.array([1.0, 20.0, 5.0])
+    y = x.copy()
+    for _ in range(7):
+        y = p.step(y, tau, 1e-3)
+    assert np.array_equal(p.advance(x, tau, 1e-3, 7), y)
+
+
+def test_all_laws_agree_when_nothing_is_simplified(model):
+    """At zeta = p with nominal parameters, the five laws give the same torque (to rounding)."""
+    m = model
+    traj = generator.load_trajectory(generator.default_trajectory(m.robot.name))
+    g = make_gains(m.n)
+    qr, qdr, qddr = traj.sample(1.0)
+    q, qd = qr + 0.1, qdr - 0.2
+    taus = []
+    for name in LAWS:
+        law = make_law(name, m, g, traj, zeta=m.p)
+        taus.append(law.step(law.initial_state(), q, qd, qr, qdr, qddr))
+    for t in taus[1:3]:  # exact-adaptive, simplified (its bounds are zero at zeta = p)
+        assert np.allclose(t, taus[0], rtol=1e-10, atol=1e-10)
+    # robust and adaptive add the payload-set terms: dC1 = k I and the sign term (left out by smooth=True)
+    sv = qd - qdr + g.P12 @ (q - qr)
+    for name in ("robust", "adaptive"):
+        law = make_law(name, m, g, traj, zeta=m.p)
+        smooth = law.step(law.initial_state(), q, qd, qr, qdr, qddr, smooth=True)
+        assert np.allclose(smooth, taus[0] - law.k * sv, rtol=1e-10, atol=1e-10)
+
+
+def test_exact_law_decreases_V_when_sampled_finely(arm):
+    """h = T_s = 1 ms: V (Eq. 12) decreases at every sample."""
+    m, traj = arm
+    g = make_gains(3, dt=0.001)
+    cl, _ = run("exact", m, g, traj, 3.0)
+    V = V_of(m, g, cl)
+    assert np.all(np.diff(V) < 0)
+
+
+def test_simplified_law_decreases_V_within_its_bounds(arm):
+    """With the Eq. 10 bounds over E_q, V falls over every 20 ms (the sign term chatters from sample to sample at 1 ms)."""
+    m, traj = arm
+    g = make_gains(3, dt=0.001)
+    cl, _ = run("simplified", m, g, traj, 3.0)
+    V = V_of(m, g, cl)
+    assert np.all(np.diff(V[::20]) < 0)
+    assert np.diff(V).max() < 0.01 * V[0]  # and never jumps by more than 1% of where it started
+
+
+def test_slow_mode_is_the_measured_decay_rate(arm):
+    """Paper's gains: slow eigenvalue about -(P12 - Pqq/K) = -0.179 1/s; the error decays at that rate within 10 %."""
+    m, traj = arm
+    g = make_gains(3, dt=0.002)
+    predicted = -(0.25 - 4.0 / 56.0)
+    c = check(Plant(m), make_law("exact", m, g, traj), traj, 0.002, points=11)
+    assert c.slow == pytest.approx(predicted, rel=0.05)
+    cl, _ = run("exact", m, g, traj, 20.0)
+    worst = np.abs(cl.qe).max(axis=1)
+    keep = cl.t >= 5.0  # after the fast transient and the motion
+    rate = np.polyfit(cl.t[keep], np.log(worst[keep]), 1)[0]
+    assert rate == pytest.approx(predicted, rel=0.10)
+
+
+def test_fast_gains_converge_within_two_seconds(arm):
+    """P_12 = 4I (Omega = 16I): every |q_e| below 0.01 rad within 2 s from 0.2 rad."""
+    m, traj = arm
+    g = make_gains(3, Omega=16.0, dt=0.002)
+    cl, s = run("exact", m, g, traj, 4.0)
+    assert s.converged_at is not None and s.converged_at <= 2.0
+
+
+def test_sampled_check_agrees_with_simulation_on_both_sides(arm):
+    m, traj = arm
+    law_at = lambda ts: make_law("exact", m, make_gains(3, dt=ts), traj)  # noqa: E731
+    limit = stability_limit(Plant(m), law_at(0.004), traj, points=11)
+    assert 0.004 < limit < 0.008  # 5.6 ms for this arm and the paper's gains
+    for ts, stable in ((round(0.8 * limit, 4), True), (round(1.25 * limit, 4), False)):
+        g = make_gains(3, dt=ts)
+        assert check(Plant(m), law_at(ts), traj, ts, points=11).stable == stable
+        cl = simulate(Plant(m), law_at(ts).step, traj, 8.0, ts, ts / 10, 0.2)
+        late = np.abs(cl.qe[cl.t >= 6.0]).max() if not cl.diverged else np.inf
+        # stable: the slow mode has taken 0.2 rad to ~0.07 rad; unstable: the fast mode grows past the start
+        assert (late < 0.1) == stable, (ts, late)
+
+
+def test_exact_adaptive_keeps_V1_decreasing(arm):
+    """Eq. 24 with the true parameters of a 1.2x payload: V1 does not increase, theta_e stays bounded."""
+    m, traj = arm
+    g = make_gains(3, dt=0.001)
+    law = ExactAdaptiveLaw(m, g)
+    truth = m.theta.copy()
+    truth[20:30] *= 1.2
+    state = law.initial_state()
+    cl = simulate(Plant(m, 1.2), law.step, traj, 3.0, 0.001, 0.001, 0.2, state=state)
+    the = np.array(cl.states) - truth
+    V1 = V_of(m, g, cl) + 0.5 * np.einsum("ki,ki->k", the, the)
+    assert np.all(np.diff(V1) <= 0)
+    assert np.linalg.norm(the, axis=1).max() <= np.sqrt(2 * V1[0])
+
+
+def test_simplified_adaptive_keeps_V1_from_rising(arm):
+    """Eq. 48 with the re-estimated simplified parameters of a 1.2x payload: V1 falls over every 50 ms."""
+    m, traj = arm
+    g = make_gains(3, dt=0.001)
+    law = make_law("adaptive", m, g, traj)
+    s = law.simplified
+    truth = law.parameters(eqs._refit(s, eqs.payload_scaled_K(s, 1.2)), m.B)
+    state = law.initial_state()
+    cl = simulate(Plant(m, 1.2), law.step, traj, 3.0, 0.001, 0.001, 0.2, state=state)
+    the = np.array(cl.states) - truth
+    V1 = V_of(m, g, cl) + 0.5 * np.einsum("ki,ki->k", the, the)
+    assert np.all(np.diff(V1[::50]) < 0)
+    assert np.diff(V1).max() < 1e-4 * V1[0]
+    assert np.linalg.norm(the, axis=1).max() <= np.sqrt(2 * V1[0])
+
+
+@pytest.mark.parametrize("name", LAWS)
+def test_laws_reject_bad_inputs(arm, name):
+    m, traj = arm
+    law = make_law(name, m, make_gains(3), traj)
+    st = law.initial_state()
+    good = np.zeros(3)
+    with pytest.raises(ValueError, match=r"qd has shape \(2,\); expected \(3,\)"):
+        law.step(st, good, np.zeros(2), good, good, good)
+    with pytest.raises(ValueError, match="qr = .*non-finite"):
+        law.step(st, good, good, np.array([0.0, np.nan, 0.0]), good, good)
+
+
+def test_gains_files(tmp_path):
+    def gains(text):
+        p = tmp_path / "g.toml"
+        p.write_text(text)
+        return load_gains(p, 3)
+
+    g = gains('W = 20\nPqq = [4, 5, 6]\nOmega = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\ndt = 0.002\nboundary_layer = 0.05\npayload_range = [0.9, 1.1]\n')
+    assert np.allclose(g.W, 20 * np.eye(3)) and np.allclose(np.diag(g.P12), [0.25, 0.2, 1 / 6])
+    assert g.dt == 0.002 and g.boundary_layer == 0.05 and g.payload_range == (0.9, 1.1)
+    cases = [("Wx = 1\n", "Wx"), ("W = -1\n", "positive definite"), ("Pqq = [1, 2]\n", "3 diagonal entries"),
+             ("Pqq = [[2, 1.9, 0], [1.9, 2, 0], [0, 0, 1]]\n", "nonnegative entries"), ("dt = 0\n", "dt"),
+             ("payload_range = [1.2, 0.8]\n", "payload_range"), ("W = [\n", "valid TOML")]
+    for text, what in cases:
+        with pytest.raises(InputError, match=what) as e:
+            gains(text)
+        assert str(tmp_path / "g.toml") in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_alternative_to_dC1_below_Eq_40(arm):
+    """dc1="alternative" replaces -k I s by -SG(s) dC |s|; the rest of Eq. 34 is the same."""
+    m, traj = arm
+    from generator.control import SimplifiedLaw
+
+    s = generator.simplify(m, 2, traj)
+    g = make_gains(3)
+    a, b = SimplifiedLaw(s, g), SimplifiedLaw(s, g, dc1="alternative")
+    qr, qdr, qddr = traj.sample(0.7)
+    q, qd = qr + np.array([0.05, -0.02, 0.1]), qdr + np.array([0.3, 0.1, -0.2])
+    sv = qd - qdr + g.P12 @ (q - qr)
+    diff = b.step(None, q, qd, qr, qdr, qddr) - a.step(None, q, qd, qr, qdr, qddr)
+    assert a.k > s.bounds["C"].sum()
+    assert np.allclose(diff, a.k * sv - np.sign(sv) * (s.bounds["C"] @ np.abs(sv)), rtol=1e-12, atol=1e-12)
