@@ -22,10 +22,11 @@ import numpy as np
 
 import generator
 from generator.control import make_gains
+from generator.control.factory import default_zeta, make_law
 
 from . import plots
 from .plant import Plant
-from .runs import CONVERGED, default_zeta, make_law, run
+from .runs import CONVERGED, run
 from .sampled import check, stability_limit
 
 ROBOT = "bartoszewicz3"

@@ -5,50 +5,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from generator import bounds as eqs
-from generator.control import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, SimplifiedLaw, lyapunov
+from generator.control import Gains, lyapunov
+from generator.control.factory import make_law
 from generator.model import ExactModel
-from generator.simplify import simplify
 
 from .loop import ClosedLoop, simulate
 from .plant import Plant
 
 # |q_e| below this (rad) on every joint counts as converged (the paper's "about 1.5 s" reading)
 CONVERGED = 0.01
-
-
-def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | None = None, qe0: float = 0.2,
-             qde0: float = 0.0, boundary_layer: float | None = None):
-    """The law `name` (one of LAWS) for the model, with the simplified model and bounds the simplified laws need.
-
-    simplified: Eq. 34 with the Eq. 10 bounds over the E_q of the initial errors (Eqs. 41-43);
-    robust: the same with the Eq. 44 bounds over gains.payload_range (nominal estimates);
-    adaptive: Eqs. 46/49 with the Eq. 44 bounds of a model re-estimated per payload.
-    """
-    if name not in LAWS:
-        raise ValueError(f"law = {name!r}: expected one of {', '.join(LAWS)}")
-    if name == "exact":
-        return ExactLaw(m, gains)
-    if name == "exact-adaptive":
-        return ExactAdaptiveLaw(m, gains)
-    zeta = zeta if zeta is not None else default_zeta(m)
-    errors = eqs.error_set(m, trajectory.sample(0.0)[0], qe0, qde0, gains.Pqq, gains.Omega)
-    bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
-    if name == "simplified":
-        s = simplify(m, zeta, trajectory, errors=errors)
-        return SimplifiedLaw(s, gains, boundary_layer=bl)
-    s = simplify(m, zeta, trajectory)
-    low, high = gains.payload_range
-    alpha = eqs.payload_search(s, low, high, refit=(name == "adaptive"), errors=errors)
-    b = eqs.model_bounds(s, alpha)
-    if name == "robust":
-        return SimplifiedLaw(s, gains, bounds=b, boundary_layer=bl, name="robust")
-    return SimplifiedAdaptiveLaw(s, gains, bounds=b, boundary_layer=bl)
-
-
-def default_zeta(m: ExactModel) -> int:
-    """A middle zeta: half of the largest term count (2 for the paper's arm: d11 and four h's simplified)."""
-    return max(1, max(np.count_nonzero(m.K, axis=1)) // 2)
 
 
 @dataclass

@@ -105,7 +105,9 @@ def _simulate(args: argparse.Namespace) -> None:
 
     from firmware_sim import plots
     from firmware_sim.plant import Plant
-    from firmware_sim.runs import make_law, run
+    from firmware_sim.runs import run
+
+    from .control.factory import make_law
     from firmware_sim.sampled import check
 
     from .control import LAWS

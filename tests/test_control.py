@@ -7,7 +7,8 @@ from conftest import ROBOTS, random_states
 import generator
 from firmware_sim.loop import simulate
 from firmware_sim.plant import Plant
-from firmware_sim.runs import make_law, run
+from firmware_sim.runs import run
+from generator.control.factory import make_law
 from firmware_sim.sampled import check, stability_limit
 from generator import bounds as eqs
 from generator.control import LAWS, ExactAdaptiveLaw, lyapunov, load_gains, make_gains

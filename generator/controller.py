@@ -1,0 +1,203 @@
+"""A control law's step as SX expressions, built in candidate forms and lowered to the IR.
+
+The expressions are the same laws as `generator.control` (the numerical
+reference): Eqs. 16 and 21/25 for the exact model, Eqs. 34 and 46/49 for the
+simplified one. Candidates:
+- the model terms D a + C v + B qd + G of the exact law from the Lagrange-Euler
+  expressions, or from the basis expansion (alpha = K phi, then Eq. 1's multipliers);
+- the basis functions by direct cos/sin of each joint combination, or from sin/cos
+  of the single joints by angle-sum recurrences (cos(A + B) = cA cB - sA sB, ...).
+Each candidate is lowered and counted; the cheapest in estimated cycles (`ir.CYCLES`) is emitted.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from . import ir
+from .control import ExactAdaptiveLaw, ExactLaw, SimplifiedAdaptiveLaw, SimplifiedLaw
+from .control.exact import model_terms
+
+
+@dataclass
+class Built:
+    """A lowered step and what the C header and the report say about it."""
+
+    program: ir.Program
+    form: str  # the candidate emitted
+    candidates: dict[str, dict] = field(default_factory=dict)  # form -> ops
+    state_size: int = 0
+    state_init: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _trig(terms, q: ca.SX, recurrence: bool) -> list[ca.SX]:
+    """phi_l(q) for the given basis terms, directly or by angle-sum recurrences on the single joints."""
+    n = q.shape[0]
+    if not recurrence:
+        out = []
+        for t in terms:
+            arg = sum((f * q[j] for j, f in enumerate(t.freq) if f), ca.SX(0))
+            mono = ca.SX(1)
+            for j, pw in enumerate(t.powers):
+                if pw:
+                    mono = mono * q[j] ** pw
+            trig = ca.SX(1) if not any(t.freq) else (ca.sin(arg) if t.trig == "sin" else ca.cos(arg))
+            out.append(mono * trig)
+        return out
+    c1 = [ca.cos(q[j]) for j in range(n)]
+    s1 = [ca.sin(q[j]) for j in range(n)]
+    memo: dict[tuple[int, ...], tuple[ca.SX, ca.SX]] = {tuple([0] * n): (ca.SX(1), ca.SX(0))}
+
+    def cs(freq: tuple[int, ...]) -> tuple[ca.SX, ca.SX]:
+        if freq in memo:
+            return memo[freq]
+        j = max(i for i, f in enumerate(freq) if f)  # peel one unit of the last joint
+        step = 1 if freq[j] > 0 else -1
+        rest = list(freq)
+        rest[j] -= step
+        c, s = cs(tuple(rest))
+        cj, sj = c1[j], step * s1[j]
+        memo[freq] = (c * cj - s * sj, s * cj + c * sj)
+        return memo[freq]
+
+    out = []
+    for t in terms:
+        c, s = cs(tuple(t.freq))
+        mono = ca.SX(1)
+        for j, pw in enumerate(t.powers):
+            if pw:
+                mono = mono * q[j] ** pw
+        out.append(mono * (s if t.trig == "sin" else c))
+    return out
+
+
+def _multiplied(indices, n: int, alpha: list[ca.SX], qd: ca.SX, v: ca.SX, a: ca.SX) -> ca.SX:
+    """D_ a + C_ v + G_ from coefficient expressions (Eq. 1's multipliers, as control.common.Multipliers)."""
+    tau = [ca.SX(0) for _ in range(n)]
+    for m, (kind, idx) in enumerate(indices):
+        al = alpha[m]
+        if kind == "d":
+            i, j = idx
+            tau[i] += al * a[j]
+            if i != j:
+                tau[j] += al * a[i]
+        elif kind == "h":
+            i, j, k = idx
+            tau[i] += al * (v[j] * qd[k] + (v[k] * qd[j] if j != k else 0))
+        else:
+            tau[idx[0]] += al
+    return ca.vertcat(*tau)
+
+
+def _alpha(K: np.ndarray, phi: list[ca.SX]) -> list[ca.SX]:
+    return [sum((float(K[r, l]) * phi[l] for l in np.flatnonzero(K[r])), ca.SX(0)) for r in range(K.shape[0])]
+
+
+def _symbols(n: int):
+    return tuple(ca.SX.sym(k, n) for k in ("q", "qd", "qr", "qdr", "qddr"))
+
+
+def _tracking(g, q, qd, qr, qdr, qddr):
+    P12 = ca.DM(g.P12)
+    qe, qde = q - qr, qd - qdr
+    return qe, qde, qde + P12 @ qe, qddr - P12 @ qde, qdr - P12 @ qe
+
+
+def _basis_model(m, K: np.ndarray, used: list[int], q, qd, a, v, recurrence: bool) -> ca.SX:
+    terms = [m.decomposition.terms[l] for l in used]
+    phi_used = _trig(terms, q, recurrence)
+    phi = [ca.SX(0)] * m.p
+    for l, e in zip(used, phi_used):
+        phi[l] = e
+    return _multiplied(m.indices, m.n, _alpha(K, phi), qd, v, a) + ca.DM(m.B) @ qd
+
+
+def _robust(law: SimplifiedLaw, e, qd, qddr) -> ca.SX:
+    qe, qde, s, _, _ = e
+    g = law.gains
+    sg = ca.sign(s) if law.boundary_layer is None else ca.fmin(ca.fmax(s / law.boundary_layer, -1), 1)
+    rho = ca.DM(law.dB + law.dC) @ ca.fabs(qd) + ca.DM(law.dG) + ca.DM(law.dD) @ (ca.fabs(qddr) + ca.DM(g.P12) @ ca.fabs(qde))
+    out = -sg * rho
+    if law.dc1 == "alternative":
+        out -= sg * (ca.DM(law.dC) @ ca.fabs(s))
+    return out
+
+
+def _best(cands: dict[str, tuple[ir.Program, int, np.ndarray]]) -> Built:
+    """The candidate with the fewest estimated cycles (ir.CYCLES); ties to the fewest operations, then the name."""
+    counted = {name: dict(prog.ops(), cycles=prog.cycles()) for name, (prog, _, _) in cands.items()}
+    form = min(counted, key=lambda k: (counted[k]["cycles"], counted[k]["total"], k))
+    prog, size, init = cands[form]
+    return Built(prog, form, counted, size, init)
+
+
+def build(law, name: str = "step") -> Built:
+    """Lower a law object of generator.control to the cheapest of its candidate forms."""
+    g = law.gains
+    n = law.n
+    q, qd, qr, qdr, qddr = _symbols(n)
+    e = _tracking(g, q, qd, qr, qdr, qddr)
+    qe, qde, s, a, v = e
+    feedback = -ca.DM(g.K) @ s + ca.DM(g.Pqq) @ qe
+    ins = [("q", q), ("qd", qd), ("qr", qr), ("qdr", qdr), ("qddr", qddr)]
+    cands: dict[str, tuple[ir.Program, int, np.ndarray]] = {}
+    if isinstance(law, ExactLaw):
+        m = law.model
+        expr, sq, sqd, sa, sv, _ = model_terms(m, m.theta)
+        lag = ca.substitute([expr], [sq, sqd, sa, sv], [q, qd, a, v])[0]
+        cands["lagrange"] = (ir.lower(name, ins, [("tau", lag + feedback)]), 0, np.zeros(0))
+        used = list(range(m.p))
+        for rec in (False, True):
+            tau = _basis_model(m, m.K, used, q, qd, a, v, rec) + feedback
+            cands["basis-" + ("recurrence" if rec else "direct")] = (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))
+        return _best(cands)
+    if isinstance(law, ExactAdaptiveLaw):
+        m = law.model
+        expr, sq, sqd, sa, sv, theta = model_terms(m)
+        th = ca.SX.sym("theta", len(law.theta0))
+        psi = ca.substitute([ca.jacobian(expr, theta)], [sq, sqd, sa, sv], [q, qd, a, v])[0]
+        tau = psi @ th + feedback
+        nxt = th - g.dt * (ca.DM(law.Ptheta_inv) @ (psi.T @ s))  # Eq. 25 at the controller rate
+        prog = ir.lower(name, ins + [("theta", th)], [("tau", tau), ("theta_next", nxt)])
+        return _best({"lagrange-regressor": (prog, len(law.theta0), law.initial_state())})
+    if isinstance(law, SimplifiedAdaptiveLaw):
+        m = law.simplified.model
+        th = ca.SX.sym("theta", len(law.pattern) + len(law.friction))
+        for rec in (False, True):
+            phi = _trig([m.decomposition.terms[l] for l in law._used], q, rec)
+            U = _multiplier_matrix(m.indices, n, qd, v, a)
+            cols = [U[:, r] * phi[c] for r, c in zip(law._rows, law._cols)]
+            cols += [ca.SX.eye(n)[:, i] * qd[j] for i, j in law.friction]
+            psi = ca.horzcat(*cols)
+            tau = psi @ th - ca.DM(law._gain) @ s + ca.DM(g.Pqq) @ qe + _robust(law, e, qd, qddr)
+            nxt = th - g.dt * (ca.DM(law.Ptheta_inv) @ (psi.T @ s))  # Eq. 49
+            prog = ir.lower(name, ins + [("theta", th)], [("tau", tau), ("theta_next", nxt)])
+            cands["basis-" + ("recurrence" if rec else "direct")] = (prog, th.numel(), law.initial_state())
+        return _best(cands)
+    if isinstance(law, SimplifiedLaw):
+        sm = law.simplified
+        m = sm.model
+        used = sm.used_functions()
+        for rec in (False, True):
+            tau = _basis_model(m, sm.K, used, q, qd, a, v, rec) - ca.DM(law._gain) @ s + ca.DM(g.Pqq) @ qe + _robust(law, e, qd, qddr)
+            cands["basis-" + ("recurrence" if rec else "direct")] = (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))
+        return _best(cands)
+    raise TypeError(f"build: {type(law).__name__} is not a control law")
+
+
+def _multiplier_matrix(indices, n: int, qd, v, a) -> ca.SX:
+    U = ca.SX.zeros(n, len(indices))
+    for m, (kind, idx) in enumerate(indices):
+        if kind == "d":
+            i, j = idx
+            U[i, m] += a[j]
+            if i != j:
+                U[j, m] += a[i]
+        elif kind == "h":
+            i, j, k = idx
+            U[i, m] += v[j] * qd[k] + (v[k] * qd[j] if j != k else 0)
+        else:
+            U[idx[0], m] += 1
+    return U

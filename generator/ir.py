@@ -1,0 +1,136 @@
+"""The one intermediate representation between the symbolic layer and C.
+
+A controller step is a CasADi SX function of named vector inputs. After
+common-subexpression elimination (`casadi.cse`) it is lowered to a typed,
+straight-line list of single assignments: every instruction computes one new
+temporary from operands that are earlier temporaries, input elements or
+constants. The printers and the operation counter read only this.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+# CasADi opcode -> (IR op, operation kind counted per step)
+_OPS = {
+    ca.OP_ADD: ("add", "add"), ca.OP_SUB: ("sub", "add"), ca.OP_NEG: ("neg", "add"), ca.OP_TWICE: ("twice", "add"),
+    ca.OP_MUL: ("mul", "mul"), ca.OP_SQ: ("sq", "mul"), ca.OP_DIV: ("div", "div"), ca.OP_INV: ("inv", "div"),
+    ca.OP_SQRT: ("sqrt", "sqrt"), ca.OP_SIN: ("sin", "sin"), ca.OP_COS: ("cos", "cos"),
+    ca.OP_TAN: ("tan", "call"), ca.OP_EXP: ("exp", "call"), ca.OP_LOG: ("log", "call"), ca.OP_POW: ("pow", "call"),
+    ca.OP_CONSTPOW: ("pow", "call"), ca.OP_ATAN2: ("atan2", "call"), ca.OP_ATAN: ("atan", "call"),
+    ca.OP_FABS: ("fabs", "cmp"), ca.OP_SIGN: ("sign", "cmp"), ca.OP_FMIN: ("fmin", "cmp"), ca.OP_FMAX: ("fmax", "cmp"),
+    ca.OP_LT: ("lt", "cmp"), ca.OP_LE: ("le", "cmp"), ca.OP_EQ: ("eq", "cmp"), ca.OP_NE: ("ne", "cmp"),
+    ca.OP_NOT: ("not", "cmp"), ca.OP_IF_ELSE_ZERO: ("if_else_zero", "cmp"),
+}
+KINDS = ("add", "mul", "div", "sqrt", "sin", "cos", "call", "cmp")
+# a sign is printed as (x > 0) - (x < 0): two comparisons
+_COUNT = {"sign": 2}
+# Approximate cycles per operation on a Cortex-M4F (single precision; newlib's sinf/cosf
+# and other libm calls are tens of cycles): what the choice between candidates weighs.
+CYCLES = {"add": 1, "mul": 1, "div": 14, "sqrt": 14, "sin": 40, "cos": 40, "call": 60, "cmp": 2}
+
+
+@dataclass(frozen=True)
+class Operand:
+    """A temporary ("t", id), an input element ("in", name, index) or a constant ("const", value)."""
+
+    kind: str
+    ref: object
+    index: int = 0
+
+
+@dataclass(frozen=True)
+class Instr:
+    out: int  # the temporary it defines
+    op: str
+    args: tuple[Operand, ...]
+
+
+@dataclass(frozen=True)
+class Program:
+    name: str
+    inputs: tuple[tuple[str, int], ...]  # (name, size)
+    outputs: tuple[tuple[str, int], ...]
+    body: tuple[Instr, ...]
+    writes: tuple[tuple[str, int, Operand], ...]  # output name, index, value
+
+    def ops(self) -> dict[str, int]:
+        """Operations per evaluation by kind (KINDS) and their total."""
+        out = dict.fromkeys(KINDS, 0)
+        for ins in self.body:
+            out[_KIND[ins.op]] += _COUNT.get(ins.op, 1)
+        out["total"] = sum(out[k] for k in KINDS)
+        return out
+
+    def cycles(self) -> int:
+        """The operations weighted by CYCLES: an estimate of the step's cost on a Cortex-M4F."""
+        ops = self.ops()
+        return sum(CYCLES[k] * ops[k] for k in KINDS)
+
+
+_KIND = {op: kind for op, kind in _OPS.values()}
+
+
+def lower(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]]) -> Program:
+    """CSE the outputs and lower the SX function to a Program (dense vectors; structural zeros become 0)."""
+    outs = [ca.cse(ca.densify(e)) for _, e in outputs]
+    f = ca.Function(name, [e for _, e in inputs], outs)
+    in_names = [n for n, _ in inputs]
+    out_names = [n for n, _ in outputs]
+    work: dict[int, Operand] = {}
+    body: list[Instr] = []
+    writes: dict[tuple[str, int], Operand] = {}
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        ins, res = f.instruction_input(k), f.instruction_output(k)
+        if op == ca.OP_INPUT:
+            work[res[0]] = Operand("in", in_names[ins[0]], ins[1])
+        elif op == ca.OP_CONST:
+            work[res[0]] = Operand("const", float(f.instruction_constant(k)))
+        elif op == ca.OP_OUTPUT:
+            writes[(out_names[res[0]], res[1])] = work[ins[0]]
+        elif op == ca.OP_ASSIGN:
+            work[res[0]] = work[ins[0]]
+        elif op in _OPS:
+            t = len(body)
+            body.append(Instr(t, _OPS[op][0], tuple(work[i] for i in ins)))
+            work[res[0]] = Operand("t", t)
+        else:
+            raise NotImplementedError(f"ir: CasADi operation {op} in {name} has no C form")
+    sizes_out = tuple((n, int(e.numel())) for n, e in outputs)
+    full = []
+    for n, size in sizes_out:
+        for i in range(size):
+            full.append((n, i, writes.get((n, i), Operand("const", 0.0))))
+    return Program(name, tuple((n, int(e.numel())) for n, e in inputs), sizes_out, tuple(body), tuple(full))
+
+
+def evaluate(program: Program, values: dict[str, list[float]]) -> dict[str, list[float]]:
+    """Run a Program in Python (double), for checking the printers against the IR."""
+    import math
+
+    t: list[float] = []
+
+    def val(o: Operand) -> float:
+        if o.kind == "t":
+            return t[o.ref]
+        if o.kind == "in":
+            return float(values[o.ref][o.index])
+        return o.ref
+
+    fns = {
+        "add": lambda a, b: a + b, "sub": lambda a, b: a - b, "neg": lambda a: -a, "twice": lambda a: a + a,
+        "mul": lambda a, b: a * b, "sq": lambda a: a * a, "div": lambda a, b: a / b, "inv": lambda a: 1.0 / a,
+        "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "tan": math.tan, "exp": math.exp, "log": math.log,
+        "pow": math.pow, "atan2": math.atan2, "atan": math.atan, "fabs": abs,
+        "sign": lambda a: (a > 0) - (a < 0), "fmin": min, "fmax": max, "lt": lambda a, b: float(a < b),
+        "le": lambda a, b: float(a <= b), "eq": lambda a, b: float(a == b), "ne": lambda a, b: float(a != b),
+        "not": lambda a: float(not a), "if_else_zero": lambda c, x: x if c else 0.0,
+    }
+    for ins in program.body:
+        t.append(float(fns[ins.op](*(val(a) for a in ins.args))))
+    out = {n: [0.0] * size for n, size in program.outputs}
+    for n, i, o in program.writes:
+        out[n][i] = val(o)
+    return out
