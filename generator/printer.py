@@ -19,7 +19,7 @@ _CMP = {"lt": "<", "le": "<=", "eq": "==", "ne": "!="}
 def literal(value: float, scalar: str) -> str:
     """A C literal of the scalar type: shortest round-trip digits, `f` suffix for float, negatives parenthesised."""
     if scalar == "float":
-        text = repr(float(np.float32(value)))
+        text = str(np.float32(value))  # numpy prints a float32 with the fewest digits that round-trip
     else:
         text = repr(float(value))
     if text in ("inf", "-inf", "nan"):

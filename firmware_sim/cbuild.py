@@ -1,0 +1,76 @@
+"""Compile a generated controller with cffi (API mode) and run it in place of the Python law.
+
+The cdef is the part of the generated header between its `cdef: begin` and
+`cdef: end` markers, after the scalar typedef; the extension is built in a
+private directory and imported under a name unique to the build.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+import cffi
+import numpy as np
+
+STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Wvla"]
+
+
+def cdef_of(header: str, prefix: str, scalar: str) -> str:
+    m = re.search(r"/\* cdef: begin \*/(.*?)/\* cdef: end \*/", header, re.S)
+    if m is None:
+        raise ValueError(f"{prefix}.h has no cdef markers")
+    return f"typedef {scalar} {prefix}_real;\n" + m.group(1)
+
+
+class CController:
+    """The compiled controller: `initial_state()` and `step(state, q, qd, qr, qdr, qddr) -> tau` like the Python laws."""
+
+    def __init__(self, directory: str | Path, prefix: str, scalar: str = "double", extra_args: list[str] | None = None,
+                 build_dir: str | Path | None = None) -> None:
+        directory = Path(directory).resolve()
+        header = (directory / f"{prefix}.h").read_text()
+        source = directory / f"{prefix}.c"
+        key = hashlib.sha256((header + source.read_text() + repr(extra_args)).encode()).hexdigest()[:12]
+        name = f"_zg_{prefix}_{key}"
+        ffi = cffi.FFI()
+        ffi.cdef(cdef_of(header, prefix, scalar))
+        ffi.set_source(name, f'#include "{prefix}.h"', sources=[str(source)], include_dirs=[str(directory)],
+                       extra_compile_args=list(extra_args or STRICT[:1] + ["-O2"]), libraries=["m"])
+        build = Path(build_dir) if build_dir else Path(tempfile.mkdtemp(prefix="zetagen-build-"))
+        so = ffi.compile(tmpdir=str(build), verbose=False)
+        spec = importlib.util.spec_from_file_location(name, so)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+        self.ffi, self.lib, self.prefix, self.scalar = mod.ffi, mod.lib, prefix, scalar
+        self.n = int(re.search(r"_N (\d+)", header).group(1))
+        self._init = getattr(self.lib, f"{prefix}_init")
+        self._step = getattr(self.lib, f"{prefix}_step")
+        self._dtype = np.float64 if scalar == "double" else np.float32
+        self._tau = self.ffi.new(f"{prefix}_real[{self.n}]")
+
+    def initial_state(self):
+        s = self.ffi.new(f"{self.prefix}_state *")
+        self._init(s)
+        return s
+
+    def theta(self, state) -> np.ndarray:
+        """The adaptive estimates held in a state."""
+        return np.array(list(state.theta), dtype=float)
+
+    def _arg(self, a) -> object:
+        a = np.ascontiguousarray(a, dtype=self._dtype)
+        if a.shape != (self.n,):
+            raise ValueError(f"{self.prefix}_step: an argument has shape {a.shape}; expected ({self.n},)")
+        return self.ffi.cast(f"{self.prefix}_real *", self.ffi.from_buffer(a))
+
+    def step(self, state, q, qd, qr, qdr, qddr, smooth: bool = False) -> np.ndarray:
+        if smooth:
+            raise ValueError("the compiled controller has no smooth variant; check the Python law instead")
+        args = [np.ascontiguousarray(x, dtype=self._dtype) for x in (q, qd, qr, qdr, qddr)]
+        self._step(state, *(self._arg(a) for a in args), self._tau)
+        return np.array(list(self._tau), dtype=float)

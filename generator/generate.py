@@ -1,0 +1,150 @@
+"""`zetagen generate`: a law lowered to the IR, printed to C through the templates, with its report.
+
+Files, for prefix P: P.h and P.c (the controller), P.mk and P.cmake (build
+snippets), report.json. Regenerating from the same inputs gives the same bytes.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .control import ExactLaw, SimplifiedLaw
+from .controller import Built, build
+from .errors import InputError
+from .ir import KINDS
+from .printer import Printer, literal
+from .report import environment
+
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,30}")
+
+
+def check_prefix(prefix: str, source: str = "command line") -> str:
+    if not _IDENT.fullmatch(prefix or ""):
+        raise InputError(source, "--prefix", prefix, "a C identifier of at most 31 characters (letters, digits, _)")
+    return prefix
+
+
+def default_prefix(robot_name: str) -> str:
+    p = re.sub(r"[^A-Za-z0-9_]", "_", robot_name)
+    return ("zg_" + p if not re.match(r"[A-Za-z_]", p) else p)[:31]
+
+
+@dataclass
+class Generated:
+    prefix: str
+    files: dict[str, str]  # file name -> text
+    report: dict
+    built: Built
+
+
+def _digest(parts: dict) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=lambda a: np.asarray(a).tolist()).encode()).hexdigest()
+
+
+def _ops_line(ops: dict) -> str:
+    return ", ".join(f"{k} {ops[k]}" for k in KINDS) + f"; total {ops['total']}"
+
+
+def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None, zeta: int | None = None,
+           exact_ops: dict | None = None) -> Generated:
+    """Lower the law, print it, and prepare every file and the report (nothing is written)."""
+    m = law.model if hasattr(law, "model") else law.simplified.model
+    prefix = check_prefix(prefix or default_prefix(m.robot.name))
+    built = build(law, prefix + "_step")
+    prog = built.program
+    g = law.gains
+    real = f"{prefix}_real"
+    names = {"q": "q", "qd": "qd", "qr": "qr", "qdr": "qdr", "qddr": "qddr", "theta": "s->theta"}
+    printer = Printer(scalar, real, names)
+    simplified = getattr(law, "simplified", None)
+    if simplified is not None:
+        basis = [m.basis[l] for l in simplified.used_functions()]
+        zeta_out = simplified.zeta
+    else:
+        basis = list(m.basis)
+        zeta_out = m.p
+    ops = prog.ops()
+    ops["cycles"] = prog.cycles()
+    traj_id = None
+    if trajectory is not None:
+        t = np.linspace(0.0, float(trajectory.tf), 101)
+        traj_id = [trajectory.name, float(trajectory.tf), hashlib.sha256(np.round(np.hstack(trajectory.sample(t)), 12).tobytes()).hexdigest()]
+    inputs = {"version": __version__, "robot": m.robot.digest, "law": law_name, "zeta": zeta_out, "scalar": scalar, "prefix": prefix,
+              "dt": g.dt, "W": g.W, "Pqq": g.Pqq, "Omega": g.Omega, "Ptheta": np.asarray(g.ptheta_spec, dtype=float),
+              "boundary_layer": getattr(law, "boundary_layer", None), "payload_range": g.payload_range, "trajectory": traj_id,
+              "domain": getattr(simplified, "domain", None)}
+    digest = _digest(inputs)
+    ntheta = built.state_size
+    theta0 = [literal(v, scalar) + "," for v in built.state_init]
+    ctx = {
+        "version": __version__, "prefix": prefix, "macro": prefix.upper(), "guard": prefix.upper() + "_H", "robot": m.robot.name,
+        "n": m.n, "law": law_name, "zeta": zeta_out, "scalar": scalar, "dt": repr(float(g.dt)), "form": built.form, "digest": digest,
+        "basis": basis, "ops_line": _ops_line(ops), "ntheta": ntheta,
+        "state_member": f"{real} theta[{ntheta}]; /* the adaptive estimates */" if ntheta else "int reserved; /* this law keeps no state */",
+        "theta0_rows": [" ".join(theta0[i : i + 4]) for i in range(0, len(theta0), 4)],
+        "body": printer.body(prog), "writes": printer.writes(prog, {"tau": "tau", "theta_next": "theta_next"}),
+    }
+    env = environment()
+    files = {f"{prefix}.h": env.get_template("controller.h.j2").render(**ctx),
+             f"{prefix}.c": env.get_template("controller.c.j2").render(**ctx),
+             f"{prefix}.mk": env.get_template("controller.mk.j2").render(**ctx),
+             f"{prefix}.cmake": env.get_template("controller.cmake.j2").render(**ctx)}
+    report = {
+        "zetagen": __version__, "robot": m.robot.name, "n": m.n, "p": m.p, "zeta": zeta_out, "law": law_name, "scalar": scalar,
+        "prefix": prefix, "dt": g.dt, "digest": digest, "form": built.form, "candidates": built.candidates,
+        "gains": {"W": g.W.tolist(), "Pqq": g.Pqq.tolist(), "Omega": g.Omega.tolist(), "P12": g.P12.tolist(),
+                  "Ptheta": np.asarray(g.ptheta_spec, dtype=float).tolist(), "boundary_layer": getattr(law, "boundary_layer", None),
+                  "payload_range": list(g.payload_range)},
+        "selected": [m.basis[l] for l in simplified.selected] if simplified is not None else [],
+        "basis_evaluated": basis, "trajectory": trajectory.name if trajectory is not None else None,
+        "domain": getattr(simplified, "domain", None),
+        "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
+        "files": sorted(files) + ["report.json"],
+    }
+    files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
+    return Generated(prefix, files, report, built)
+
+
+def _bounds(law, m) -> dict | None:
+    if not isinstance(law, SimplifiedLaw):
+        return None
+    s = law.simplified
+    return {"alpha": {m.coefficients[r]: float(s.bounds["alpha"][r]) for r in s.simplified},
+            "D": law.dD.tolist(), "C": law.dC.tolist(), "G": law.dG.tolist(), "B": law.dB.tolist(), "k": law.k,
+            "source": s.bounds.get("source")}
+
+
+def exact_ops(law) -> dict:
+    """The operation counts of the exact law (Eq. 16) with the same gains: the report's `ops_exact`."""
+    m = law.model if hasattr(law, "model") else law.simplified.model
+    built = build(law if isinstance(law, ExactLaw) else ExactLaw(m, law.gains))
+    ops = built.program.ops()
+    ops["cycles"] = built.program.cycles()
+    return ops
+
+
+def write(gen: Generated, out: str | Path) -> list[Path]:
+    """Write every file into `out` (created if needed): each goes to a temporary name first, then replaces."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".zetagen-", dir=out))
+    try:
+        for name, text in gen.files.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+        paths = []
+        for name in gen.files:
+            os.replace(tmp / name, out / name)
+            paths.append(out / name)
+    finally:
+        for p in tmp.iterdir():
+            p.unlink()
+        tmp.rmdir()
+    return paths
