@@ -179,6 +179,65 @@ def _paper(args: argparse.Namespace) -> None:
     print(f"figures, data and reproduction.md in {out}")
 
 
+def _generate(args: argparse.Namespace) -> None:
+    from firmware_sim.plant import Plant
+    from firmware_sim.sampled import check
+
+    from .control.factory import make_law
+    from .generate import check_prefix, default_prefix, exact_ops, render, write
+    from .model import exact_model
+
+    m = exact_model(args.robot)
+    laws = ("exact", "exact-adaptive", "robust", "adaptive", "simplified")
+    if args.law not in laws:
+        raise InputError("command line", "--law", args.law, f"one of {', '.join(laws)}")
+    simplified = args.law in ("robust", "adaptive", "simplified")
+    if simplified and args.zeta is None:
+        raise InputError("command line", "--zeta", "(missing)", f"an integer in 1..{m.p} for the {args.law} law")
+    if args.zeta is not None and not 1 <= args.zeta <= m.p:
+        raise InputError("command line", "--zeta", args.zeta, f"an integer in 1..{m.p} (p for {m.robot.name})")
+    if args.workspace and args.trajectory:
+        raise InputError("command line", "--trajectory", args.trajectory, "no trajectory with --workspace")
+    if args.scalar not in ("double", "float"):
+        raise InputError("command line", "--scalar", args.scalar, "double or float")
+    prefix = check_prefix(args.prefix) if args.prefix else default_prefix(m.robot.name)
+    traj = None if args.workspace else _trajectory_for(m, args.trajectory)
+    g = _gains(args, m.n)
+    if args.boundary_layer is not None or args.payload_range is not None:
+        from .control import make_gains
+
+        lo_hi = tuple(args.payload_range) if args.payload_range else g.payload_range
+        if args.payload_range and not 0 < lo_hi[0] <= 1 <= lo_hi[1]:
+            raise InputError("command line", "--payload-range", list(lo_hi), "LO HI with 0 < LO <= 1 <= HI")
+        if args.boundary_layer is not None and not args.boundary_layer > 0:
+            raise InputError("command line", "--boundary-layer", args.boundary_layer, "a positive width (rad/s)")
+        g = make_gains(m.n, g.W, g.Pqq, g.Omega, g.ptheta_spec, g.dt, args.boundary_layer if args.boundary_layer else g.boundary_layer,
+                       lo_hi, g.source)
+    law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace)
+    if traj is not None:
+        verdict = check(Plant(m), law, traj, g.dt)
+        print(verdict.summary(), file=sys.stderr)
+        if not verdict.stable and not args.force:
+            raise InputError("command line", "--dt", g.dt, f"a sampling period the loop is stable at (spectral radius "
+                             f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
+    gen = render(law, args.law, args.scalar, prefix, traj, args.zeta, exact_ops(law))
+    paths = write(gen, args.out)
+    ops = gen.report["ops"]
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    print(f"{args.law}, zeta = {gen.report['zeta']}, form {gen.report['form']}: {ops['total']} operations per step "
+          f"(exact law: {gen.report['ops_exact']['total']})")
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from firmware_sim.verify import table, verify
+
+    checks = verify(args.dir)
+    print(table(checks))
+    failed = [c.name for c in checks if c.passed is False]
+    print("verify: " + ("FAILED: " + ", ".join(failed) if failed else "all checks passed"))
+    return 1 if failed else 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
     p.add_argument("--version", action="version", version=f"zetagen {__version__}")
@@ -215,6 +274,24 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--plots", metavar="DIR", help="write PNG plots into DIR")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.set_defaults(run=_simulate)
+    s = sub.add_parser("generate", help="generate the C controller for a law and zeta, with report.json")
+    s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
+    s.add_argument("--law", required=True, help="exact, exact-adaptive, robust or adaptive (or simplified)")
+    s.add_argument("--zeta", type=int, help="functions of the simplified model (not needed for exact laws)")
+    s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
+    s.add_argument("--workspace", action="store_true", help="simplify over the joint-limit box instead of a trajectory")
+    s.add_argument("--scalar", default="double", help="double (default) or float")
+    s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")
+    s.add_argument("--payload-range", type=float, nargs=2, metavar=("LO", "HI"), help="last-link mass scales for Eq. 44")
+    s.add_argument("--gains", help="a gains TOML file")
+    s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
+    s.add_argument("--prefix", help="C symbol prefix (default: the robot's name)")
+    s.add_argument("--force", action="store_true", help="generate even if the sampled loop is predicted unstable")
+    s.add_argument("--out", required=True, help="output directory")
+    s.set_defaults(run=_generate)
+    s = sub.add_parser("verify", help="compile a generated controller and check it host-in-the-loop")
+    s.add_argument("dir", help="a directory written by zetagen generate")
+    s.set_defaults(run=_verify)
     s = sub.add_parser("paper", help="reproduce the paper's Section 4: figures, data and the table of claims")
     s.add_argument("--out", default="paper", help="folder for the figures and data (replaced; default ./paper)")
     s.add_argument("--doc", help="also write the Markdown report here, linking the figures (e.g. docs/paper-reproduction.md)")
@@ -226,13 +303,13 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
-        args.run(args)
+        code = args.run(args)
     except InputError as e:
         print(f"zetagen: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `zetagen inspect puma560 | head`
         return 0
-    return 0
+    return int(code or 0)
 
 
 if __name__ == "__main__":

@@ -104,13 +104,20 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
                   "Ptheta": np.asarray(g.ptheta_spec, dtype=float).tolist(), "boundary_layer": getattr(law, "boundary_layer", None),
                   "payload_range": list(g.payload_range)},
         "selected": [m.basis[l] for l in simplified.selected] if simplified is not None else [],
-        "basis_evaluated": basis, "trajectory": trajectory.name if trajectory is not None else None,
+        "basis_evaluated": basis, "trajectory": _where(trajectory) if trajectory is not None else None,
+        "robot_file": _where(m.robot),
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
         "files": sorted(files) + ["report.json"],
     }
     files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
     return Generated(prefix, files, report, built)
+
+
+def _where(thing) -> str:
+    """A shipped robot's or trajectory's name, or the absolute path of its file (what `verify` reloads)."""
+    src = thing.source
+    return thing.name if src.endswith("(shipped)") else str(Path(src).resolve())
 
 
 def _bounds(law, m) -> dict | None:

@@ -1,0 +1,243 @@
+"""`zetagen verify DIR`: compile a generated controller every way that matters and check it against the reference.
+
+Checks (each passes, fails, or is skipped with the reason):
+- regenerate: the inputs in report.json give the same bytes again;
+- gcc / clang: -std=c99 -pedantic -Wall -Wextra -Werror -Wconversion -Wdouble-promotion -Wshadow -Wvla;
+- cortex-m4: arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -O2, the
+  text/data/bss sizes, and no allocator in the object (nm);
+- torques: the C step against the Python law on the trajectory and on 1000 random states
+  (1e-10 relative in double, 1e-4 in float);
+- closed loop: the C controller in the reference simulation against the Python law;
+- sanitizers: the closed loop with the controller built with -fsanitize=address,undefined;
+- operation count: an instrumented build (the C compiled as C++ over a counting scalar)
+  executes exactly the counts of report.json in one step.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+import generator
+from generator.control import make_gains
+from generator.control.factory import make_law
+from generator.errors import InputError
+from generator.generate import render
+
+from .cbuild import STRICT, CController
+from .loop import simulate
+from .plant import Plant
+
+ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-O2", "-std=c99"]
+ALLOCATORS = ("malloc", "free", "calloc", "realloc")
+TOLERANCE = {"double": 1e-10, "float": 1e-4}
+
+
+@dataclass
+class Check:
+    name: str
+    passed: bool | None  # None: skipped
+    detail: str
+
+
+def load(directory: str | Path) -> tuple[dict, Path]:
+    d = Path(directory)
+    path = d / "report.json"
+    try:
+        report = json.loads(path.read_text())
+    except OSError:
+        raise InputError(str(path), "(file)", str(path), "a directory written by zetagen generate") from None
+    except json.JSONDecodeError as e:
+        raise InputError(str(path), "(syntax)", str(e), "the JSON zetagen generate writes") from None
+    return report, d
+
+
+def rebuild(report: dict):
+    """The law, model and trajectory that report.json was generated from."""
+    m = generator.exact_model(report.get("robot_file") or report["robot"])
+    traj = generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None
+    gd = report["gains"]
+    g = make_gains(m.n, gd["W"], gd["Pqq"], gd["Omega"], gd["Ptheta"], report["dt"], gd["boundary_layer"], tuple(gd["payload_range"]))
+    law = make_law(report["law"], m, g, traj, report["zeta"], boundary_layer=gd["boundary_layer"],
+                   workspace=report.get("domain") == "workspace")
+    return law, m, traj
+
+
+def _run(cmd: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+
+
+def check_compilers(d: Path, prefix: str) -> list[Check]:
+    out = []
+    src = str(d / f"{prefix}.c")
+    with tempfile.TemporaryDirectory() as tmp:
+        for cc in ("gcc", "clang"):
+            if shutil.which(cc) is None:
+                out.append(Check(f"{cc} strict", None, f"{cc} not installed"))
+                continue
+            r = _run([cc, *STRICT, "-O2", "-c", src, "-o", f"{tmp}/{cc}.o"])
+            out.append(Check(f"{cc} strict", r.returncode == 0, (r.stderr.strip().splitlines() or ["no warnings"])[0]))
+        arm = shutil.which("arm-none-eabi-gcc")
+        if arm is None:
+            out.append(Check("cortex-m4 build", None, "arm-none-eabi-gcc not installed (apt: gcc-arm-none-eabi)"))
+        else:
+            obj = f"{tmp}/arm.o"
+            r = _run([arm, *ARM, "-Wall", "-Wextra", "-Werror", "-c", src, "-o", obj])
+            if r.returncode != 0:
+                out.append(Check("cortex-m4 build", False, r.stderr.strip().splitlines()[0]))
+            else:
+                size = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[-1].split()
+                out.append(Check("cortex-m4 build", True, f"text {size[0]} B, data {size[1]} B, bss {size[2]} B"))
+                syms = _run(["arm-none-eabi-nm", obj]).stdout
+                bad = [s for s in ALLOCATORS if any(line.split()[-1] == s for line in syms.splitlines() if line.strip())]
+                out.append(Check("no allocator", not bad, "references " + ", ".join(bad) if bad else "no malloc/free/calloc/realloc"))
+    return out
+
+
+def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Generator) -> Check:
+    """C against Python at trajectory points (with errors added) and 1000 random states."""
+    lim = m.robot.position_limits
+    states = []
+    if traj is not None:
+        for t in np.linspace(0.0, float(traj.tf), 200):
+            qr, qdr, qddr = traj.sample(t)
+            states.append((qr + rng.uniform(-0.2, 0.2, m.n), qdr + rng.uniform(-0.5, 0.5, m.n), qr, qdr, qddr))
+    for _ in range(1000):
+        qr = rng.uniform(lim[:, 0], lim[:, 1])
+        qdr = rng.uniform(-1, 1, m.n) * m.robot.velocity_limits
+        qddr = rng.uniform(-1, 1, m.n) * m.robot.acceleration_limits
+        states.append((qr + rng.uniform(-0.2, 0.2, m.n), qdr + rng.uniform(-0.5, 0.5, m.n), qr, qdr, qddr))
+    worst = 0.0
+    for q, qd, qr, qdr, qddr in states:
+        cs, ps = c.initial_state(), law.initial_state()
+        a = c.step(cs, q, qd, qr, qdr, qddr)
+        b = law.step(ps, q, qd, qr, qdr, qddr)
+        worst = max(worst, float(np.abs(a - b).max() / max(1.0, np.abs(b).max())))
+        if ps.size:
+            worst = max(worst, float(np.abs(c.theta(cs) - ps).max() / max(1.0, np.abs(ps).max())))
+    tol = TOLERANCE[scalar]
+    return Check("torques", worst <= tol, f"{len(states)} states, worst relative difference {worst:.2e} (limit {tol:g})")
+
+
+def check_closed_loop(c: CController, law, traj, m, scalar: str) -> Check:
+    if traj is None:
+        return Check("closed loop", None, "no trajectory (workspace model)")
+    g = law.gains
+    h = g.dt / max(1, int(round(g.dt / 0.001)))
+    runs = []
+    for ctl in (c, law):
+        runs.append(simulate(Plant(m), ctl.step, traj, float(traj.tf), g.dt, h, 0.2, state=ctl.initial_state()))
+    a, b = runs
+    if a.diverged or b.diverged or len(a.t) != len(b.t):
+        return Check("closed loop", False, f"diverged: C {a.diverged}, Python {b.diverged}")
+    dq = float(np.abs(a.q - b.q).max())
+    rms_a, rms_b = float(np.sqrt(np.mean(a.qe**2))), float(np.sqrt(np.mean(b.qe**2)))
+    tol = 1e-6 if scalar == "double" else 1e-2
+    return Check("closed loop", dq <= tol, f"max |q_C - q_Python| {dq:.2e} rad (limit {tol:g}); RMS q_e {rms_a:.4g} vs {rms_b:.4g} rad")
+
+
+def check_sanitizers(d: Path, prefix: str, scalar: str) -> Check:
+    libasan = _run(["gcc", "-print-file-name=libasan.so"]).stdout.strip()
+    if not os.path.isabs(libasan) or not os.path.exists(libasan):
+        return Check("sanitizers", None, "libasan not found")
+    env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="halt_on_error=1")
+    code = ("import sys; from firmware_sim.verify import sanitized_loop; sanitized_loop(sys.argv[1])")
+    r = subprocess.run([sys.executable, "-c", code, str(d)], env=env, capture_output=True, text=True)
+    ok = r.returncode == 0 and "runtime error" not in r.stderr
+    lines = (r.stderr.strip() or r.stdout.strip()).splitlines()
+    return Check("sanitizers", ok, lines[-1] if lines else "closed loop ran clean")
+
+
+def sanitized_loop(directory: str) -> None:
+    """Run (in a process with libasan preloaded) the closed loop with a sanitized build of the controller."""
+    report, d = load(directory)
+    flags = ["-std=c99", "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
+    import cffi.ffiplatform  # noqa: F401  (the build below links the sanitizers through the flags)
+
+    os.environ["LDFLAGS"] = os.environ.get("LDFLAGS", "") + " -fsanitize=address,undefined"
+    c = CController(d, report["prefix"], report["scalar"], extra_args=flags)
+    law, m, traj = rebuild(report)
+    g = law.gains
+    if traj is None:
+        lim = m.robot.position_limits
+        z = np.zeros(m.n)
+        st = c.initial_state()
+        for q in np.linspace(lim[:, 0], lim[:, 1], 500):
+            c.step(st, q, z, q, z, z)
+    else:
+        h = g.dt / max(1, int(round(g.dt / 0.001)))
+        simulate(Plant(m), c.step, traj, float(traj.tf), g.dt, h, 0.2, state=c.initial_state())
+    print("closed loop ran clean under address and undefined-behaviour sanitizers")
+
+
+def check_op_count(d: Path, report: dict) -> Check:
+    if shutil.which("g++") is None:
+        return Check("operation count", None, "g++ not installed")
+    prefix, n = report["prefix"], report["n"]
+    counting = resources.files("firmware_sim").joinpath("counting.hpp")
+    with tempfile.TemporaryDirectory() as tmp:
+        shutil.copy(str(counting), f"{tmp}/counting.hpp")
+        args = ", ".join(["zgc q[N]", "qd[N]", "qr[N]", "qdr[N]", "qddr[N]", "tau[N]"])
+        harness = f"""#include "counting.hpp"
+zg_counts zg_n;
+#include "{d.resolve() / (prefix + '.c')}"
+#include <cstdio>
+int main() {{
+    const int N = {n};
+    {args};
+    for (int i = 0; i < N; ++i) {{ q[i] = 0.1 * (i + 1); qd[i] = -0.2 * (i + 1); qr[i] = 0.05 * i; qdr[i] = 0.3; qddr[i] = -0.4 + 0.1 * i; }}
+    {prefix}_state s;
+    {prefix}_init(&s);
+    zg_n = zg_counts();
+    {prefix}_step(&s, q, qd, qr, qdr, qddr, tau);
+    std::printf("%lu %lu %lu %lu %lu %lu %lu %lu\\n", zg_n.add, zg_n.mul, zg_n.div, zg_n.sqrt_, zg_n.sin_, zg_n.cos_, zg_n.call, zg_n.cmp);
+    return 0;
+}}
+"""
+        Path(f"{tmp}/harness.cpp").write_text(harness)
+        r = _run(["g++", "-std=c++11", "-O0", f"-D{prefix.upper()}_REAL=zgc", f"-I{d.resolve()}", "-I" + tmp, f"{tmp}/harness.cpp",
+                  "-o", f"{tmp}/harness"])
+        if r.returncode != 0:
+            return Check("operation count", False, "instrumented build failed: " + (r.stderr.strip().splitlines() or [""])[0])
+        counts = [int(v) for v in _run([f"{tmp}/harness"]).stdout.split()]
+    kinds = ("add", "mul", "div", "sqrt", "sin", "cos", "call", "cmp")
+    dynamic = dict(zip(kinds, counts))
+    static = {k: report["ops"][k] for k in kinds}
+    same = dynamic == static
+    return Check("operation count", same, f"executed {sum(counts)} operations in one step, report.json says {report['ops']['total']}"
+                 + ("" if same else f": {dynamic} vs {static}"))
+
+
+def verify(directory: str | Path) -> list[Check]:
+    report, d = load(directory)
+    prefix, scalar = report["prefix"], report["scalar"]
+    law, m, traj = rebuild(report)
+    checks = []
+    gen = render(law, report["law"], scalar, prefix, traj, report["zeta"], report["ops_exact"])
+    same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
+    checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
+    checks += check_compilers(d, prefix)
+    c = CController(d, prefix, scalar)
+    rng = np.random.default_rng(0)
+    checks.append(check_torques(c, law, traj, m, scalar, rng))
+    checks.append(check_closed_loop(c, law, traj, m, scalar))
+    checks.append(check_sanitizers(d, prefix, scalar))
+    checks.append(check_op_count(d, report))
+    return checks
+
+
+def table(checks: list[Check]) -> str:
+    width = max(len(c.name) for c in checks)
+    rows = []
+    for c in checks:
+        verdict = "skip" if c.passed is None else ("pass" if c.passed else "FAIL")
+        rows.append(f"{verdict:<5} {c.name:<{width}}  {c.detail}")
+    return "\n".join(rows)
