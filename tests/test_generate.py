@@ -1,0 +1,164 @@
+"""The generated C: IR, printer, templates, host-in-the-loop verification and the compile gates."""
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+import generator
+from firmware_sim.cbuild import CController
+from firmware_sim.verify import check_compilers, check_op_count, verify
+from generator import ir
+from generator.control import make_gains
+from generator.control.factory import make_law
+from generator.controller import build
+from generator.generate import exact_ops, render, write
+from generator.printer import literal
+
+ARM_NEEDED = "install gcc-arm-none-eabi and libnewlib-arm-none-eabi (.ci/run does)"
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return generator.exact_model("bartoszewicz3"), generator.load_trajectory("bartoszewicz3_default")
+
+
+@pytest.fixture(scope="module", params=[("robust", "double"), ("adaptive", "float"), ("exact", "double")])
+def generated(request, arm, tmp_path_factory):
+    m, traj = arm
+    name, scalar = request.param
+    law = make_law(name, m, make_gains(3, dt=0.004), traj, zeta=2)
+    gen = render(law, name, scalar, None, traj, 2, exact_ops(law))
+    out = tmp_path_factory.mktemp(f"{name}_{scalar}")
+    write(gen, out)
+    return law, gen, out, scalar
+
+
+@pytest.mark.parametrize("name", ["exact", "robust", "adaptive", "exact-adaptive", "simplified"])
+def test_ir_evaluates_to_the_python_law(arm, name):
+    m, traj = arm
+    law = make_law(name, m, make_gains(3), traj, zeta=2)
+    built = build(law)
+    assert built.form in built.candidates and len(built.candidates) >= 1
+    rng = np.random.default_rng(3)
+    for t in (0.3, 1.7, 3.9):
+        qr, qdr, qddr = traj.sample(t)
+        q, qd = qr + rng.uniform(-0.2, 0.2, 3), qdr + rng.uniform(-0.5, 0.5, 3)
+        st = law.initial_state()
+        vals = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": st.copy()}
+        ref = law.step(st, q, qd, qr, qdr, qddr)
+        out = ir.evaluate(built.program, vals)
+        assert np.allclose(out["tau"], ref, rtol=1e-12, atol=1e-12)
+        if "theta_next" in out:
+            assert np.allclose(out["theta_next"], st, rtol=1e-12, atol=1e-12)
+
+
+def test_literals():
+    assert literal(3.0, "double") == "3.0" and literal(-0.25, "double") == "(-0.25)"
+    assert literal(0.1, "float") == "0.1f" and literal(1e-5, "float") == "1e-05f" and literal(2.0, "float") == "2.0f"
+    assert float(literal(np.pi, "double")) == np.pi  # round-trips
+
+
+def test_generated_c_follows_the_rules(generated):
+    law, gen, out, scalar = generated
+    c = (out / f"{gen.prefix}.c").read_text()
+    h = (out / f"{gen.prefix}.h").read_text()
+    for bad in ("malloc", "free(", "static " + gen.prefix + "_real " + gen.prefix + "_theta0"):
+        assert bad not in c or bad.startswith("static const")
+    assert "static const" in c or gen.built.state_size == 0
+    # every external symbol carries the prefix
+    externals = subprocess.run(["nm", "-g", "--defined-only", _object(out, gen.prefix)], capture_output=True, text=True).stdout
+    names = [line.split()[-1] for line in externals.splitlines() if line.strip()]
+    assert names and all(n.startswith(gen.prefix + "_") for n in names), names
+    if scalar == "float":
+        assert "double" not in c and "sin(" not in c.replace("sinf(", "") and "cos(" not in c.replace("cosf(", "")
+    assert f"zeta = {gen.report['zeta']}" in h and gen.report["digest"] in h and "operations per step" in h
+    report = json.loads((out / "report.json").read_text())
+    for key in ("robot", "n", "p", "zeta", "law", "scalar", "prefix", "dt", "gains", "selected", "bounds", "ops", "ops_exact"):
+        assert key in report
+    assert set(report["ops"]) >= {"add", "mul", "div", "sqrt", "sin", "cos", "call", "cmp", "total"}
+
+
+def _object(out, prefix):
+    obj = str(out / f"{prefix}.o")
+    subprocess.run(["gcc", "-std=c99", "-O2", "-c", str(out / f"{prefix}.c"), "-o", obj], check=True)
+    return obj
+
+
+def test_regeneration_is_byte_identical(generated, arm):
+    law, gen, out, scalar = generated
+    m, traj = arm
+    again = render(law, gen.report["law"], scalar, None, traj, 2, gen.report["ops_exact"])
+    assert again.files == gen.files
+
+
+def test_compile_gates(generated):
+    _, gen, out, _ = generated
+    checks = {c.name: c for c in check_compilers(out, gen.prefix)}
+    assert checks["gcc strict"].passed, checks["gcc strict"].detail
+    if shutil.which("clang"):
+        assert checks["clang strict"].passed, checks["clang strict"].detail
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip(ARM_NEEDED)
+    assert checks["cortex-m4 build"].passed and "text" in checks["cortex-m4 build"].detail
+    assert checks["no allocator"].passed
+
+
+def test_instrumented_count_equals_the_static_count(generated):
+    _, gen, out, _ = generated
+    c = check_op_count(out, gen.report)
+    assert c.passed, c.detail
+
+
+def test_c_torque_equals_the_python_law(generated, arm):
+    law, gen, out, scalar = generated
+    m, traj = arm
+    c = CController(out, gen.prefix, scalar)
+    tol = 1e-10 if scalar == "double" else 1e-4
+    rng = np.random.default_rng(1)
+    lim = m.robot.position_limits
+    for _ in range(200):
+        qr = rng.uniform(lim[:, 0], lim[:, 1])
+        qdr, qddr = rng.uniform(-2, 2, 3), rng.uniform(-5, 5, 3)
+        q, qd = qr + rng.uniform(-0.3, 0.3, 3), qdr + rng.uniform(-1, 1, 3)
+        a = c.step(c.initial_state(), q, qd, qr, qdr, qddr)
+        b = law.step(law.initial_state(), q, qd, qr, qdr, qddr)
+        assert np.abs(a - b).max() <= tol * max(1.0, np.abs(b).max())
+
+
+def test_verify_passes_everything(generated):
+    _, gen, out, _ = generated
+    checks = verify(out)
+    failed = [(c.name, c.detail) for c in checks if c.passed is False]
+    assert not failed
+    names = {c.name for c in checks}
+    assert {"regenerate", "gcc strict", "torques", "closed loop", "sanitizers", "operation count"} <= names
+
+
+def test_verify_notices_an_edited_file(generated, tmp_path):
+    _, gen, out, _ = generated
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    c = copy / f"{gen.prefix}.c"
+    c.write_text(c.read_text().replace("tau[0] =", "tau[0] = 1.0 +", 1))
+    checks = {ch.name: ch for ch in verify(copy)}
+    assert checks["regenerate"].passed is False and checks["torques"].passed is False
+
+
+def test_cli_generate_and_verify(tmp_path):
+    def zetagen(*args):
+        return subprocess.run(["python3", "-m", "generator", *args], cwd=ROOT, capture_output=True, text=True)
+
+    out = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.004", "--prefix", "arm2", "--out", str(tmp_path / "g"))
+    assert out.returncode == 0, out.stderr
+    assert {p.name for p in (tmp_path / "g").iterdir()} == {"arm2.h", "arm2.c", "arm2.mk", "arm2.cmake", "report.json"}
+    v = zetagen("verify", str(tmp_path / "g"))
+    assert v.returncode == 0, v.stdout + v.stderr
+    assert "all checks passed" in v.stdout
+    for extra, field in ((["--law", "robust"], "--zeta"), (["--law", "exact", "--prefix", "9x"], "--prefix"),
+                         (["--law", "exact", "--scalar", "half"], "--scalar"), (["--law", "exact"], "--dt")):
+        bad = zetagen("generate", "bartoszewicz3", *extra, "--out", str(tmp_path / "bad"))
+        assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+        assert not (tmp_path / "bad").exists()
