@@ -238,6 +238,41 @@ def _verify(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _ops(args: argparse.Namespace) -> None:
+    import json
+
+    from firmware_sim.opsweep import ops_sweep
+
+    from .ir import KINDS
+    from .model import exact_model
+
+    m = exact_model(args.robot)
+    if not args.zeta_sweep:
+        raise InputError("command line", "--zeta-sweep", "(missing)", "--zeta-sweep (the only mode so far)")
+    traj = _trajectory_for(m, args.trajectory)
+    g = _gains(args, m.n)
+    result = ops_sweep(m, traj, g)
+    if args.json:
+        sys.stdout.write(json.dumps(result, indent=2, default=float) + "\n")
+        return
+    head = "zeta " + " ".join(f"{k:>5}" for k in KINDS) + "  total  bound      RMS q_e   max|q_e| last 1 s"
+    print(f"{m.robot.name}: simplified law (Eq. 34, Eq. 9 bounds) at T_s = {g.dt * 1e3:g} ms along {traj.name}")
+    print(head)
+    for r in result["rows"]:
+        o = r["ops"]
+        print(f"{r['zeta']:>4} " + " ".join(f"{o[k]:>5}" for k in KINDS) + f"  {o['total']:>5}  {r['largest_bound']:<9.3g}  "
+              f"{r['rms_error']:<8.4g}  {r['max_error_last_second']:.4g}")
+    e = result["exact"]
+    print(f"exact law ({e['form']}): {e['ops']['total']} operations, RMS q_e {e['rms_error']:.4g} rad")
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from firmware_sim.demo import run
+
+    summary = run(args.out, say=lambda msg: print(msg, flush=True))
+    return 1 if any(v is False for v in summary["checks"].values()) else 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
     p.add_argument("--version", action="version", version=f"zetagen {__version__}")
@@ -289,6 +324,17 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="generate even if the sampled loop is predicted unstable")
     s.add_argument("--out", required=True, help="output directory")
     s.set_defaults(run=_generate)
+    s = sub.add_parser("ops", help="operations per step, bound and tracking for every zeta")
+    s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
+    s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
+    s.add_argument("--zeta-sweep", action="store_true", help="every zeta from 1 to p")
+    s.add_argument("--gains", help="a gains TOML file")
+    s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
+    s.add_argument("--json", action="store_true", help="print the sweep as JSON")
+    s.set_defaults(run=_ops)
+    s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
+    s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
+    s.set_defaults(run=_demo)
     s = sub.add_parser("verify", help="compile a generated controller and check it host-in-the-loop")
     s.add_argument("dir", help="a directory written by zetagen generate")
     s.set_defaults(run=_verify)

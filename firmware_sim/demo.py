@@ -1,0 +1,95 @@
+"""`zetagen demo`: the whole job on the paper's arm, with progress on the terminal.
+
+bartoszewicz3, the paper's gains, the robust law (Eq. 34 with the Eq. 44 bounds
+for a last-link mass of 0.8 to 1.2 of nominal) at zeta = 2; the sampling period
+is the paper's 10 ms if the sampled-data check finds the loop stable there,
+otherwise the largest of 5, 2, 1 ms that it finds stable. Generates the C,
+verifies it host-in-the-loop, runs it in closed loop against the plant with
+the last link at 1.2 of its mass, and writes everything into the output folder.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import generator
+from generator.control import make_gains
+from generator.control.factory import make_law
+from generator.generate import exact_ops, render, write
+
+from . import plots
+from .cbuild import CController
+from .loop import simulate
+from .plant import Plant
+from .runs import summarize
+from .sampled import check
+from .verify import table, verify
+
+ROBOT, LAW, ZETA, PAYLOAD = "bartoszewicz3", "robust", 2, 1.2
+PERIODS = (0.01, 0.005, 0.002, 0.001)
+
+
+def run(out: str | Path = "zetagen-demo", say=print) -> dict:
+    out = Path(out)
+    t0 = time.perf_counter()
+
+    def step(msg: str) -> None:
+        say(f"[{time.perf_counter() - t0:5.1f} s] {msg}")
+
+    step(f"exact model of {ROBOT}")
+    m = generator.exact_model(ROBOT)
+    traj = generator.load_trajectory(generator.default_trajectory(ROBOT))
+    step(f"p = {m.p} basis functions; simplifying to zeta = {ZETA} along {traj.name}, bounds over the payload set")
+    chosen, law, verdicts = None, None, []
+    for ts in PERIODS:
+        g = make_gains(m.n, dt=ts)
+        law = make_law(LAW, m, g, traj, ZETA)
+        v = check(Plant(m, PAYLOAD), law, traj, ts, points=21)
+        verdicts.append(v)
+        step(v.summary())
+        if v.stable:
+            chosen = ts
+            break
+    if chosen is None:
+        raise RuntimeError("no sampling period of 10, 5, 2 or 1 ms is stable for the demo")
+    if chosen != PERIODS[0]:
+        step(f"the paper's 10 ms is unstable for this arm: using {chosen * 1e3:g} ms, the largest of 5, 2, 1 ms that is stable")
+    step("generating C (double)")
+    gen = render(law, LAW, "double", None, traj, ZETA, exact_ops(law))
+    write(gen, out)
+    step(f"wrote {', '.join(sorted(gen.files))} into {out}/")
+    step("verifying: compilers, Cortex-M4 build, torques, closed loop, sanitizers, operation count")
+    checks = verify(out)
+    say(table(checks))
+    step(f"closed loop with the compiled controller, last-link mass {PAYLOAD}x, {traj.tf:g} s")
+    c = CController(out, gen.prefix, "double")
+    h = chosen / max(1, int(round(chosen / 0.001)))
+    cl = simulate(Plant(m, PAYLOAD), c.step, traj, float(traj.tf), chosen, h, 0.2, state=c.initial_state())
+    summ = summarize(LAW, cl, m, law.gains, chosen, PAYLOAD)
+    plots.trajectory(cl, out / "trajectory.png", f"{ROBOT}, generated {LAW} law: desired (dashed) and actual")
+    plots.torques({LAW: cl}, out / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques")
+    for j in range(m.n):
+        plots.error({LAW: cl}, j, out / f"error_q{j + 1}.png", f"{ROBOT}, generated {LAW} law: q_e{j + 1}")
+    ops, ops_exact = gen.report["ops"], gen.report["ops_exact"]
+    summary = {
+        "robot": ROBOT, "law": LAW, "zeta": ZETA, "dt": chosen, "paper_dt_stable": verdicts[0].stable,
+        "spectral_radius": verdicts[-1].spectral_radius, "ops": ops, "ops_exact": ops_exact,
+        "largest_bound": float(law.simplified.bounds["alpha"].max()), "payload": PAYLOAD,
+        "rms_error": summ.rms_error, "max_error_final_second": summ.max_error_final_second,
+        "checks": {ch.name: ch.passed for ch in checks}, "seconds": time.perf_counter() - t0,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    say("")
+    say(f"operations per step: simplified {LAW} law {ops['total']} (sin {ops['sin']}, cos {ops['cos']}), "
+        f"exact law {ops_exact['total']} (sin {ops_exact['sin']}, cos {ops_exact['cos']})")
+    say(f"bounds: largest coefficient error (Eq. 9) {summary['largest_bound']:.3g}; Eq. 44 over the payload set: "
+        f"dG = {np.round(law.dG, 3).tolist()} N m")
+    say(f"tracking from 0.2 rad with a {PAYLOAD}x last link at T_s = {chosen * 1e3:g} ms: RMS q_e {summ.rms_error:.4f} rad, "
+        f"max |q_e| over the last second {summ.max_error_final_second:.4f} rad")
+    failed = [ch.name for ch in checks if ch.passed is False]
+    say(f"verification: {'FAILED ' + ', '.join(failed) if failed else 'all checks passed'}; plots and files in {out}/")
+    step("done")
+    return summary

@@ -1,0 +1,56 @@
+"""Operations per step against zeta, with the bound and the closed-loop tracking each zeta gives.
+
+For every zeta the simplified law (Eq. 34 with the Eq. 9 bounds of the
+trajectory simplification) is lowered to the IR and counted, and run in closed
+loop against the nominal plant from 0.2 rad initial error. Zetas past the
+largest term count give the exact model, so they repeat the last row.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from generator.control import ExactLaw, SimplifiedLaw
+from generator.controller import build
+from generator.simplify import sweep
+
+from .loop import simulate
+from .plant import Plant
+
+
+def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None) -> dict:
+    """{"rows": [...], "exact": {...}}: per zeta the ops (by kind), cycles, largest bound, RMS and final max |q_e|."""
+    zetas = list(range(1, m.p + 1)) if zetas is None else list(zetas)
+    t_final = float(traj.tf) if t_final is None else t_final
+    h = gains.dt / max(1, int(round(gains.dt / 0.001)))
+    plant = Plant(m)
+
+    def closed_loop(law) -> tuple[float, float]:
+        cl = simulate(plant, law.step, traj, t_final, gains.dt, h, 0.2)
+        if cl.diverged:
+            return float("inf"), float("inf")
+        last = cl.t >= cl.t[-1] - 1.0
+        return float(np.sqrt(np.mean(cl.qe**2))), float(np.abs(cl.qe[last]).max())
+
+    top = int(np.count_nonzero(m.K, axis=1).max())
+    rows, cache = [], None
+    for s in sweep(m, traj, zetas=zetas):
+        if s.zeta > top and cache is not None:
+            rows.append(dict(cache, zeta=s.zeta))
+            continue
+        law = SimplifiedLaw(s, gains)
+        b = build(law)
+        rms, last = closed_loop(law)
+        row = {"zeta": s.zeta, "form": b.form, "ops": b.program.ops(), "cycles": b.program.cycles(),
+               "largest_bound": float(s.bounds["alpha"].max()), "functions": len(s.used_functions()),
+               "rms_error": rms, "max_error_last_second": last}
+        rows.append(row)
+        if s.zeta >= top:
+            cache = row
+        if say:
+            say(f"zeta {s.zeta}: {row['ops']['total']} operations, bound {row['largest_bound']:.3g}, RMS q_e {rms:.4g} rad")
+    ex = ExactLaw(m, gains)
+    b = build(ex)
+    rms, last = closed_loop(ex)
+    exact = {"form": b.form, "ops": b.program.ops(), "cycles": b.program.cycles(), "candidates": b.candidates,
+             "rms_error": rms, "max_error_last_second": last}
+    return {"robot": m.robot.name, "trajectory": traj.name, "dt": gains.dt, "t_final": t_final, "rows": rows, "exact": exact}
