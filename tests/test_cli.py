@@ -162,3 +162,26 @@ def test_paper_writes_figures_data_and_the_table(tmp_path):
     assert summary["limits"]["paper"]["exact@1"] < 0.01  # 10 ms is past the limit for this arm
     doc = (tmp_path / "repro.md").read_text()
     assert "](paper/ts10ms_fig2.png)" in doc and "| claim | where | measured | holds |" in doc
+
+
+def test_demo_runs_the_whole_job(tmp_path):
+    out = zetagen("demo", "--out", str(tmp_path / "demo"))
+    assert out.returncode == 0, out.stdout + out.stderr
+    names = {p.name for p in (tmp_path / "demo").iterdir()}
+    assert {"bartoszewicz3.h", "bartoszewicz3.c", "report.json", "summary.json", "trajectory.png", "torques.png"} <= names
+    summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
+    assert all(v is not False for v in summary["checks"].values())
+    assert summary["dt"] in (0.01, 0.005, 0.002, 0.001) and summary["seconds"] < 60
+    assert "all checks passed" in out.stdout and "[" in out.stdout  # progress lines
+
+
+def test_ops_zeta_sweep():
+    out = zetagen("ops", "planar2", "--zeta-sweep", "--dt", "0.002", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    m = generator.exact_model("planar2")
+    assert [r["zeta"] for r in data["rows"]] == list(range(1, m.p + 1))
+    assert data["rows"][-1]["largest_bound"] == 0.0
+    assert all(r["ops"]["total"] == sum(r["ops"][k] for k in ("add", "mul", "div", "sqrt", "sin", "cos", "call", "cmp")) for r in data["rows"])
+    bad = zetagen("ops", "planar2")
+    assert bad.returncode == 2 and "--zeta-sweep" in bad.stderr
