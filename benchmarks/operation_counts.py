@@ -89,8 +89,9 @@ def main() -> int:
         out += table(res) + [""]
     out += ["For comparison: Armstrong, Khatib and Burdick (1986) count 1165 operations (739 multiplications, 426 additions) for "
             "their explicit PUMA 560 model and 305 for its simplified form at a 1 % threshold; those count the dynamics alone, "
-            "ours the whole control law. The exact-law candidates here are the Lagrange–Euler expressions and the basis form; "
-            "a recursive Newton–Euler candidate is not built yet."]
+            "ours the whole control law. The exact-law candidates are the Lagrange–Euler expressions, the basis form, and "
+            "Newton–Euler recursions with the Christoffel C(q, qd) v obtained by automatic differentiation; the one-pass "
+            "modified recursion of Slotine and Li (a different factorisation of C) is not built yet."]
     (ROOT / "docs" / "operation-counts.md").write_text("\n".join(out) + "\n")
     print("wrote docs/operation-counts.md and docs/operation-counts.png")
     return 0

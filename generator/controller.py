@@ -4,7 +4,9 @@ The expressions are the same laws as `generator.control` (the numerical
 reference): Eqs. 16 and 21/25 for the exact model, Eqs. 34 and 46/49 for the
 simplified one. Candidates:
 - the model terms D a + C v + B qd + G of the exact law from the Lagrange-Euler
-  expressions, or from the basis expansion (alpha = K phi, then Eq. 1's multipliers);
+  expressions, from Newton-Euler recursions (D x by recursion, C v from the
+  Christoffel symbols by automatic differentiation of them: the same C), or from
+  the basis expansion (alpha = K phi, then Eq. 1's multipliers);
 - the basis functions by direct cos/sin of each joint combination, or from sin/cos
   of the single joints by angle-sum recurrences (cos(A + B) = cA cB - sA sB, ...).
 Each candidate is lowered and counted; the cheapest in estimated cycles (`ir.CYCLES`) is emitted.
@@ -19,6 +21,7 @@ import numpy as np
 from . import ir
 from .control import ExactAdaptiveLaw, ExactLaw, SimplifiedAdaptiveLaw, SimplifiedLaw
 from .control.exact import model_terms
+from .recursive import christoffel_terms
 
 
 @dataclass
@@ -148,6 +151,8 @@ def build(law, name: str = "step") -> Built:
         expr, sq, sqd, sa, sv, _ = model_terms(m, m.theta)
         lag = ca.substitute([expr], [sq, sqd, sa, sv], [q, qd, a, v])[0]
         cands["lagrange"] = (ir.lower(name, ins, [("tau", lag + feedback)]), 0, np.zeros(0))
+        rec = christoffel_terms(m.robot, m.B, q, qd, a, v)
+        cands["recursive"] = (ir.lower(name, ins, [("tau", rec + feedback)]), 0, np.zeros(0))
         used = list(range(m.p))
         for rec in (False, True):
             tau = _basis_model(m, m.K, used, q, qd, a, v, rec) + feedback

@@ -114,3 +114,20 @@ def _cholesky_solve(A: ca.SX, b: ca.SX) -> ca.SX:
     for i in reversed(range(n)):
         x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
     return ca.vertcat(*x)
+
+
+def christoffel_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX, v: ca.SX) -> ca.SX:
+    """D(q) a + C(q, qd) v + B qd + G(q), with C from the Christoffel symbols of Eq. 1, by recursions and AD.
+
+    D x is one recursion with qd = 0 and no gravity. With Gamma_ijk the Christoffel
+    symbols, (C v)_i = sum_jk Gamma_ijk qd_k v_j = 1/2 [Ddot v + d(D qd)/dq v - grad_q(qd^T D v)]_i:
+    two forward directional derivatives and one gradient of recursion outputs.
+    """
+    z = ca.SX.zeros(robot.n)
+
+    def D(x):
+        return inverse_dynamics(robot, q, z, x, gravity=False)
+
+    Dv = D(v)
+    Cv = 0.5 * (ca.jtimes(Dv, q, qd) + ca.jtimes(D(qd), q, v) - ca.gradient(ca.dot(qd, Dv), q))
+    return D(a) + Cv + inverse_dynamics(robot, q, z, z) + ca.DM(B) @ qd
