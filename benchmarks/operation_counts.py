@@ -33,6 +33,14 @@ ROBOTS = ("bartoszewicz3", "puma560")
 DT = 0.002
 
 
+def build_count(m) -> dict:
+    from generator.control import ExactLaw
+    from generator.controller import build
+
+    b = build(ExactLaw(m, make_gains(m.n, dt=DT), "slotine-li"))
+    return dict(b.program.ops(), cycles=b.program.cycles())
+
+
 def table(result: dict) -> list[str]:
     lines = ["| ζ | " + " | ".join(KINDS) + " | total | est. cycles | functions | largest δα (Eq. 9) | RMS q_e (rad) | max \\|q_e\\| last 1 s (rad) |",
              "|" + "---|" * (len(KINDS) + 7)]
@@ -81,7 +89,13 @@ def main() -> int:
            f"(W = 40I, P_qq = 4I, Ω = I), T_s = {DT * 1e3:g} ms, from 0.2 rad initial error, nominal payload, along the robot's "
            "default trajectory. Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
            "![operations against ζ](operation-counts.png)", ""]
+    from generator.controller import cheapest_exact
+
     for name, res in results.items():
+        m = generator.exact_model(name)
+        law, b = cheapest_exact(m, make_gains(m.n, dt=DT))
+        res["exact"].update(form=b.form, ops=b.program.ops(), cycles=b.program.cycles(),
+                            candidates=dict(res["exact"]["candidates"], **{"slotine-li": build_count(m)}))
         e = res["exact"]
         out += [f"## {name}", "",
                 f"Exact law (Eq. 16): **{e['ops']['total']} operations** ({e['form']}; candidates: "
@@ -89,9 +103,10 @@ def main() -> int:
         out += table(res) + [""]
     out += ["For comparison: Armstrong, Khatib and Burdick (1986) count 1165 operations (739 multiplications, 426 additions) for "
             "their explicit PUMA 560 model and 305 for its simplified form at a 1 % threshold; those count the dynamics alone, "
-            "ours the whole control law. The exact-law candidates are the Lagrange–Euler expressions, the basis form, and "
-            "Newton–Euler recursions with the Christoffel C(q, qd) v obtained by automatic differentiation; the one-pass "
-            "modified recursion of Slotine and Li (a different factorisation of C) is not built yet."]
+            "ours the whole control law (with friction and rotor inertia). The exact-law candidates are the Lagrange–Euler "
+            "expressions, the basis form (direct or by angle-sum recurrences), Newton–Euler recursions with the Christoffel "
+            "C(q, qd) v by automatic differentiation, and the one-pass modified recursion of Slotine and Li (a different "
+            "factorisation of C with the same torques and Ddot - 2C skew-symmetric); the cheapest in estimated cycles is emitted."]
     (ROOT / "docs" / "operation-counts.md").write_text("\n".join(out) + "\n")
     print("wrote docs/operation-counts.md and docs/operation-counts.png")
     return 0

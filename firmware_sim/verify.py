@@ -67,7 +67,8 @@ def rebuild(report: dict):
     gd = report["gains"]
     g = make_gains(m.n, gd["W"], gd["Pqq"], gd["Omega"], gd["Ptheta"], report["dt"], gd["boundary_layer"], tuple(gd["payload_range"]))
     law = make_law(report["law"], m, g, traj, report["zeta"], boundary_layer=gd["boundary_layer"],
-                   workspace=report.get("domain") == "workspace")
+                   workspace=report.get("domain") == "workspace",
+                   coriolis="slotine-li" if report["form"] == "slotine-li" else "christoffel")
     return law, m, traj
 
 

@@ -213,7 +213,12 @@ def _generate(args: argparse.Namespace) -> None:
             raise InputError("command line", "--boundary-layer", args.boundary_layer, "a positive width (rad/s)")
         g = make_gains(m.n, g.W, g.Pqq, g.Omega, g.ptheta_spec, g.dt, args.boundary_layer if args.boundary_layer else g.boundary_layer,
                        lo_hi, g.source)
-    law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace)
+    if args.law == "exact":
+        from .controller import cheapest_exact
+
+        law, _ = cheapest_exact(m, g)
+    else:
+        law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace)
     if traj is not None:
         verdict = check(Plant(m), law, traj, g.dt)
         print(verdict.summary(), file=sys.stderr)

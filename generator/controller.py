@@ -21,7 +21,7 @@ import numpy as np
 from . import ir
 from .control import ExactAdaptiveLaw, ExactLaw, SimplifiedAdaptiveLaw, SimplifiedLaw
 from .control.exact import model_terms
-from .recursive import christoffel_terms
+from .recursive import christoffel_terms, slotine_li_terms
 
 
 @dataclass
@@ -146,6 +146,9 @@ def build(law, name: str = "step") -> Built:
     feedback = -ca.DM(g.K) @ s + ca.DM(g.Pqq) @ qe
     ins = [("q", q), ("qd", qd), ("qr", qr), ("qdr", qdr), ("qddr", qddr)]
     cands: dict[str, tuple[ir.Program, int, np.ndarray]] = {}
+    if isinstance(law, ExactLaw) and law.coriolis == "slotine-li":
+        tau = slotine_li_terms(law.model.robot, law.model.B, q, qd, a, v) + feedback
+        return _best({"slotine-li": (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))})
     if isinstance(law, ExactLaw):
         m = law.model
         expr, sq, sqd, sa, sv, _ = model_terms(m, m.theta)
@@ -190,6 +193,18 @@ def build(law, name: str = "step") -> Built:
             cands["basis-" + ("recurrence" if rec else "direct")] = (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))
         return _best(cands)
     raise TypeError(f"build: {type(law).__name__} is not a control law")
+
+
+def cheapest_exact(m, gains) -> tuple[ExactLaw, Built]:
+    """The exact law (Eq. 16) in whichever C factorisation lowers to fewer estimated cycles."""
+    best = None
+    for coriolis in ("christoffel", "slotine-li"):
+        law = ExactLaw(m, gains, coriolis)
+        b = build(law)
+        key = (b.candidates[b.form]["cycles"], b.candidates[b.form]["total"])
+        if best is None or key < best[0]:
+            best = (key, law, b)
+    return best[1], best[2]
 
 
 def _multiplier_matrix(indices, n: int, qd, v, a) -> ca.SX:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .control import ExactLaw, SimplifiedLaw
+from .control import SimplifiedLaw
 from .controller import Built, build
 from .errors import InputError
 from .ir import KINDS
@@ -130,9 +130,11 @@ def _bounds(law, m) -> dict | None:
 
 
 def exact_ops(law) -> dict:
-    """The operation counts of the exact law (Eq. 16) with the same gains: the report's `ops_exact`."""
+    """The operation counts of the exact law (Eq. 16) with the same gains, in its cheapest form: `ops_exact`."""
+    from .controller import cheapest_exact
+
     m = law.model if hasattr(law, "model") else law.simplified.model
-    built = build(law if isinstance(law, ExactLaw) else ExactLaw(m, law.gains))
+    _, built = cheapest_exact(m, law.gains)
     ops = built.program.ops()
     ops["cycles"] = built.program.cycles()
     return ops

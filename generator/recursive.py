@@ -131,3 +131,79 @@ def christoffel_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX
     Dv = D(v)
     Cv = 0.5 * (ca.jtimes(Dv, q, qd) + ca.jtimes(D(qd), q, v) - ca.gradient(ca.dot(qd, Dv), q))
     return D(a) + Cv + inverse_dynamics(robot, q, z, z) + ca.DM(B) @ qd
+
+
+def _mcross(w1, u1, w2, u2):
+    """Spatial motion cross product (w1, u1) x (w2, u2)."""
+    return ca.cross(w1, w2), ca.cross(w1, u2) + ca.cross(u1, w2)
+
+
+def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX, v: ca.SX) -> ca.SX:
+    """D(q) a + C~(q, qd) v + B qd + G(q) in one modified recursion (the form of Slotine and Li's adaptive controller).
+
+    C~ is not the Christoffel C of Eq. 1 but another factorisation of the same
+    Coriolis and centrifugal torques (C~ qd = C qd) for which Ddot - 2 C~ is
+    skew-symmetric too, so the Lyapunov argument of Eqs. 15-19 holds unchanged.
+    Per body, in spatial (body-frame) terms with velocity V = (w, u), the
+    reference velocity V_r = J v and acceleration A_r = J a + Jdot v:
+        V_r,i = X_i V_r,i-1 + S_i v_i,   A_r,i = X_i A_r,i-1 + S_i a_i + V_r,i x S_i qd_i,
+        F_i = M_i A_r,i + B_i(V_i) V_r,i,   B(V) = 1/2 [V x* M + M (V x) - bar(M V)],
+    with bar(n, f) = [[n x, f x], [f x, 0]], which makes B(V) skew and B(V) V = V x* M V.
+    """
+    n = robot.n
+    bodies = robot.bodies()
+    g = ca.DM(robot.gravity)
+    w, u = ca.DM.zeros(3), ca.DM.zeros(3)  # actual spatial velocity of the parent
+    wr, ur = ca.DM.zeros(3), ca.DM.zeros(3)  # reference velocity
+    dwr, dur = ca.DM.zeros(3), -g  # reference acceleration; gravity as a base acceleration
+    frames, forces = [], []
+    for i, joint in enumerate(robot.joints):
+        ax = ca.DM(joint.axis)
+        pl = joint.placement
+        Rp, p = ca.DM(pl[:3, :3]), ca.DM(pl[:3, 3])
+        if joint.kind == "revolute":
+            R = Rp @ _rotation(joint.axis, q[i])
+        else:
+            R = Rp
+            p = p + Rp @ ax * q[i]
+
+        def carry(wp, up):
+            return R.T @ wp, R.T @ (up + ca.cross(wp, p))
+
+        Sw, Su = (ax, ca.DM.zeros(3)) if joint.kind == "revolute" else (ca.DM.zeros(3), ax)
+        w, u = carry(w, u)
+        w, u = w + Sw * qd[i], u + Su * qd[i]
+        wr, ur = carry(wr, ur)
+        wr, ur = wr + Sw * v[i], ur + Su * v[i]
+        dwr, dur = carry(dwr, dur)
+        cw, cu = _mcross(wr, ur, Sw * qd[i], Su * qd[i])
+        dwr, dur = dwr + Sw * a[i] + cw, dur + Su * a[i] + cu
+        body = bodies[i]
+        m, h, Io = body.mass, ca.DM(body.first_moment), ca.DM(body.inertia_origin)
+
+        def M(wx, ux):
+            return Io @ wx + ca.cross(h, ux), m * ux - ca.cross(h, wx)
+
+        # M A_r + B(V) V_r = M (A_r + 1/2 V x V_r) + 1/2 [V x* (M V_r) - bar(M V) V_r]  (M is linear: one product less)
+        cw2, cu2 = _mcross(w, u, wr, ur)
+        nA, fA = M(dwr + 0.5 * cw2, dur + 0.5 * cu2)
+        n1, f1 = M(wr, ur)
+        nv, fv = M(w, u)
+        # V x* (M V_r) - bar(M V) V_r, the two cross terms of each part written out
+        N = nA + 0.5 * (ca.cross(w, n1) + ca.cross(u, f1) - ca.cross(nv, wr) - ca.cross(fv, ur))
+        F = fA + 0.5 * (ca.cross(w, f1) - ca.cross(fv, wr))
+        frames.append((R, p, ax, joint.kind))
+        forces.append((F, N))
+    tau = [None] * n
+    f_next = n_next = None
+    for i in reversed(range(n)):
+        F, N = forces[i]
+        f, nm = F, N
+        if f_next is not None:
+            R1, p1, _, _ = frames[i + 1]
+            f = f + R1 @ f_next
+            nm = nm + R1 @ n_next + ca.cross(p1, R1 @ f_next)
+        _, _, ax, kind = frames[i]
+        tau[i] = ca.dot(ax, nm if kind == "revolute" else f) + robot.armature[i] * a[i]
+        f_next, n_next = f, nm
+    return ca.vertcat(*tau) + ca.DM(B) @ qd

@@ -210,3 +210,35 @@ def test_the_alternative_to_dC1_below_Eq_40(arm):
     diff = b.step(None, q, qd, qr, qdr, qddr) - a.step(None, q, qd, qr, qdr, qddr)
     assert a.k > s.bounds["C"].sum()
     assert np.allclose(diff, a.k * sv - np.sign(sv) * (s.bounds["C"] @ np.abs(sv)), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_slotine_li_recursion_is_a_valid_factorisation(name):
+    """With v = qd and a = qdd it is the exact model; its D is the model's; Ddot - 2 C~ is skew-symmetric."""
+    from generator.recursive import slotine_li_terms
+
+    m = generator.exact_model(name)
+    n = m.n
+    q, qd, a, v = (ca.SX.sym(k, n) for k in ("q", "qd", "a", "v"))
+    y = slotine_li_terms(m.robot, m.B, q, qd, a, v)
+    f = ca.Function("f", [q, qd, a, v], [y, ca.jacobian(y, v), ca.jacobian(y, a)])
+    Q, QD, QDD = random_states(m.robot, 10, 4)
+    for k in range(10):
+        tau, Cv, Da = (np.array(x) for x in f(Q[k], QD[k], QDD[k], QD[k]))
+        assert np.allclose(tau.ravel(), m.tau(Q[k], QD[k], QDD[k]), rtol=1e-12, atol=1e-10)
+        assert np.allclose(Da, m.D(Q[k]), rtol=1e-12, atol=1e-12)
+        C = Cv  # y is linear in v through C~(q, qd) v alone
+        eps = 1e-6
+        Ddot = (m.D(Q[k] + eps * QD[k]) - m.D(Q[k] - eps * QD[k])) / (2 * eps)
+        N = Ddot - 2 * C
+        # central differences: 1e-9 of the entries' size covers their truncation and rounding
+        assert np.abs(N + N.T).max() <= 1e-7 * max(1.0, np.abs(Ddot).max())
+
+
+def test_slotine_li_law_decreases_V(arm):
+    """The exact law with the recursion's factorisation keeps V decreasing (h = T_s = 1 ms)."""
+    m, traj = arm
+    g = make_gains(3, dt=0.001)
+    law = make_law("exact", m, g, traj, coriolis="slotine-li")
+    cl, _ = run("exact", m, g, traj, 2.0, law=law)
+    assert np.all(np.diff(V_of(m, g, cl)) < 0)

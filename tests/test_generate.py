@@ -162,3 +162,18 @@ def test_cli_generate_and_verify(tmp_path):
         bad = zetagen("generate", "bartoszewicz3", *extra, "--out", str(tmp_path / "bad"))
         assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
         assert not (tmp_path / "bad").exists()
+
+
+def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
+    """The cheapest exact form for the 6-joint arm is the modified recursion; its C equals its Python law."""
+    from generator.controller import cheapest_exact
+
+    m = generator.exact_model("puma560")
+    traj = generator.load_trajectory("puma560_default")
+    law, built = cheapest_exact(m, make_gains(6, W=10.0))
+    assert law.coriolis == "slotine-li" and built.form == "slotine-li"
+    assert built.program.ops()["total"] < min(c["total"] for k, c in build(make_law("exact", m, make_gains(6, W=10.0), traj)).candidates.items())
+    gen = render(law, "exact", "double", None, traj, None, exact_ops(law))
+    write(gen, tmp_path)
+    checks = {c.name: c for c in verify(tmp_path)}
+    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}

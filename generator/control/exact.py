@@ -22,15 +22,28 @@ def model_terms(m: ExactModel, theta=None) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, 
 
 
 class ExactLaw:
-    """tau = D(q)(qdd_r - P12 qd_e) + C(q, qd)(qd_r - P12 q_e) + B qd + G(q) - (W + Pqq Omega^-1 Pqq) s + Pqq q_e (Eq. 16)."""
+    """tau = D(q)(qdd_r - P12 qd_e) + C(q, qd)(qd_r - P12 q_e) + B qd + G(q) - (W + Pqq Omega^-1 Pqq) s + Pqq q_e (Eq. 16).
+
+    coriolis: "christoffel" for the C of Eq. 1, or "slotine-li" for the factorisation of
+    the modified Newton-Euler recursion (`recursive.slotine_li_terms`): the same
+    torques along the motion (C qd is the same), and Ddot - 2C skew-symmetric in both.
+    """
 
     name = "exact"
 
-    def __init__(self, m: ExactModel, gains: Gains) -> None:
+    def __init__(self, m: ExactModel, gains: Gains, coriolis: str = "christoffel") -> None:
         if gains.n != m.n:
             raise ValueError(f"exact: gains are for {gains.n} joints; the model has {m.n}")
-        self.model, self.gains, self.n = m, gains, m.n
-        expr, q, qd, a, v, _ = model_terms(m, m.theta)
+        if coriolis not in ("christoffel", "slotine-li"):
+            raise ValueError(f"exact: coriolis = {coriolis!r}: expected 'christoffel' or 'slotine-li'")
+        self.model, self.gains, self.n, self.coriolis = m, gains, m.n, coriolis
+        if coriolis == "christoffel":
+            expr, q, qd, a, v, _ = model_terms(m, m.theta)
+        else:
+            from ..recursive import slotine_li_terms
+
+            q, qd, a, v = (ca.SX.sym(k, m.n) for k in ("q", "qd", "a", "v"))
+            expr = slotine_li_terms(m.robot, m.B, q, qd, a, v)
         self._f = ca.Function("exact_terms", [q, qd, a, v], [expr])
         self._K = gains.K
 

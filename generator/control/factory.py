@@ -10,7 +10,7 @@ from . import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, Si
 
 
 def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | None = None, qe0: float = 0.2,
-             qde0: float = 0.0, boundary_layer: float | None = None, workspace: bool = False):
+             qde0: float = 0.0, boundary_layer: float | None = None, workspace: bool = False, coriolis: str = "christoffel"):
     """The law `name` (one of LAWS) for the model, with the simplified model and bounds the simplified laws need.
 
     simplified: Eq. 34 with the Eq. 10 bounds over the E_q of the initial errors (Eqs. 41-43);
@@ -22,7 +22,7 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     if name not in LAWS:
         raise ValueError(f"law = {name!r}: expected one of {', '.join(LAWS)}")
     if name == "exact":
-        return ExactLaw(m, gains)
+        return ExactLaw(m, gains, coriolis)
     if name == "exact-adaptive":
         return ExactAdaptiveLaw(m, gains)
     zeta = zeta if zeta is not None else default_zeta(m)
