@@ -27,6 +27,7 @@ from firmware_sim.sampled import check  # noqa: E402
 from firmware_sim.verify import table, verify  # noqa: E402
 from generator.control import make_gains  # noqa: E402
 from generator.control.factory import make_law  # noqa: E402
+from generator.controller import cheapest_exact  # noqa: E402
 from generator.generate import exact_ops, render, write  # noqa: E402
 
 TARGET = 20.0
@@ -42,7 +43,10 @@ def main() -> int:
     traj = generator.load_trajectory("puma560_default")
     t0 = time.perf_counter()
     g = make_gains(6, W=10.0 if args.law == "exact" else 40.0, dt=args.dt)
-    law = make_law(args.law, m, g, traj, args.zeta)
+    if args.law == "exact":  # as zetagen generate: the cheapest factorisation
+        law, _ = cheapest_exact(m, g)
+    else:
+        law = make_law(args.law, m, g, traj, args.zeta)
     verdict = check(Plant(m), law, traj, g.dt)
     gen = render(law, args.law, "double", None, traj, args.zeta, exact_ops(law))
     with tempfile.TemporaryDirectory() as out:

@@ -145,15 +145,22 @@ def check_closed_loop(c: CController, law, traj, m, scalar: str) -> Check:
     return Check("closed loop", dq <= tol, f"max |q_C - q_Python| {dq:.2e} rad (limit {tol:g}); RMS q_e {rms_a:.4g} vs {rms_b:.4g} rad")
 
 
-def check_sanitizers(d: Path, prefix: str, scalar: str) -> Check:
+def start_sanitizers(d: Path) -> subprocess.Popen | Check:
+    """Start the sanitized closed loop in its own process (libasan must be loaded first); finish with `end_sanitizers`."""
     libasan = _run(["gcc", "-print-file-name=libasan.so"]).stdout.strip()
     if not os.path.isabs(libasan) or not os.path.exists(libasan):
         return Check("sanitizers", None, "libasan not found")
     env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="halt_on_error=1")
-    code = ("import sys; from firmware_sim.verify import sanitized_loop; sanitized_loop(sys.argv[1])")
-    r = subprocess.run([sys.executable, "-c", code, str(d)], env=env, capture_output=True, text=True)
-    ok = r.returncode == 0 and "runtime error" not in r.stderr
-    lines = (r.stderr.strip() or r.stdout.strip()).splitlines()
+    code = "import sys; from firmware_sim.verify import sanitized_loop; sanitized_loop(sys.argv[1])"
+    return subprocess.Popen([sys.executable, "-c", code, str(d)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def end_sanitizers(proc: subprocess.Popen | Check) -> Check:
+    if isinstance(proc, Check):
+        return proc
+    out, err = proc.communicate()
+    ok = proc.returncode == 0 and "runtime error" not in err
+    lines = (err.strip() or out.strip()).splitlines()
     return Check("sanitizers", ok, lines[-1] if lines else "closed loop ran clean")
 
 
@@ -161,12 +168,12 @@ def sanitized_loop(directory: str) -> None:
     """Run (in a process with libasan preloaded) the closed loop with a sanitized build of the controller."""
     report, d = load(directory)
     flags = ["-std=c99", "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
-    import cffi.ffiplatform  # noqa: F401  (the build below links the sanitizers through the flags)
-
     os.environ["LDFLAGS"] = os.environ.get("LDFLAGS", "") + " -fsanitize=address,undefined"
     c = CController(d, report["prefix"], report["scalar"], extra_args=flags)
-    law, m, traj = rebuild(report)
-    g = law.gains
+    # only the plant and the reference are needed here, not the Python law
+    m = generator.exact_model(report.get("robot_file") or report["robot"])
+    traj = generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None
+    dt = float(report["dt"])
     if traj is None:
         lim = m.robot.position_limits
         z = np.zeros(m.n)
@@ -174,8 +181,8 @@ def sanitized_loop(directory: str) -> None:
         for q in np.linspace(lim[:, 0], lim[:, 1], 500):
             c.step(st, q, z, q, z, z)
     else:
-        h = g.dt / max(1, int(round(g.dt / 0.001)))
-        simulate(Plant(m), c.step, traj, float(traj.tf), g.dt, h, 0.2, state=c.initial_state())
+        h = dt / max(1, int(round(dt / 0.001)))
+        simulate(Plant(m), c.step, traj, float(traj.tf), dt, h, 0.2, state=c.initial_state())
     print("closed loop ran clean under address and undefined-behaviour sanitizers")
 
 
@@ -220,6 +227,7 @@ int main() {{
 def verify(directory: str | Path) -> list[Check]:
     report, d = load(directory)
     prefix, scalar = report["prefix"], report["scalar"]
+    sanitized = start_sanitizers(d)  # runs alongside the other checks
     law, m, traj = rebuild(report)
     checks = []
     gen = render(law, report["law"], scalar, prefix, traj, report["zeta"], report["ops_exact"])
@@ -230,7 +238,7 @@ def verify(directory: str | Path) -> list[Check]:
     rng = np.random.default_rng(0)
     checks.append(check_torques(c, law, traj, m, scalar, rng))
     checks.append(check_closed_loop(c, law, traj, m, scalar))
-    checks.append(check_sanitizers(d, prefix, scalar))
+    checks.append(end_sanitizers(sanitized))
     checks.append(check_op_count(d, report))
     return checks
 
