@@ -128,9 +128,19 @@ def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Gene
     return Check("torques", worst <= tol, f"{len(states)} states, worst relative difference {worst:.2e} (limit {tol:g})")
 
 
+def _loop_trajectory(m, traj):
+    """The trajectory for the closed-loop checks: the design one, or for a workspace model the robot's shipped one."""
+    if traj is not None:
+        return traj
+    if m.robot.source.endswith("(shipped)"):
+        return generator.load_trajectory(generator.default_trajectory(m.robot.name), m.robot)
+    return None
+
+
 def check_closed_loop(c: CController, law, traj, m, scalar: str) -> Check:
+    traj = _loop_trajectory(m, traj)
     if traj is None:
-        return Check("closed loop", None, "no trajectory (workspace model)")
+        return Check("closed loop", None, "a workspace model of a robot without a shipped trajectory")
     g = law.gains
     h = g.dt / max(1, int(round(g.dt / 0.001)))
     runs = []
@@ -172,7 +182,7 @@ def sanitized_loop(directory: str) -> None:
     c = CController(d, report["prefix"], report["scalar"], extra_args=flags)
     # only the plant and the reference are needed here, not the Python law
     m = generator.exact_model(report.get("robot_file") or report["robot"])
-    traj = generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None
+    traj = _loop_trajectory(m, generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None)
     dt = float(report["dt"])
     if traj is None:
         lim = m.robot.position_limits
