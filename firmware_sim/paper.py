@@ -228,7 +228,6 @@ def _row(period: dict, key: str) -> dict | None:
 def explanations(result: dict) -> list[str]:
     """Why the claims that do not reproduce do not, from the measured figures."""
     out = []
-    ps = {p["label"]: p for p in result["periods"]}
     paper = result["periods"][0]
     ex10 = _row(paper, "exact@1")
     lim = result["limits"]["paper"]

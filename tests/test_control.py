@@ -127,7 +127,6 @@ def test_sampled_check_agrees_with_simulation_on_both_sides(arm):
     limit = stability_limit(Plant(m), law_at(0.004), traj, points=11)
     assert 0.004 < limit < 0.008  # 5.6 ms for this arm and the paper's gains
     for ts, stable in ((round(0.8 * limit, 4), True), (round(1.25 * limit, 4), False)):
-        g = make_gains(3, dt=ts)
         assert check(Plant(m), law_at(ts), traj, ts, points=11).stable == stable
         cl = simulate(Plant(m), law_at(ts).step, traj, 8.0, ts, ts / 10, 0.2)
         late = np.abs(cl.qe[cl.t >= 6.0]).max() if not cl.diverged else np.inf

@@ -1,7 +1,7 @@
 """Properties of the exact model, and agreement with independent implementations."""
 import numpy as np
 import pytest
-from conftest import ROBOTS, random_states
+from conftest import random_states
 
 import generator
 from firmware_sim import rk4_step

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..basis import evaluate
 from ..simplify import Simplified
-from .common import Multipliers, check_inputs, tracking
+from .common import check_inputs, tracking
 from .gains import Gains
 from .robust import SimplifiedLaw
 
