@@ -57,6 +57,9 @@ def test_wheel_carries_templates_and_robots(tmp_path):
         assert f"generator/trajectories/{generator.default_trajectory(robot)}.toml" in names
     assert "generator/templates/inspect.txt.j2" in names
     assert "firmware_sim/plant.py" in names
+    for data in ("generator/templates/controller.c.j2", "generator/templates/controller.h.j2", "generator/templates/paper.md.j2",
+                 "firmware_sim/counting.hpp", "generator/control/robust.py"):
+        assert data in names, data
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     assert "zetagen = generator.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
 
