@@ -181,17 +181,17 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
         body = bodies[i]
         m, h, Io = body.mass, ca.DM(body.first_moment), ca.DM(body.inertia_origin)
 
-        def M(wx, ux):
-            return Io @ wx + ca.cross(h, ux), m * ux - ca.cross(h, wx)
+        def H(wx, ux):  # half the spatial inertia
+            return (0.5 * Io) @ wx + ca.cross(0.5 * h, ux), (0.5 * m) * ux - ca.cross(0.5 * h, wx)
 
-        # M A_r + B(V) V_r = M (A_r + 1/2 V x V_r) + 1/2 [V x* (M V_r) - bar(M V) V_r]  (M is linear: one product less)
+        # M A_r + B(V) V_r = H (2 A_r + V x V_r) + [V x* (H V_r) - bar(H V) V_r] with H = M / 2: M is
+        # linear, so one product less, and the halves are folded into the constants of H
         cw2, cu2 = _mcross(w, u, wr, ur)
-        nA, fA = M(dwr + 0.5 * cw2, dur + 0.5 * cu2)
-        n1, f1 = M(wr, ur)
-        nv, fv = M(w, u)
-        # V x* (M V_r) - bar(M V) V_r, the two cross terms of each part written out
-        N = nA + 0.5 * (ca.cross(w, n1) + ca.cross(u, f1) - ca.cross(nv, wr) - ca.cross(fv, ur))
-        F = fA + 0.5 * (ca.cross(w, f1) - ca.cross(fv, wr))
+        nA, fA = H(2 * dwr + cw2, 2 * dur + cu2)
+        n1, f1 = H(wr, ur)
+        nv, fv = H(w, u)
+        N = nA + ca.cross(w, n1) + ca.cross(u, f1) - ca.cross(nv, wr) - ca.cross(fv, ur)
+        F = fA + ca.cross(w, f1) - ca.cross(fv, wr)
         frames.append((R, p, ax, joint.kind))
         forces.append((F, N))
     tau = [None] * n
