@@ -7,6 +7,7 @@ Checks (each passes, fails, or is skipped with the reason):
   text/data/bss sizes, and no allocator in the object (nm);
 - torques: the C step against the Python law on the trajectory and on 1000 random states
   (1e-10 relative in double, 1e-4 in float);
+- sampled loop: the linearised sampled-data check of the law at its T_s;
 - closed loop: the C controller in the reference simulation against the Python law;
 - sanitizers: the closed loop with the controller built with -fsanitize=address,undefined;
 - operation count: an instrumented build (the C compiled as C++ over a counting scalar)
@@ -137,6 +138,18 @@ def _loop_trajectory(m, traj):
     return None
 
 
+def check_sampled(law, traj, m) -> Check:
+    """The linearised sampled-data check of the law at its T_s (firmware_sim.sampled)."""
+    from .sampled import check
+
+    traj = _loop_trajectory(m, traj)
+    if traj is None:
+        return Check("sampled loop", None, "no trajectory to linearise along")
+    v = check(Plant(m), law, traj, law.gains.dt)
+    return Check("sampled loop", v.stable, f"spectral radius {v.spectral_radius:.4f} at T_s = {law.gains.dt * 1e3:g} ms; "
+                 f"slow mode {v.slow:.3g} 1/s, fast mode {v.fast:.3g} 1/s")
+
+
 def check_closed_loop(c: CController, law, traj, m, scalar: str) -> Check:
     traj = _loop_trajectory(m, traj)
     if traj is None:
@@ -148,7 +161,8 @@ def check_closed_loop(c: CController, law, traj, m, scalar: str) -> Check:
         runs.append(simulate(Plant(m), ctl.step, traj, float(traj.tf), g.dt, h, 0.2, state=ctl.initial_state()))
     a, b = runs
     if a.diverged or b.diverged or len(a.t) != len(b.t):
-        return Check("closed loop", False, f"diverged: C {a.diverged}, Python {b.diverged}")
+        both = "both diverged" if a.diverged and b.diverged else f"diverged: C {a.diverged}, Python {b.diverged}"
+        return Check("closed loop", False, f"{both} (see the sampled-data check)")
     dq = float(np.abs(a.q - b.q).max())
     rms_a, rms_b = float(np.sqrt(np.mean(a.qe**2))), float(np.sqrt(np.mean(b.qe**2)))
     tol = 1e-6 if scalar == "double" else 1e-2
@@ -247,6 +261,7 @@ def verify(directory: str | Path) -> list[Check]:
     c = CController(d, prefix, scalar)
     rng = np.random.default_rng(0)
     checks.append(check_torques(c, law, traj, m, scalar, rng))
+    checks.append(check_sampled(law, traj, m))
     checks.append(check_closed_loop(c, law, traj, m, scalar))
     checks.append(end_sanitizers(sanitized))
     checks.append(check_op_count(d, report))

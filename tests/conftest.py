@@ -10,6 +10,32 @@ import generator  # noqa: E402
 
 ROBOTS = generator.shipped_robots()
 
+# a revolute-prismatic-revolute arm in all three joint forms (mdh, origin + axis)
+PRISMATIC_ROBOT = """
+name = "rp"
+gravity = [0.0, 0.0, -9.81]
+viscous_friction = [0.0, 0.0, 0.0]
+[[joints]]
+name = "a"
+type = "revolute"
+mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }
+limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
+link = { mass = 2.0, com = [0.1, 0.0, 0.05], inertia = [0.02, 0.02, 0.01, 0.0, 0.0, 0.0] }
+[[joints]]
+name = "b"
+type = "prismatic"
+mdh = { a = 0.2, alpha = -1.5707963267948966, d = 0.1, theta = 0.0 }
+limits = { position = [0.0, 0.5], velocity = 0.5, acceleration = 2.0 }
+link = { mass = 1.5, com = [0.0, 0.02, -0.1], inertia = [0.01, 0.012, 0.004, 0.001, 0.0, 0.0] }
+[[joints]]
+name = "c"
+type = "revolute"
+origin = { xyz = [0.0, 0.05, 0.0], rpy = [0.3, 0.0, 0.2] }
+axis = [0.0, 1.0, 1.0]
+limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
+link = { mass = 0.8, com = [0.05, 0.0, 0.02], inertia = [0.003, 0.002, 0.002, 0.0, 0.0005, 0.0] }
+"""
+
 
 @pytest.fixture(scope="session", params=ROBOTS)
 def model(request):

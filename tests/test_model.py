@@ -1,7 +1,7 @@
 """Properties of the exact model, and agreement with independent implementations."""
 import numpy as np
 import pytest
-from conftest import random_states
+from conftest import PRISMATIC_ROBOT, random_states
 
 import generator
 from firmware_sim import rk4_step
@@ -196,32 +196,9 @@ def test_bartoszewicz3_structure_matches_the_notes():
 
 def test_prismatic_joint_exact(tmp_path):
     """A prismatic joint enters as monomials; the expansion is still exact."""
-    text = """
-name = "rp"
-gravity = [0.0, 0.0, -9.81]
-viscous_friction = [0.0, 0.0, 0.0]
-[[joints]]
-name = "a"
-type = "revolute"
-mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }
-limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
-link = { mass = 2.0, com = [0.1, 0.0, 0.05], inertia = [0.02, 0.02, 0.01, 0.0, 0.0, 0.0] }
-[[joints]]
-name = "b"
-type = "prismatic"
-mdh = { a = 0.2, alpha = -1.5707963267948966, d = 0.1, theta = 0.0 }
-limits = { position = [0.0, 0.5], velocity = 0.5, acceleration = 2.0 }
-link = { mass = 1.5, com = [0.0, 0.02, -0.1], inertia = [0.01, 0.012, 0.004, 0.001, 0.0, 0.0] }
-[[joints]]
-name = "c"
-type = "revolute"
-origin = { xyz = [0.0, 0.05, 0.0], rpy = [0.3, 0.0, 0.2] }
-axis = [0.0, 1.0, 1.0]
-limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
-link = { mass = 0.8, com = [0.05, 0.0, 0.02], inertia = [0.003, 0.002, 0.002, 0.0, 0.0005, 0.0] }
-"""
+
     p = tmp_path / "rp.toml"
-    p.write_text(text)
+    p.write_text(PRISMATIC_ROBOT)
     m = generator.exact_model(str(p), use_cache=False)
     assert any("q2" in b and "cos" not in b and "sin" not in b for b in m.basis)
     q = np.random.default_rng(12).uniform(-1, 1, (300, 3))
