@@ -154,8 +154,8 @@ def build(law, name: str = "step") -> Built:
         expr, sq, sqd, sa, sv, _ = model_terms(m, m.theta)
         lag = ca.substitute([expr], [sq, sqd, sa, sv], [q, qd, a, v])[0]
         cands["lagrange"] = (ir.lower(name, ins, [("tau", lag + feedback)]), 0, np.zeros(0))
-        rec = christoffel_terms(m.robot, m.B, q, qd, a, v)
-        cands["recursive"] = (ir.lower(name, ins, [("tau", rec + feedback)]), 0, np.zeros(0))
+        rnea = christoffel_terms(m.robot, m.B, q, qd, a, v)
+        cands["recursive"] = (ir.lower(name, ins, [("tau", rnea + feedback)]), 0, np.zeros(0))
         used = list(range(m.p))
         for rec in (False, True):
             tau = _basis_model(m, m.K, used, q, qd, a, v, rec) + feedback
@@ -208,6 +208,7 @@ def cheapest_exact(m, gains) -> tuple[ExactLaw, Built]:
 
 
 def _multiplier_matrix(indices, n: int, qd, v, a) -> ca.SX:
+    """The regressor form of `_multiplied`: U (n, r) with D_ a + C_ v + G_ = U alpha."""
     U = ca.SX.zeros(n, len(indices))
     for m, (kind, idx) in enumerate(indices):
         if kind == "d":
