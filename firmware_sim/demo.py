@@ -10,6 +10,7 @@ the last link at 1.2 of its mass, and writes everything into the output folder.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import numpy as np
 import generator
 from generator.control import make_gains
 from generator.control.factory import make_law
+from generator.errors import InputError
 from generator.generate import exact_ops, render, write
 
 from . import plots
@@ -34,6 +36,8 @@ PERIODS = (0.01, 0.005, 0.002, 0.001)
 
 def run(out: str | Path = "zetagen-demo", say=print) -> dict:
     out = Path(out)
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        raise InputError("zetagen demo", "C compiler", "(none found)", "gcc on the PATH to build the controller (apt install gcc)")
     t0 = time.perf_counter()
 
     def step(msg: str) -> None:

@@ -258,7 +258,11 @@ def verify(directory: str | Path) -> list[Check]:
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix)
-    c = CController(d, prefix, scalar)
+    try:
+        c = CController(d, prefix, scalar)
+    except Exception as e:  # no compiler, or code that does not build: report it, do not crash
+        end_sanitizers(sanitized)
+        return checks + [Check("host build", False, f"cffi could not build the controller: {str(e).splitlines()[0]}")]
     rng = np.random.default_rng(0)
     checks.append(check_torques(c, law, traj, m, scalar, rng))
     checks.append(check_sampled(law, traj, m))
