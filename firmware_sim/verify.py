@@ -252,6 +252,15 @@ def verify(directory: str | Path) -> list[Check]:
     report, d = load(directory)
     prefix, scalar = report["prefix"], report["scalar"]
     sanitized = start_sanitizers(d)  # runs alongside the other checks
+    try:
+        return _checks(report, d, prefix, scalar) + [end_sanitizers(sanitized), check_op_count(d, report)]
+    finally:
+        if isinstance(sanitized, subprocess.Popen) and sanitized.poll() is None:
+            sanitized.kill()  # only when a check above raised
+            sanitized.wait()
+
+
+def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     law, m, traj = rebuild(report)
     checks = []
     gen = render(law, report["law"], scalar, prefix, traj, report["zeta"], report["ops_exact"])
@@ -261,14 +270,11 @@ def verify(directory: str | Path) -> list[Check]:
     try:
         c = CController(d, prefix, scalar)
     except Exception as e:  # no compiler, or code that does not build: report it, do not crash
-        end_sanitizers(sanitized)
         return checks + [Check("host build", False, f"cffi could not build the controller: {str(e).splitlines()[0]}")]
     rng = np.random.default_rng(0)
     checks.append(check_torques(c, law, traj, m, scalar, rng))
     checks.append(check_sampled(law, traj, m))
     checks.append(check_closed_loop(c, law, traj, m, scalar))
-    checks.append(end_sanitizers(sanitized))
-    checks.append(check_op_count(d, report))
     return checks
 
 
