@@ -48,7 +48,7 @@ def main() -> int:
     else:
         law = make_law(args.law, m, g, traj, args.zeta)
     verdict = check(Plant(m), law, traj, g.dt)
-    gen = render(law, args.law, "double", None, traj, args.zeta, exact_ops(law))
+    gen = render(law, args.law, "double", None, traj, exact_ops(law))
     with tempfile.TemporaryDirectory() as out:
         write(gen, out)
         t1 = time.perf_counter()

@@ -62,7 +62,7 @@ def run(out: str | Path = "zetagen-demo", say=print) -> dict:
     if chosen != PERIODS[0]:
         step(f"the paper's 10 ms is unstable for this arm: using {chosen * 1e3:g} ms, the largest of 5, 2, 1 ms that is stable")
     step("generating C (double)")
-    gen = render(law, LAW, "double", None, traj, ZETA, exact_ops(law))
+    gen = render(law, LAW, "double", None, traj, exact_ops(law))
     write(gen, out)
     step(f"wrote {', '.join(sorted(gen.files))} into {out}/")
     step("verifying: compilers, Cortex-M4 build, torques, closed loop, sanitizers, operation count")

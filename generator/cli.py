@@ -225,7 +225,7 @@ def _generate(args: argparse.Namespace) -> None:
         if not verdict.stable and not args.force:
             raise InputError("command line", "--dt", g.dt, f"a sampling period the loop is stable at (spectral radius "
                              f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
-    gen = render(law, args.law, args.scalar, prefix, traj, args.zeta, exact_ops(law))
+    gen = render(law, args.law, args.scalar, prefix, traj, exact_ops(law))
     paths = write(gen, args.out)
     ops = gen.report["ops"]
     print(f"wrote {', '.join(str(p) for p in paths)}")

@@ -53,9 +53,13 @@ def _ops_line(ops: dict) -> str:
     return ", ".join(f"{k} {ops[k]}" for k in KINDS) + f"; total {ops['total']}"
 
 
-def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None, zeta: int | None = None,
+def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None,
            exact_ops: dict | None = None) -> Generated:
-    """Lower the law, print it, and prepare every file and the report (nothing is written)."""
+    """Lower the law, print it, and prepare every file and the report (nothing is written).
+
+    trajectory: the one the law was designed along (recorded for `verify`; None over the
+    workspace); exact_ops: the report's `ops_exact` (default: the law's own counts).
+    """
     m = law.model if hasattr(law, "model") else law.simplified.model
     prefix = check_prefix(prefix or default_prefix(m.robot.name))
     built = build(law, prefix + "_step")

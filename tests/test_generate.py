@@ -30,7 +30,7 @@ def generated(request, arm, tmp_path_factory):
     m, traj = arm
     name, scalar = request.param
     law = make_law(name, m, make_gains(3, dt=0.004), traj, zeta=2)
-    gen = render(law, name, scalar, None, traj, 2, exact_ops(law))
+    gen = render(law, name, scalar, None, traj, exact_ops(law))
     out = tmp_path_factory.mktemp(f"{name}_{scalar}")
     write(gen, out)
     return law, gen, out, scalar
@@ -90,7 +90,7 @@ def _object(out, prefix):
 def test_regeneration_is_byte_identical(generated, arm):
     law, gen, out, scalar = generated
     m, traj = arm
-    again = render(law, gen.report["law"], scalar, None, traj, 2, gen.report["ops_exact"])
+    again = render(law, gen.report["law"], scalar, None, traj, gen.report["ops_exact"])
     assert again.files == gen.files
 
 
@@ -173,7 +173,7 @@ def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
     law, built = cheapest_exact(m, make_gains(6, W=10.0))
     assert law.coriolis == "slotine-li" and built.form == "slotine-li"
     assert built.program.ops()["total"] < min(c["total"] for k, c in build(make_law("exact", m, make_gains(6, W=10.0), traj)).candidates.items())
-    gen = render(law, "exact", "double", None, traj, None, exact_ops(law))
+    gen = render(law, "exact", "double", None, traj, exact_ops(law))
     write(gen, tmp_path)
     checks = {c.name: c for c in verify(tmp_path)}
     assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
@@ -191,7 +191,7 @@ def test_prismatic_joints_generate_and_match(tmp_path):
     traj = generator.load_trajectory(traj_file, m.robot)
     for name in ("exact", "robust"):
         law = make_law(name, m, make_gains(3, dt=0.002), traj, zeta=3)
-        gen = render(law, name, "double", "rp", traj, 3, exact_ops(law))
+        gen = render(law, name, "double", "rp", traj, exact_ops(law))
         out = tmp_path / name
         write(gen, out)
         assert check_compilers(out, "rp")[0].passed
