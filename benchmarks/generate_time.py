@@ -44,11 +44,12 @@ def main() -> int:
     t0 = time.perf_counter()
     g = make_gains(6, W=10.0 if args.law == "exact" else 40.0, dt=args.dt)
     if args.law == "exact":  # as zetagen generate: the cheapest factorisation
-        law, _ = cheapest_exact(m, g)
+        law, built = cheapest_exact(m, g)
     else:
         law = make_law(args.law, m, g, traj, args.zeta)
     verdict = check(Plant(m), law, traj, g.dt)
-    gen = render(law, args.law, "double", None, traj, exact_ops(law))
+    gen = (render(law, args.law, "double", None, traj, built=built) if args.law == "exact"
+           else render(law, args.law, "double", None, traj, exact_ops(law)))
     with tempfile.TemporaryDirectory() as out:
         write(gen, out)
         t1 = time.perf_counter()

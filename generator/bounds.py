@@ -152,6 +152,11 @@ def _refit(s: Simplified, K: np.ndarray) -> np.ndarray:
     return out
 
 
+def _check_payload(low: float, high: float) -> None:
+    if not 0 < low <= 1 <= high:
+        raise ValueError(f"payload set [{low}, {high}]: expected 0 < low <= 1 <= high")
+
+
 def payload_search(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None) -> np.ndarray:
     """Eq. 44 by the maximum search (r,): max over the motion and the mass scales in [low, high].
 
@@ -163,8 +168,7 @@ def payload_search(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bo
     magnitude over [low, high] is at low or at high: the search over the payload
     set is exactly the search over the motion at the two ends.
     """
-    if not 0 < low <= 1 <= high:
-        raise ValueError(f"payload set [{low}, {high}]: expected 0 < low <= 1 <= high")
+    _check_payload(low, high)
     r = len(s.model.coefficients)
     dks = []
     for c in (low, high):
@@ -191,8 +195,7 @@ def payload_shortcut(s: Simplified, low: float = 0.8, high: float = 1.2, refit: 
     Both reduce to the paper's k_m * delta alpha_m when the error is all varied,
     and to delta alpha_m when alpha_m does not depend on the varied parameters.
     """
-    if not 0 < low <= 1 <= high:
-        raise ValueError(f"payload set [{low}, {high}]: expected 0 < low <= 1 <= high")
+    _check_payload(low, high)
     m = s.model
     kappa = max(abs(1 - low), abs(high - 1))
     varied = payload_scaled_K(s, 2.0) - m.K  # the last link's part of every coefficient (linear in theta)

@@ -216,7 +216,7 @@ def _generate(args: argparse.Namespace) -> None:
     if args.law == "exact":
         from .controller import cheapest_exact
 
-        law, _ = cheapest_exact(m, g)
+        law, built = cheapest_exact(m, g)
     else:
         law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace)
     if traj is not None:
@@ -225,7 +225,9 @@ def _generate(args: argparse.Namespace) -> None:
         if not verdict.stable and not args.force:
             raise InputError("command line", "--dt", g.dt, f"a sampling period the loop is stable at (spectral radius "
                              f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
-    gen = render(law, args.law, args.scalar, prefix, traj, exact_ops(law))
+    # the exact law is already the cheapest form: its own counts are ops_exact
+    gen = (render(law, args.law, args.scalar, prefix, traj, built=built) if args.law == "exact"
+           else render(law, args.law, args.scalar, prefix, traj, exact_ops(law)))
     paths = write(gen, args.out)
     ops = gen.report["ops"]
     print(f"wrote {', '.join(str(p) for p in paths)}")

@@ -35,6 +35,14 @@ class Built:
     state_init: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
+def _monomial(t, q: ca.SX) -> ca.SX:
+    mono = ca.SX(1)
+    for j, pw in enumerate(t.powers):
+        if pw:
+            mono = mono * q[j] ** pw
+    return mono
+
+
 def _trig(terms, q: ca.SX, recurrence: bool) -> list[ca.SX]:
     """phi_l(q) for the given basis terms, directly or by angle-sum recurrences on the single joints."""
     n = q.shape[0]
@@ -42,12 +50,8 @@ def _trig(terms, q: ca.SX, recurrence: bool) -> list[ca.SX]:
         out = []
         for t in terms:
             arg = sum((f * q[j] for j, f in enumerate(t.freq) if f), ca.SX(0))
-            mono = ca.SX(1)
-            for j, pw in enumerate(t.powers):
-                if pw:
-                    mono = mono * q[j] ** pw
             trig = ca.SX(1) if not any(t.freq) else (ca.sin(arg) if t.trig == "sin" else ca.cos(arg))
-            out.append(mono * trig)
+            out.append(_monomial(t, q) * trig)
         return out
     c1 = [ca.cos(q[j]) for j in range(n)]
     s1 = [ca.sin(q[j]) for j in range(n)]
@@ -68,30 +72,13 @@ def _trig(terms, q: ca.SX, recurrence: bool) -> list[ca.SX]:
     out = []
     for t in terms:
         c, s = cs(tuple(t.freq))
-        mono = ca.SX(1)
-        for j, pw in enumerate(t.powers):
-            if pw:
-                mono = mono * q[j] ** pw
-        out.append(mono * (s if t.trig == "sin" else c))
+        out.append(_monomial(t, q) * (s if t.trig == "sin" else c))
     return out
 
 
 def _multiplied(indices, n: int, alpha: list[ca.SX], qd: ca.SX, v: ca.SX, a: ca.SX) -> ca.SX:
-    """D_ a + C_ v + G_ from coefficient expressions (Eq. 1's multipliers, as control.common.Multipliers)."""
-    tau = [ca.SX(0) for _ in range(n)]
-    for m, (kind, idx) in enumerate(indices):
-        al = alpha[m]
-        if kind == "d":
-            i, j = idx
-            tau[i] += al * a[j]
-            if i != j:
-                tau[j] += al * a[i]
-        elif kind == "h":
-            i, j, k = idx
-            tau[i] += al * (v[j] * qd[k] + (v[k] * qd[j] if j != k else 0))
-        else:
-            tau[idx[0]] += al
-    return ca.vertcat(*tau)
+    """D_ a + C_ v + G_ from coefficient expressions: Eq. 1's multipliers times alpha."""
+    return _multiplier_matrix(indices, n, qd, v, a) @ ca.vertcat(*alpha)
 
 
 def _alpha(K: np.ndarray, phi: list[ca.SX]) -> list[ca.SX]:
@@ -208,7 +195,7 @@ def cheapest_exact(m, gains) -> tuple[ExactLaw, Built]:
 
 
 def _multiplier_matrix(indices, n: int, qd, v, a) -> ca.SX:
-    """The regressor form of `_multiplied`: U (n, r) with D_ a + C_ v + G_ = U alpha."""
+    """U (n, r) with D_ a + C_ v + G_ = U alpha (the SX twin of control.common.Multipliers)."""
     U = ca.SX.zeros(n, len(indices))
     for m, (kind, idx) in enumerate(indices):
         if kind == "d":

@@ -54,15 +54,16 @@ def _ops_line(ops: dict) -> str:
 
 
 def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None,
-           exact_ops: dict | None = None) -> Generated:
+           exact_ops: dict | None = None, built: Built | None = None) -> Generated:
     """Lower the law, print it, and prepare every file and the report (nothing is written).
 
     trajectory: the one the law was designed along (recorded for `verify`; None over the
-    workspace); exact_ops: the report's `ops_exact` (default: the law's own counts).
+    workspace); exact_ops: the report's `ops_exact` (default: the law's own counts);
+    built: the law already lowered (`controller.build`), if the caller has it.
     """
     m = law.model if hasattr(law, "model") else law.simplified.model
     prefix = check_prefix(prefix or default_prefix(m.robot.name))
-    built = build(law, prefix + "_step")
+    built = built if built is not None else build(law, prefix + "_step")
     prog = built.program
     g = law.gains
     real = f"{prefix}_real"

@@ -23,6 +23,34 @@ def _rotation(axis: np.ndarray, q: ca.SX) -> ca.SX:
     return ca.DM.eye(3) + ca.sin(q) * k + (1 - ca.cos(q)) * (k @ k)
 
 
+def _joint(joint, qi: ca.SX) -> tuple[ca.SX, ca.SX, ca.DM]:
+    """R (3, 3), p (3,): the child frame in the parent's (orientation, origin), and the axis, at q_i."""
+    a = ca.DM(joint.axis)
+    pl = joint.placement
+    Rp, p = ca.DM(pl[:3, :3]), ca.DM(pl[:3, 3])
+    if joint.kind == "revolute":
+        return Rp @ _rotation(joint.axis, qi), p, a
+    return Rp, p + Rp @ a * qi, a
+
+
+def _backward(robot: Robot, frames: list, forces: list, qdd: ca.SX) -> ca.SX:
+    """Joint torques (n, 1) from each body's force F and moment N about its origin (body frame):
+    the children's, carried to the parent, are added, then projected on the joint axis; plus armature * qdd."""
+    n = robot.n
+    tau = [None] * n
+    f_next = n_next = None
+    for i in reversed(range(n)):
+        f, nm = forces[i]
+        if f_next is not None:
+            R1, p1 = frames[i + 1]
+            f = f + R1 @ f_next
+            nm = nm + R1 @ n_next + ca.cross(p1, R1 @ f_next)
+        joint = robot.joints[i]
+        tau[i] = ca.dot(ca.DM(joint.axis), nm if joint.kind == "revolute" else f) + robot.armature[i] * qdd[i]
+        f_next, n_next = f, nm
+    return ca.vertcat(*tau)
+
+
 def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scale=1.0, gravity: bool = True) -> ca.SX:
     """tau (n, 1) = D(q) qdd + C(q, qd) qd + G(q) (+ armature, without friction), by the recursion.
 
@@ -37,14 +65,7 @@ def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scal
     frames = []
     forces = []
     for i, joint in enumerate(robot.joints):
-        a = ca.DM(joint.axis)
-        pl = joint.placement
-        Rp, p = ca.DM(pl[:3, :3]), ca.DM(pl[:3, 3])
-        if joint.kind == "revolute":
-            R = Rp @ _rotation(joint.axis, q[i])
-        else:
-            R = Rp
-            p = p + Rp @ a * q[i]
+        R, p, a = _joint(joint, q[i])
         # quantities of the parent, carried to the child origin and frame
         acc_i = R.T @ (acc + ca.cross(domega, p) + ca.cross(omega, ca.cross(omega, p)))
         w_in = R.T @ omega
@@ -62,22 +83,10 @@ def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scal
         Io = scale * ca.DM(body.inertia_origin)
         F = m * acc_i + ca.cross(domega_i, h) + ca.cross(omega_i, ca.cross(omega_i, h))
         N = Io @ domega_i + ca.cross(omega_i, Io @ omega_i) + ca.cross(h, acc_i)
-        frames.append((R, p, a, joint.kind))
+        frames.append((R, p))
         forces.append((F, N))
         omega, domega, acc = omega_i, domega_i, acc_i
-    tau = [None] * n
-    f_next = n_next = None
-    for i in reversed(range(n)):
-        F, N = forces[i]
-        f, nm = F, N
-        if f_next is not None:
-            R1, p1, _, _ = frames[i + 1]
-            f = f + R1 @ f_next
-            nm = nm + R1 @ n_next + ca.cross(p1, R1 @ f_next)
-        _, _, a, kind = frames[i]
-        tau[i] = ca.dot(a, nm if kind == "revolute" else f) + robot.armature[i] * qdd[i]
-        f_next, n_next = f, nm
-    return ca.vertcat(*tau)
+    return _backward(robot, frames, forces, qdd)
 
 
 def forward_dynamics(robot: Robot, B: np.ndarray) -> ca.Function:
@@ -150,7 +159,6 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
         F_i = M_i A_r,i + B_i(V_i) V_r,i,   B(V) = 1/2 [V x* M + M (V x) - bar(M V)],
     with bar(n, f) = [[n x, f x], [f x, 0]], which makes B(V) skew and B(V) V = V x* M V.
     """
-    n = robot.n
     bodies = robot.bodies()
     g = ca.DM(robot.gravity)
     w, u = ca.DM.zeros(3), ca.DM.zeros(3)  # actual spatial velocity of the parent
@@ -158,14 +166,7 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
     dwr, dur = ca.DM.zeros(3), -g  # reference acceleration; gravity as a base acceleration
     frames, forces = [], []
     for i, joint in enumerate(robot.joints):
-        ax = ca.DM(joint.axis)
-        pl = joint.placement
-        Rp, p = ca.DM(pl[:3, :3]), ca.DM(pl[:3, 3])
-        if joint.kind == "revolute":
-            R = Rp @ _rotation(joint.axis, q[i])
-        else:
-            R = Rp
-            p = p + Rp @ ax * q[i]
+        R, p, ax = _joint(joint, q[i])
 
         def carry(wp, up):
             return R.T @ wp, R.T @ (up + ca.cross(wp, p))
@@ -192,18 +193,6 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
         nv, fv = H(w, u)
         N = nA + ca.cross(w, n1) + ca.cross(u, f1) - ca.cross(nv, wr) - ca.cross(fv, ur)
         F = fA + ca.cross(w, f1) - ca.cross(fv, wr)
-        frames.append((R, p, ax, joint.kind))
+        frames.append((R, p))
         forces.append((F, N))
-    tau = [None] * n
-    f_next = n_next = None
-    for i in reversed(range(n)):
-        F, N = forces[i]
-        f, nm = F, N
-        if f_next is not None:
-            R1, p1, _, _ = frames[i + 1]
-            f = f + R1 @ f_next
-            nm = nm + R1 @ n_next + ca.cross(p1, R1 @ f_next)
-        _, _, ax, kind = frames[i]
-        tau[i] = ca.dot(ax, nm if kind == "revolute" else f) + robot.armature[i] * a[i]
-        f_next, n_next = f, nm
-    return ca.vertcat(*tau) + ca.DM(B) @ qd
+    return _backward(robot, frames, forces, a) + ca.DM(B) @ qd

@@ -65,13 +65,16 @@ def test_generated_c_follows_the_rules(generated):
     law, gen, out, scalar = generated
     c = (out / f"{gen.prefix}.c").read_text()
     h = (out / f"{gen.prefix}.h").read_text()
-    for bad in ("malloc", "free(", "static " + gen.prefix + "_real " + gen.prefix + "_theta0"):
-        assert bad not in c or bad.startswith("static const")
-    assert "static const" in c or gen.built.state_size == 0
-    # every external symbol carries the prefix
-    externals = subprocess.run(["nm", "-g", "--defined-only", _object(out, gen.prefix)], capture_output=True, text=True).stdout
+    assert "malloc" not in c and "free(" not in c
+    if gen.built.state_size:
+        assert f"static const {gen.prefix}_real {gen.prefix}_theta0[{gen.built.state_size}]" in c
+    obj = _object(out, gen.prefix)
+    # every external symbol carries the prefix, and nothing lives in writable data (no mutable globals)
+    externals = subprocess.run(["nm", "-g", "--defined-only", obj], capture_output=True, text=True).stdout
     names = [line.split()[-1] for line in externals.splitlines() if line.strip()]
     assert names and all(n.startswith(gen.prefix + "_") for n in names), names
+    kinds = {line.split()[-2] for line in subprocess.run(["nm", obj], capture_output=True, text=True).stdout.splitlines() if line.strip()}
+    assert not kinds & set("BbDdCcGgSs"), kinds
     if scalar == "float":
         assert "double" not in c and "sin(" not in c.replace("sinf(", "") and "cos(" not in c.replace("cosf(", "")
     assert f"zeta = {gen.report['zeta']}" in h and gen.report["digest"] in h and "operations per step" in h
