@@ -41,6 +41,19 @@ def build_count(m) -> dict:
     return dict(b.program.ops(), cycles=b.program.cycles())
 
 
+def regrouping_gain(m) -> tuple[int, int]:
+    """Operations of the bare Slotine-Li recursion on the file's inertias and on the regrouped ones."""
+    import casadi as ca
+
+    from generator.ir import lower
+    from generator.recursive import slotine_li_terms
+
+    ins = [(k, ca.SX.sym(k, m.n)) for k in ("q", "qd", "a", "v")]
+    syms = [x for _, x in ins]
+    full = slotine_li_terms(m.robot, m.B, *syms, bodies=m.robot.bodies())
+    return tuple(lower("f", ins, [("tau", e)]).ops()["total"] for e in (full, slotine_li_terms(m.robot, m.B, *syms)))
+
+
 def table(result: dict) -> list[str]:
     lines = ["| ζ | " + " | ".join(KINDS) + " | total | est. cycles | functions | largest δα (Eq. 9) | RMS q_e (rad) | max \\|q_e\\| last 1 s (rad) |",
              "|" + "---|" * (len(KINDS) + 7)]
@@ -65,6 +78,7 @@ def main() -> int:
         traj = generator.load_trajectory(generator.default_trajectory(name))
         results[name] = ops_sweep(m, traj, make_gains(m.n, dt=DT), say=lambda s: print(name, s, flush=True))
     fig, ax = plt.subplots(figsize=(7, 4))
+    regrouped = {}
     for name, res in results.items():
         z = [r["zeta"] for r in res["rows"]]
         ax.plot(z, [r["ops"]["total"] for r in res["rows"]], label=f"{name}, simplified law")
@@ -91,8 +105,10 @@ def main() -> int:
            "![operations against ζ](operation-counts.png)", ""]
     from generator.controller import cheapest_exact
 
+    regrouped = {}
     for name, res in results.items():
         m = generator.exact_model(name)
+        regrouped[name] = regrouping_gain(m)
         law, b = cheapest_exact(m, make_gains(m.n, dt=DT))
         res["exact"].update(form=b.form, ops=b.program.ops(), cycles=b.program.cycles(),
                             candidates=dict(res["exact"]["candidates"], **{"slotine-li": build_count(m)}))
@@ -106,7 +122,12 @@ def main() -> int:
             "ours the whole control law (with friction and rotor inertia). The exact-law candidates are the Lagrange–Euler "
             "expressions, the basis form (direct or by angle-sum recurrences), Newton–Euler recursions with the Christoffel "
             "C(q, qd) v by automatic differentiation, and the one-pass modified recursion of Slotine and Li (a different "
-            "factorisation of C with the same torques and Ddot - 2C skew-symmetric); the cheapest in estimated cycles is emitted."]
+            "factorisation of C with the same torques and Ddot - 2C skew-symmetric); the cheapest in estimated cycles is emitted. "
+            "Both recursions run on the regrouped (base) inertial parameters of Khalil and Kleinfinger "
+            "(`generator.recursive.base_bodies`): matter on a joint axis moves to the link before it and the first link keeps "
+            "only what its torque sees, which leaves the torques unchanged and drops multiplications by constants: "
+            + "; ".join(f"{k}'s bare Slotine-Li recursion takes {a} operations on the file's inertias, {b} on the regrouped ones"
+                        for k, (a, b) in regrouped.items()) + "."]
     (ROOT / "docs" / "operation-counts.md").write_text("\n".join(out) + "\n")
     print("wrote docs/operation-counts.md and docs/operation-counts.png")
     return 0

@@ -15,7 +15,73 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .robot import Robot
+from .robot import Body, Robot
+
+# pseudo-inertia entries below this fraction of the largest are rounding noise of the
+# robot file's conversions (cos(pi/2) = 6e-17, COM shifts): zero, so no operation is spent on them
+_NOISE = 1e-14
+
+
+def base_bodies(robot: Robot) -> list[Body]:
+    """Each link's inertia with what cannot change the torques moved out: the regrouped (base) parameters.
+
+    Matter on joint i's axis moves identically with link i and link i-1, so link i's
+    mass, its first moment along the axis and a second moment lam a a^T along it are
+    moved to link i-1 (Khalil and Kleinfinger's regrouping; last link first, so the
+    moves accumulate). lam zeroes one diagonal inertia entry when the axis is a
+    coordinate axis. Behind a prismatic joint the rotational part (m = 0, h = 0) moves
+    instead. The first link keeps only what reaches tau_1: for a revolute joint the
+    inertia about its axis and the first moment across it (none if gravity is along
+    the axis), for a prismatic one its mass. The torques D a + C v + G are unchanged
+    for every (q, qd, a, v), and so is the recursion's C~ of `slotine_li_terms`; only
+    the number of nonzero constants drops.
+    """
+    J = [b.pseudo.copy() for b in robot.bodies()]
+    for i in reversed(range(robot.n)):
+        joint = robot.joints[i]
+        ax = np.asarray(joint.axis, float)
+        moved = np.zeros((4, 4))
+        if joint.kind == "revolute":
+            S = J[i][:3, :3]
+            inertia = np.trace(S) * np.eye(3) - S
+            k = np.flatnonzero(np.abs(ax) == 1.0)
+            lam = 0.0
+            if len(k) == 1:
+                # lam a a^T lowers the two inertias across a coordinate axis k by lam: zero the one
+                # that leaves more zeros; on a tie, none if one is zero already (the parent stays
+                # as it is), else Khalil's (YY for z)
+                across = [inertia[j, j] for j in (int(k[0] + 2) % 3, int(k[0] + 1) % 3)]
+                lam = max(across, key=lambda x: (across.count(x), x == 0.0))
+            moved[:3, :3] = lam * np.outer(ax, ax)
+            moved[:3, 3] = moved[3, :3] = (ax @ J[i][:3, 3]) * ax
+            moved[3, 3] = J[i][3, 3]
+        else:
+            moved[:3, :3] = J[i][:3, :3]
+        J[i] = J[i] - moved
+        if i > 0:
+            T = joint.placement
+            J[i - 1] = J[i - 1] + T @ moved @ T.T
+    J[0] = _first_link(robot, J[0])
+    scale = max(float(np.abs(x).max()) for x in J)
+    return [Body(np.where(np.abs(x) <= _NOISE * scale, 0.0, x)) for x in J]
+
+
+def _first_link(robot: Robot, J: np.ndarray) -> np.ndarray:
+    """The first link's pseudo-inertia reduced to what its joint torque sees (the base does not move)."""
+    joint = robot.joints[0]
+    ax = np.asarray(joint.axis, float)
+    out = np.zeros((4, 4))
+    if joint.kind == "prismatic":
+        out[3, 3] = J[3, 3]
+        return out
+    # tau_1 = a^T I_o a qdd_1 + a . (h x R^T (-g)): the inertia about the axis, and h across it
+    c = ax @ (np.trace(J[:3, :3]) * np.eye(3) - J[:3, :3]) @ ax
+    out[:3, :3] = 0.5 * c * np.eye(3) - c * np.outer(ax, ax)  # I_o = c a a^T
+    g_axis = np.cross(np.asarray(robot.gravity, float), joint.placement[:3, :3] @ ax)
+    if np.abs(g_axis).max() > 0.0:
+        h = J[:3, 3]
+        out[:3, 3] = out[3, :3] = h - (ax @ h) * ax
+    return out
 
 
 def _rotation(axis: np.ndarray, q: ca.SX) -> ca.SX:
@@ -51,14 +117,15 @@ def _backward(robot: Robot, frames: list, forces: list, qdd: ca.SX) -> ca.SX:
     return ca.vertcat(*tau)
 
 
-def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scale=1.0, gravity: bool = True) -> ca.SX:
+def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scale=1.0, gravity: bool = True,
+                     bodies: list[Body] | None = None) -> ca.SX:
     """tau (n, 1) = D(q) qdd + C(q, qd) qd + G(q) (+ armature, without friction), by the recursion.
 
     payload_scale multiplies the inertia of the last link (with its payload): a
-    number or an SX symbol.
+    number or an SX symbol. bodies replaces the links' inertias (`base_bodies`).
     """
     n = robot.n
-    bodies = robot.bodies()
+    bodies = robot.bodies() if bodies is None else bodies
     g = ca.DM(robot.gravity) if gravity else ca.DM.zeros(3)
     omega, domega = ca.DM.zeros(3), ca.DM.zeros(3)
     acc = -g  # the base accelerates against gravity: the usual way to include it
@@ -133,13 +200,14 @@ def christoffel_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX
     two forward directional derivatives and one gradient of recursion outputs.
     """
     z = ca.SX.zeros(robot.n)
+    bodies = base_bodies(robot)
 
     def D(x):
-        return inverse_dynamics(robot, q, z, x, gravity=False)
+        return inverse_dynamics(robot, q, z, x, gravity=False, bodies=bodies)
 
     Dv = D(v)
     Cv = 0.5 * (ca.jtimes(Dv, q, qd) + ca.jtimes(D(qd), q, v) - ca.gradient(ca.dot(qd, Dv), q))
-    return D(a) + Cv + inverse_dynamics(robot, q, z, z) + ca.DM(B) @ qd
+    return D(a) + Cv + inverse_dynamics(robot, q, z, z, bodies=bodies) + ca.DM(B) @ qd
 
 
 def _mcross(w1, u1, w2, u2):
@@ -147,7 +215,8 @@ def _mcross(w1, u1, w2, u2):
     return ca.cross(w1, w2), ca.cross(w1, u2) + ca.cross(u1, w2)
 
 
-def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX, v: ca.SX) -> ca.SX:
+def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX, v: ca.SX,
+                     bodies: list[Body] | None = None) -> ca.SX:
     """D(q) a + C~(q, qd) v + B qd + G(q) in one modified recursion (the form of Slotine and Li's adaptive controller).
 
     C~ is not the Christoffel C of Eq. 1 but another factorisation of the same
@@ -158,8 +227,10 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
         V_r,i = X_i V_r,i-1 + S_i v_i,   A_r,i = X_i A_r,i-1 + S_i a_i + V_r,i x S_i qd_i,
         F_i = M_i A_r,i + B_i(V_i) V_r,i,   B(V) = 1/2 [V x* M + M (V x) - bar(M V)],
     with bar(n, f) = [[n x, f x], [f x, 0]], which makes B(V) skew and B(V) V = V x* M V.
+    The inertias are by default the regrouped ones (`base_bodies`): C~ is linear in
+    them and blind to matter on a joint axis, so it is the same C~, with fewer operations.
     """
-    bodies = robot.bodies()
+    bodies = base_bodies(robot) if bodies is None else bodies
     g = ca.DM(robot.gravity)
     w, u = ca.DM.zeros(3), ca.DM.zeros(3)  # actual spatial velocity of the parent
     wr, ur = ca.DM.zeros(3), ca.DM.zeros(3)  # reference velocity

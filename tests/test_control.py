@@ -2,7 +2,7 @@
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROBOTS, random_states
+from conftest import PRISMATIC_ROBOT, ROBOTS, random_states
 
 import generator
 from firmware_sim.loop import simulate
@@ -14,6 +14,7 @@ from generator import bounds as eqs
 from generator.control import LAWS, ExactAdaptiveLaw, lyapunov, load_gains, make_gains
 from generator.errors import InputError
 from generator.recursive import inverse_dynamics
+from generator.robot import load_robot, parse_robot
 
 
 @pytest.fixture(scope="module")
@@ -232,6 +233,45 @@ def test_slotine_li_recursion_is_a_valid_factorisation(name):
         N = Ddot - 2 * C
         # central differences: 1e-9 of the entries' size covers their truncation and rounding
         assert np.abs(N + N.T).max() <= 1e-7 * max(1.0, np.abs(Ddot).max())
+
+
+_VARIANTS = {  # the prismatic arm, and with the first joint prismatic, tilted, or gravity across its axis
+    "rp": PRISMATIC_ROBOT,
+    "pp": PRISMATIC_ROBOT.replace('name = "a"\ntype = "revolute"', 'name = "a"\ntype = "prismatic"')
+    .replace("position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0",
+             "position = [0.0, 0.5], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0"),
+    "tilted": PRISMATIC_ROBOT.replace("mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }",
+                                      'origin = { xyz = [0.1, 0.05, 0.0], rpy = [0.3, 0.4, 0.2] }\naxis = [0.0, 1.0, 1.0]'),
+    "gravity": PRISMATIC_ROBOT.replace("gravity = [0.0, 0.0, -9.81]", "gravity = [1.0, 2.0, -9.81]"),
+}
+
+
+@pytest.mark.parametrize("name", ROBOTS + sorted(_VARIANTS))
+def test_regrouped_inertias_give_the_same_terms(name):
+    """base_bodies changes neither D a + C~ v + G (v != qd) nor the Christoffel terms, and zeroes constants."""
+    from generator.recursive import base_bodies, christoffel_terms, slotine_li_terms
+
+    robot = parse_robot(_VARIANTS[name].encode(), f"{name}.toml") if name in _VARIANTS else load_robot(name)
+    n = robot.n
+    assert [j.kind for j in robot.joints][:1] == (["prismatic"] if name == "pp" else ["revolute"])
+    B = np.zeros((n, n))
+    q, qd, a, v = (ca.SX.sym(k, n) for k in ("q", "qd", "a", "v"))
+    full, base = robot.bodies(), base_bodies(robot)
+    f = ca.Function("f", [q, qd, a, v], [slotine_li_terms(robot, B, q, qd, a, v, full), slotine_li_terms(robot, B, q, qd, a, v),
+                                         christoffel_terms(robot, B, q, qd, a, v)])
+    Q, QD, QDD = random_states(robot, 20, 5)
+    V = random_states(robot, 20, 6)[1]
+    for k in range(20):
+        ref, sl, ch = (np.array(x).ravel() for x in f(Q[k], QD[k], QDD[k], V[k]))
+        # the same sums in another order: rounding only (1e-12 of the largest torque)
+        assert np.abs(sl - ref).max() <= 1e-12 * np.abs(ref).max()
+        if k < 3:  # v = qd: the Christoffel form, on the same regrouped inertias, gives the model's torque too
+            r2, _, c2 = (np.array(x).ravel() for x in f(Q[k], QD[k], QDD[k], QD[k]))
+            assert np.abs(c2 - r2).max() <= 1e-12 * np.abs(r2).max()
+    def nonzero(bodies):  # the constants the recursion multiplies by
+        return sum(np.count_nonzero(np.triu(b.inertia_origin)) + np.count_nonzero(b.first_moment) + (b.mass != 0) for b in bodies)
+
+    assert nonzero(base) < nonzero(full)
 
 
 def test_slotine_li_law_decreases_V(arm):

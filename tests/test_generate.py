@@ -175,6 +175,8 @@ def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
     traj = generator.load_trajectory("puma560_default")
     law, built = cheapest_exact(m, make_gains(6, W=10.0))
     assert law.coriolis == "slotine-li" and built.form == "slotine-li"
+    # issue 5's target: fewer than the 1165 of Armstrong, Khatib and Burdick's explicit model
+    assert built.program.ops()["total"] < 1165
     assert built.program.ops()["total"] < min(c["total"] for k, c in build(make_law("exact", m, make_gains(6, W=10.0), traj)).candidates.items())
     gen = render(law, "exact", "double", None, traj, exact_ops(law))
     write(gen, tmp_path)
