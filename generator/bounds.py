@@ -130,6 +130,21 @@ def model_bounds(s: Simplified, alpha: np.ndarray | None = None, friction_uncert
     return {"D": D, "h": h, "G": G, "C": h @ m.robot.velocity_limits, "B": fu * np.abs(m.B)}
 
 
+def rho_bound(b: dict, P12: np.ndarray, velocity_limits: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray) -> np.ndarray:
+    """(n,) a constant above the braces of Eq. 34 along the motion: max_t of
+    (dB + dC) v + dG + dD (|qdd_r| + P12 (v + |qd_r|)), with v the velocity limits.
+
+    The premise of Eq. 30 is |qd| <= v, and then |qd_e| <= v + |qd_r|: wherever it
+    holds this is at least the state-dependent value. b holds "D", "C", "G", "B";
+    qd_r, qdd_r (N, n) the reference at dense samples (with the peaks of the motion).
+    """
+    v = np.asarray(velocity_limits, dtype=float)
+    P12 = np.asarray(P12, dtype=float)
+    a = np.abs(qdd_r) + (v[None, :] + np.abs(qd_r)) @ P12.T
+    rho = (b["B"] + b["C"]) @ v + b["G"] + a @ np.asarray(b["D"]).T
+    return rho.max(axis=0)
+
+
 def payload_scaled_K(s: Simplified, scale: float) -> np.ndarray:
     """(r, p) exact coefficients with the last link (and payload) scaled by `scale`."""
     m = s.model

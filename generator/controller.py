@@ -108,7 +108,10 @@ def _robust(law: SimplifiedLaw, e, qd, qddr) -> ca.SX:
     qe, qde, s, _, _ = e
     g = law.gains
     sg = ca.sign(s) if law.boundary_layer is None else ca.fmin(ca.fmax(s / law.boundary_layer, -1), 1)
-    rho = ca.DM(law.dB + law.dC) @ ca.fabs(qd) + ca.DM(law.dG) + ca.DM(law.dD) @ (ca.fabs(qddr) + ca.DM(g.P12) @ ca.fabs(qde))
+    if law.rho_max is not None:
+        rho = ca.DM(law.rho_max)
+    else:
+        rho = ca.DM(law.dB + law.dC) @ ca.fabs(qd) + ca.DM(law.dG) + ca.DM(law.dD) @ (ca.fabs(qddr) + ca.DM(g.P12) @ ca.fabs(qde))
     out = -sg * rho
     if law.dc1 == "alternative":
         out -= sg * (ca.DM(law.dC) @ ca.fabs(s))

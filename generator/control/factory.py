@@ -10,7 +10,8 @@ from . import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, Si
 
 
 def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | None = None, qe0: float = 0.2,
-             qde0: float = 0.0, boundary_layer: float | None = None, workspace: bool = False, coriolis: str = "christoffel"):
+             qde0: float = 0.0, boundary_layer: float | None = None, workspace: bool = False, coriolis: str = "christoffel",
+             threshold: float | None = None, rho: str = "state"):
     """The law `name` (one of LAWS) for the model, with the simplified model and bounds the simplified laws need.
 
     simplified: Eq. 34 with the Eq. 10 bounds over the E_q of the initial errors (Eqs. 41-43);
@@ -18,6 +19,9 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     adaptive: Eqs. 46/49 with the Eq. 44 bounds of a model re-estimated per payload.
     workspace=True simplifies over the joint-limit box instead, whose bounds hold at every
     position in it (no tracking-error set is needed). trajectory may then be None.
+    threshold: prune the simplified model's terms below this fraction of peak torque
+    (`generator.prune`, along the trajectory). rho: "state" for Eq. 34's braces, "constant"
+    for their bound along the motion (`bounds.rho_bound`).
     """
     if name not in LAWS:
         raise ValueError(f"law = {name!r}: expected one of {', '.join(LAWS)}")
@@ -25,20 +29,51 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
         return ExactLaw(m, gains, coriolis)
     if name == "exact-adaptive":
         return ExactAdaptiveLaw(m, gains)
-    zeta = zeta if zeta is not None else default_zeta(m)
+    if threshold is not None and workspace:
+        raise ValueError("make_law: pruning measures the terms along a trajectory; it has no workspace form")
+    zeta = zeta if zeta is not None else (m.p if threshold is not None else default_zeta(m))
     errors = None if workspace else eqs.error_set(m, trajectory.sample(0.0)[0], qe0, qde0, gains.Pqq, gains.Omega)
     bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
     where = {"workspace": True} if workspace else {"trajectory": trajectory}
+    if threshold is not None:
+        from ..prune import motion, prune, significance
+
+        base = simplify(m, zeta, **where)
+        mo = motion(m, trajectory)
+        s = prune(base, threshold, significance(m, base.K, mo, errors), errors)
+    else:
+        s = simplify(m, zeta, errors=errors if name == "simplified" else None, **where)
+    b = law_bounds(name, s, gains, errors)
+    rho_max = None
+    if rho == "constant":
+        if trajectory is None:
+            raise ValueError("make_law: rho = 'constant' bounds the braces along a trajectory")
+        from ..prune import motion
+
+        mo = motion(m, trajectory)
+        rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd)
+    elif rho != "state":
+        raise ValueError(f"make_law: rho = {rho!r}: expected 'state' or 'constant'")
+    return simplified_law(name, s, gains, b, bl, rho_max)
+
+
+def law_bounds(name: str, s, gains: Gains, errors) -> dict:
+    """The bound matrices the simplified law `name` uses on s: its own (Eq. 9/10) for
+    simplified, Eq. 44 over the payload set for robust (nominal estimates) and adaptive (refit)."""
     if name == "simplified":
-        s = simplify(m, zeta, errors=errors, **where)
-        return SimplifiedLaw(s, gains, boundary_layer=bl)
-    s = simplify(m, zeta, **where)
+        return s.bounds
     low, high = gains.payload_range
-    alpha = eqs.payload_search(s, low, high, refit=(name == "adaptive"), errors=errors)
-    b = eqs.model_bounds(s, alpha)
+    return eqs.model_bounds(s, eqs.payload_search(s, low, high, refit=(name == "adaptive"), errors=errors))
+
+
+def simplified_law(name: str, s, gains: Gains, bounds: dict, boundary_layer: float | None = None, rho_max=None):
+    """The simplified law `name` ("simplified", "robust" or "adaptive") on s with the given bounds."""
+    bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
+    if name == "simplified":
+        return SimplifiedLaw(s, gains, bounds=bounds, boundary_layer=bl, rho_max=rho_max)
     if name == "robust":
-        return SimplifiedLaw(s, gains, bounds=b, boundary_layer=bl, name="robust")
-    return SimplifiedAdaptiveLaw(s, gains, bounds=b, boundary_layer=bl)
+        return SimplifiedLaw(s, gains, bounds=bounds, boundary_layer=bl, name="robust", rho_max=rho_max)
+    return SimplifiedAdaptiveLaw(s, gains, bounds=bounds, boundary_layer=bl, rho_max=rho_max)
 
 
 def default_zeta(m: ExactModel) -> int:

@@ -25,13 +25,16 @@ class SimplifiedLaw:
 
     dc1: "k" for dC1 = k I, k = 1.01 sum_ij dC_ij; "alternative" for the form below
     Eq. 40, -SG(s) dC |s| in place of -dC1 s. boundary_layer: eps of the saturation
-    replacing sign (default: the gains' boundary_layer).
+    replacing sign (default: the gains' boundary_layer). rho_max (n,): a constant
+    that bounds the braces of Eq. 34 along the motion (`bounds.rho_bound`), used in
+    their place: the same guarantee wherever the bound holds, for n multiplications
+    instead of two (n, n) products per step.
     """
 
     name = "simplified"
 
     def __init__(self, s: Simplified, gains: Gains, bounds: dict | None = None, dc1: str = "k",
-                 boundary_layer: float | None = None, name: str | None = None) -> None:
+                 boundary_layer: float | None = None, name: str | None = None, rho_max: np.ndarray | None = None) -> None:
         m = s.model
         if gains.n != m.n:
             raise ValueError(f"{self.name}: gains are for {gains.n} joints; the model has {m.n}")
@@ -42,6 +45,7 @@ class SimplifiedLaw:
         b = s.bounds if bounds is None else bounds
         self.dD, self.dC, self.dG, self.dB = (np.asarray(b[k], dtype=float) for k in ("D", "C", "G", "B"))
         self.dc1 = dc1
+        self.rho_max = None if rho_max is None else np.array(rho_max, dtype=float).reshape(m.n)
         self.k = DC1_MARGIN * float(self.dC.sum())
         self.boundary_layer = gains.boundary_layer if boundary_layer is None else boundary_layer
         used = s.used_functions()
@@ -62,7 +66,10 @@ class SimplifiedLaw:
     def robust_terms(self, e, qd, qddr) -> np.ndarray:
         """-dC1 s (or its alternative) and -SG(s){...} of Eq. 34."""
         sg = switch(e.s, self.boundary_layer)
-        rho = (self.dB + self.dC) @ np.abs(qd) + self.dG + self.dD @ (np.abs(qddr) + self.gains.P12 @ np.abs(e.qde))
+        if self.rho_max is not None:
+            rho = self.rho_max
+        else:
+            rho = (self.dB + self.dC) @ np.abs(qd) + self.dG + self.dD @ (np.abs(qddr) + self.gains.P12 @ np.abs(e.qde))
         out = -sg * rho
         if self.dc1 == "alternative":
             out -= sg * (self.dC @ np.abs(e.s))

@@ -1,0 +1,259 @@
+"""Cost-aware pruning: drop the terms that hardly reach the torque, and bound what was dropped.
+
+A simplified model (the paper's selection, shared or per coefficient) keeps up
+to zeta terms K_ml phi_l in every coefficient alpha_m. Along a trajectory most
+of them contribute almost nothing to the torque: the contribution of a term to
+joint i is |K_ml phi_l(q)| times what alpha_m multiplies in Eq. 1 (a_j for
+d_ij, qd_j qd_k for h_ijk, 1 for g_i). A term whose largest contribution, over
+the trajectory, is below `threshold` times joint i's peak torque on it is
+dropped; the terms a coefficient keeps are re-estimated by least squares along
+the trajectory (the paper's Eq. 4 estimate on those functions), and a
+coefficient with none left is dropped whole. What is dropped is a model error:
+Eq. 10 bounds it over the tracking-error set E_q, so the robust law (Eq. 34)
+compensates it with the same guarantee as the paper's simplification.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from . import bounds as eqs
+from .model import ExactModel, assemble
+from .simplify import Simplified
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The reference motion at dense samples and what the pruning measures on it."""
+
+    t: np.ndarray  # (N,) s
+    q: np.ndarray  # (N, n)
+    qd: np.ndarray  # (N, n)
+    qdd: np.ndarray  # (N, n)
+    peak: np.ndarray  # (n,) max_t |tau_i| of the exact model (N m, N for prismatic joints)
+
+
+def motion(m: ExactModel, trajectory, samples: int = 2001) -> Motion:
+    """The trajectory at `samples` equispaced instants and each joint's peak exact torque on it."""
+    t = np.linspace(0.0, float(trajectory.tf), samples)
+    q, qd, qdd = trajectory.sample(t)
+    peak = np.abs(m.tau(q, qd, qdd)).max(axis=0)
+    return Motion(t, q, qd, qdd, np.maximum(peak, np.finfo(float).tiny))
+
+
+def multipliers(m: ExactModel, mo: Motion) -> np.ndarray:
+    """(N, n, r): what each coefficient multiplies in row i of Eq. 1 along the motion (qd = v = qd_r, a = qdd_r)."""
+    N, n = mo.q.shape
+    U = np.zeros((N, n, len(m.indices)))
+    for c, (kind, idx) in enumerate(m.indices):
+        if kind == "d":
+            i, j = idx
+            U[:, i, c] += mo.qdd[:, j]
+            if i != j:
+                U[:, j, c] += mo.qdd[:, i]
+        elif kind == "h":
+            i, j, k = idx
+            U[:, i, c] += mo.qd[:, j] * mo.qd[:, k] * (1 if j == k else 2)
+        else:
+            U[:, idx[0], c] += 1.0
+    return U
+
+
+def tube_points(mo: Motion, errors: eqs.ErrorSet | None, directions: int = 16) -> np.ndarray:
+    """(N, d, n): at every instant, q_r and (with an error set) q_r + A u for u = +-e_i and Halton directions on the sphere."""
+    if errors is None:
+        return mo.q[:, None, :]
+    from .search import halton
+
+    n = mo.q.shape[1]
+    g = halton(directions, n) * 2.0 - 1.0
+    u = np.vstack([np.zeros(n), np.eye(n), -np.eye(n), g / np.linalg.norm(g, axis=1, keepdims=True)])
+    return mo.q[:, None, :] + (u @ errors.shape.T)[None, :, :]
+
+
+def significance(m: ExactModel, K: np.ndarray, mo: Motion, errors: eqs.ErrorSet | None = None) -> np.ndarray:
+    """(r, p): each term's largest torque contribution, as a fraction of the joint's peak torque.
+
+    The contribution of K_ml phi_l to joint i is max over the motion of
+    |K_ml| max_{q in the tube at t} |phi_l(q)| |U_im(t)|: the position anywhere in
+    q_r(t) + E_q (just q_r(t) without an error set), the multiplier U at the reference.
+    """
+    pts = tube_points(mo, errors)
+    N, d, n = pts.shape
+    phi = np.abs(m.phi(pts.reshape(N * d, n))).reshape(N, d, -1).max(axis=1)  # (N, p)
+    U = np.abs(multipliers(m, mo)) / mo.peak[None, :, None]  # (N, n, r)
+    out = np.zeros(K.shape)
+    for c in range(K.shape[0]):
+        cols = np.flatnonzero(K[c])
+        if len(cols):
+            reach = U[:, :, c].max(axis=1)  # the row where the multiplier weighs most, per instant
+            out[c, cols] = (reach[:, None] * phi[:, cols]).max(axis=0) * np.abs(K[c, cols])
+    return out
+
+
+def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.ErrorSet | None = None,
+          refit: bool = False) -> Simplified:
+    """base without its terms of significance below `threshold` (a fraction of peak torque).
+
+    The kept terms keep the base's estimates, so the error is the base's plus the
+    dropped terms. refit=True re-estimates them instead (the least-squares fit in
+    the base's trajectory metric of the exact coefficient on their functions):
+    smaller along the trajectory, but on the PUMA 560 a larger maximum over the
+    tube of Eq. 10, which is what the law's bounds use. Bounds:
+    "alpha" the Eq. 9 maximum along the trajectory, "Dalpha" Eq. 10's over `errors`
+    if given, and the Eqs. 26-33 matrices from the wider one.
+    """
+    if not threshold >= 0.0:
+        raise ValueError(f"prune: threshold = {threshold!r}: expected a fraction of the peak torque >= 0")
+    m = base.model
+    keep = (base.K != 0) & (sig >= threshold)
+    K = m.K.copy()
+    R = base.metric.R
+    changed, fits = [], []
+    for c in range(m.K.shape[0]):
+        cols = np.flatnonzero(keep[c])
+        if np.array_equal(cols, np.flatnonzero(m.K[c])) and np.array_equal(base.K[c], m.K[c]):
+            continue  # untouched and exact
+        K[c] = 0.0
+        if len(cols):
+            K[c, cols] = np.linalg.lstsq(R[:, cols], R @ m.K[c], rcond=None)[0] if refit else base.K[c, cols]
+        changed.append(c)
+        fits.append(tuple(int(l) for l in cols))
+    used = tuple(int(l) for l in np.flatnonzero(np.any(K != 0, axis=0)))
+    s = replace(base, selected=used, simplified=tuple(changed), K=K, weights=base.metric.omega[changed],
+                per_coefficient=tuple(fits), fits=tuple(fits), bounds={})
+    s.bounds["alpha"] = np.zeros(len(m.coefficients))
+    if changed:
+        s.bounds["alpha"][changed] = s.search((m.K - K)[changed])  # Eq. 9
+    widest, source = s.bounds["alpha"], "Eq. 9"
+    if errors is not None:
+        widest = s.bounds["Dalpha"] = eqs.tracking_bounds(s, errors)  # Eq. 10
+        source = "Eq. 10"
+    s.bounds.update(eqs.model_bounds(s, widest))
+    s.bounds["source"] = source
+    s.bounds["pruning"] = {"threshold": float(threshold), "terms": int(np.count_nonzero(K)),
+                           "base_terms": int(np.count_nonzero(base.K)), "coefficients": int(np.count_nonzero(np.any(K != 0, axis=1)))}
+    return s
+
+
+def torque_bound(m: ExactModel, alpha_bound: np.ndarray, mo: Motion) -> np.ndarray:
+    """(n,) max over the motion of sum_j dD_ij |qdd_j| + sum_jk dh_ijk |qd_j qd_k| + dG_i: the model's torque error bound.
+
+    With |delta alpha_m(q)| <= alpha_bound_m wherever the bound holds (Eq. 9 on the
+    trajectory, Eq. 10 in its tube), this bounds |tau_model - tau| at the
+    reference's velocities and accelerations (N m, N for prismatic joints).
+    """
+    dD, dh, dG = assemble(m, np.asarray(alpha_bound, dtype=float))
+    aq = np.abs(mo.qd)
+    b = np.abs(mo.qdd) @ dD.T + np.einsum("ijk,tj,tk->ti", dh, aq, aq) + dG
+    return b.max(axis=0)
+
+
+# fractions of each joint's peak torque: from nearly the whole model dropped to nearly nothing
+THRESHOLDS = (0.5, 0.3, 0.2, 0.1, 0.05, 0.03, 0.02, 0.01, 0.007, 0.005, 0.003, 0.002, 0.0015, 0.001, 7e-4, 5e-4, 3e-4, 2e-4,
+              1e-4, 3e-5, 1e-5)
+RHO_FORMS = ("state", "constant")
+
+
+@dataclass
+class Candidate:
+    """One pruned controller: the model, the law on it, its real operation count and its certified bound."""
+
+    threshold: float | None  # None: the paper's plain selection (no pruning)
+    rho: str  # "state" (Eq. 34's braces) or "constant" (their bound along the motion)
+    zeta: int
+    law: object  # a SimplifiedLaw (or SimplifiedAdaptiveLaw)
+    form: str  # the candidate form `controller.build` emitted
+    ops: dict  # by kind, with "total" and "cycles"
+    torque_bound: np.ndarray  # (n,) certified |tau_model - tau| along the motion (Eq. 10 tube), N m / N
+    relative_bound: float  # max_i torque_bound_i / peak_i
+    terms: int
+    rms: float | None = None  # closed-loop RMS |q_e| from the initial error set (rad), when simulated
+    rms_from_rest: float | None = None  # the same from zero initial error
+
+    def describe(self) -> str:
+        what = f"pruned at {self.threshold:g} of peak torque" if self.threshold is not None else "the paper's selection"
+        return (f"zeta {self.zeta}, {what}, {self.terms} terms, rho {self.rho}: {self.ops['total']} operations, "
+                f"certified torque error <= {100 * self.relative_bound:.3g} % of peak")
+
+
+def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int | None = None, qe0: float = 0.2,
+               qde0: float = 0.0, thresholds=THRESHOLDS, rho_forms=RHO_FORMS, boundary_layer: float | None = None,
+               paper_zetas=(), say=None) -> tuple[Motion, list[Candidate]]:
+    """Every pruned controller of the grid, counted by the code generator's own counter.
+
+    For each threshold the paper's selection at `zeta` (default: p, every term) is
+    pruned (`prune`), the law's bounds are computed on it (robust: Eq. 44 over the
+    payload set; adaptive: the same, re-estimated), and the law is built in each
+    rho form and lowered to the IR: its operation count is the objective. The
+    torque-error bound is the nominal model's (Eq. 10 over the E_q of the initial
+    errors qe0, qde0). paper_zetas adds the paper's unpruned selections for comparison.
+    """
+    from .control.factory import law_bounds, simplified_law
+    from .controller import build
+    from .simplify import simplify
+
+    if law not in ("robust", "adaptive", "simplified"):
+        raise ValueError(f"candidates: law = {law!r}: expected robust, adaptive or simplified")
+    zeta = m.p if zeta is None else int(zeta)
+    mo = motion(m, trajectory)
+    errors = eqs.error_set(m, trajectory.sample(0.0)[0], qe0, qde0, gains.Pqq, gains.Omega)
+    base = simplify(m, zeta, trajectory)
+    sig = significance(m, base.K, mo, errors)
+    out: list[Candidate] = []
+
+    def add(s, threshold, forms):
+        b = law_bounds(law, s, gains, errors)
+        tb = torque_bound(m, s.bounds["Dalpha"], mo)
+        for rho in forms:
+            rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd) if rho == "constant" else None
+            lw = simplified_law(law, s, gains, b, boundary_layer, rho_max)
+            built = build(lw)
+            ops = dict(built.program.ops(), cycles=built.program.cycles())
+            out.append(Candidate(threshold, rho, s.zeta, lw, built.form, ops, tb, float((tb / mo.peak).max()),
+                                 int(np.count_nonzero(s.K))))
+            if say:
+                say(out[-1].describe())
+
+    for th in thresholds:
+        add(prune(base, float(th), sig, errors), float(th), rho_forms)
+    for z in paper_zetas:
+        add(simplify(m, int(z), trajectory, errors=errors), None, ("state",))
+    return mo, out
+
+
+def front(cands: list[Candidate], key: str = "relative_bound") -> list[Candidate]:
+    """The Pareto front of the candidates by (operations, key), cheapest first: each point has a
+    strictly smaller `key` than every cheaper one, so more operations never give a larger bound."""
+    pts = sorted((c for c in cands if getattr(c, key) is not None), key=lambda c: (c.ops["total"], getattr(c, key)))
+    out, best = [], np.inf
+    for c in pts:
+        if getattr(c, key) < best:
+            out.append(c)
+            best = getattr(c, key)
+    return out
+
+
+def pick(cands: list[Candidate], peak: np.ndarray, budget: np.ndarray | None = None, max_ops: int | None = None) -> Candidate:
+    """The cheapest candidate whose certified torque bound is within `budget` (n,) on every joint,
+    or, with only max_ops, the one with the smallest bound within max_ops operations.
+
+    Raises ValueError naming what the best candidate reaches when none qualifies.
+    """
+    pool = [c for c in cands if c.threshold is not None]
+    if max_ops is not None:
+        pool = [c for c in pool if c.ops["total"] <= max_ops]
+        if not pool:
+            raise ValueError(f"no pruned controller takes {max_ops} operations or fewer; the cheapest takes "
+                             f"{min(c.ops['total'] for c in cands if c.threshold is not None)}")
+    if budget is None:
+        return min(pool, key=lambda c: (c.relative_bound, c.ops["total"]))
+    budget = np.broadcast_to(np.asarray(budget, dtype=float), peak.shape)
+    ok = [c for c in pool if np.all(c.torque_bound <= budget)]
+    if not ok:
+        best = min(pool, key=lambda c: float((c.torque_bound / budget).max()))
+        worst = int(np.argmax(best.torque_bound / budget))
+        raise ValueError(f"no pruned controller meets the budget: the closest bounds joint {worst + 1} by "
+                         f"{best.torque_bound[worst]:.4g} against {budget[worst]:.4g} ({best.ops['total']} operations)")
+    return min(ok, key=lambda c: (c.ops["total"], c.relative_bound))
