@@ -67,9 +67,11 @@ def rebuild(report: dict):
     traj = generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None
     gd = report["gains"]
     g = make_gains(m.n, gd["W"], gd["Pqq"], gd["Omega"], gd["Ptheta"], report["dt"], gd["boundary_layer"], tuple(gd["payload_range"]))
+    pruning = report.get("pruning") or {}
     law = make_law(report["law"], m, g, traj, report["zeta"], boundary_layer=gd["boundary_layer"],
                    workspace=report.get("domain") == "workspace",
-                   coriolis="slotine-li" if report["form"] == "slotine-li" else "christoffel")
+                   coriolis="slotine-li" if report["form"] == "slotine-li" else "christoffel",
+                   threshold=pruning.get("threshold"), rho=pruning.get("rho", "state"))
     return law, m, traj
 
 
@@ -263,7 +265,7 @@ def verify(directory: str | Path) -> list[Check]:
 def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     law, m, traj = rebuild(report)
     checks = []
-    gen = render(law, report["law"], scalar, prefix, traj, report["ops_exact"])
+    gen = render(law, report["law"], scalar, prefix, traj, report["ops_exact"], selection=report.get("selection"))
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix)

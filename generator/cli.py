@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+import numpy as np
 
 from . import __version__
 from .errors import InputError
@@ -192,7 +195,12 @@ def _generate(args: argparse.Namespace) -> None:
     if args.law not in laws:
         raise InputError("command line", "--law", args.law, f"one of {', '.join(laws)}")
     simplified = args.law in ("robust", "adaptive", "simplified")
-    if simplified and args.zeta is None:
+    pruned = args.budget is not None or args.max_ops is not None
+    if pruned and args.law not in ("robust", "adaptive"):
+        raise InputError("command line", "--law", args.law, "robust or adaptive with --budget or --max-ops")
+    if pruned and args.workspace:
+        raise InputError("command line", "--workspace", "(given)", "a trajectory with --budget or --max-ops (pruning measures along it)")
+    if simplified and args.zeta is None and not pruned:
         raise InputError("command line", "--zeta", "(missing)", f"an integer in 1..{m.p} for the {args.law} law")
     if args.zeta is not None and not 1 <= args.zeta <= m.p:
         raise InputError("command line", "--zeta", args.zeta, f"an integer in 1..{m.p} (p for {m.robot.name})")
@@ -213,10 +221,13 @@ def _generate(args: argparse.Namespace) -> None:
             raise InputError("command line", "--boundary-layer", args.boundary_layer, "a positive width (rad/s)")
         g = make_gains(m.n, g.W, g.Pqq, g.Omega, g.ptheta_spec, g.dt, args.boundary_layer if args.boundary_layer else g.boundary_layer,
                        lo_hi, g.source)
+    selection = None
     if args.law == "exact":
         from .controller import cheapest_exact
 
         law, built = cheapest_exact(m, g)
+    elif args.budget is not None or args.max_ops is not None:
+        law, selection = _pick(args, m, g, traj)
     else:
         law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace)
     if traj is not None:
@@ -227,12 +238,84 @@ def _generate(args: argparse.Namespace) -> None:
                              f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
     # the exact law is already the cheapest form: its own counts are ops_exact
     gen = (render(law, args.law, args.scalar, prefix, traj, built=built) if args.law == "exact"
-           else render(law, args.law, args.scalar, prefix, traj, exact_ops(law)))
+           else render(law, args.law, args.scalar, prefix, traj, exact_ops(law), selection=selection))
     paths = write(gen, args.out)
     ops = gen.report["ops"]
     print(f"wrote {', '.join(str(p) for p in paths)}")
     print(f"{args.law}, zeta = {gen.report['zeta']}, form {gen.report['form']}: {ops['total']} operations per step "
           f"(exact law: {gen.report['ops_exact']['total']})")
+
+
+def parse_budget(text: str) -> tuple[str, float]:
+    """"1%" -> ("relative", 0.01); "2.5Nm", "2.5N" or "2.5" -> ("absolute", 2.5)."""
+    t = text.strip()
+    kind, num = ("relative", t[:-1]) if t.endswith("%") else ("absolute", t.removesuffix("Nm").removesuffix("N"))
+    try:
+        value = float(num)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and np.isfinite(value)):
+        raise InputError("command line", "--budget", text, "a positive torque error: a percentage of each joint's peak "
+                         "torque (1%) or N m (2.5Nm; N for prismatic joints)")
+    return kind, value / 100 if kind == "relative" else value
+
+
+def _pick(args: argparse.Namespace, m, g, traj):
+    """The cheapest pruned controller within --budget (and --max-ops), and where it lies on the front."""
+    from .prune import candidates, front, pick
+
+    budget = None
+    if args.budget is not None:
+        kind, value = parse_budget(args.budget)
+    if args.max_ops is not None and args.max_ops < 1:
+        raise InputError("command line", "--max-ops", args.max_ops, "a positive number of operations per step")
+    print(f"pruning {m.robot.name} along {traj.name}: counting every candidate ...", file=sys.stderr)
+    mo, cands = candidates(m, traj, g, args.law, args.zeta, boundary_layer=g.boundary_layer)
+    if args.budget is not None:
+        budget = value * mo.peak if kind == "relative" else np.full(m.n, value)
+    try:
+        c = pick(cands, mo.peak, budget, args.max_ops)
+    except ValueError as e:
+        what = "--budget" if args.budget is not None else "--max-ops"
+        raise InputError("command line", what, args.budget if args.budget is not None else args.max_ops, str(e)) from None
+    fr = front(cands)
+    place = next((k for k, f in enumerate(fr) if f is c), None)
+    where = (f"point {place + 1} of {len(fr)} on the front of operations against certified bound" if place is not None
+             else "not on the front (a cheaper point has a bound as small)")
+    print(f"picked {c.describe()}; {where}", file=sys.stderr)
+    selection = {"budget": args.budget, "max_ops": args.max_ops, "threshold": c.threshold, "rho": c.rho,
+                 "torque_bound": c.torque_bound.tolist(), "peak_torque": mo.peak.tolist(), "relative_bound": c.relative_bound,
+                 "front_position": None if place is None else place + 1, "front_size": len(fr),
+                 "front": [{"ops": f.ops["total"], "relative_bound": f.relative_bound, "threshold": f.threshold, "rho": f.rho} for f in fr]}
+    return c.law, selection
+
+
+def _pareto(args: argparse.Namespace) -> None:
+    from firmware_sim.pareto import markdown, pareto, write
+
+    from .model import exact_model
+
+    m = exact_model(args.robot)
+    if args.law not in ("robust", "adaptive"):
+        raise InputError("command line", "--law", args.law, "robust or adaptive")
+    if args.zeta is not None and not 1 <= args.zeta <= m.p:
+        raise InputError("command line", "--zeta", args.zeta, f"an integer in 1..{m.p} (p for {m.robot.name})")
+    if not args.initial_error >= 0:
+        raise InputError("command line", "--initial-error", args.initial_error, "a bound on |q_e(0)| >= 0 in rad")
+    traj = _trajectory_for(m, args.trajectory)
+    g = _gains(args, m.n)
+    thresholds = None
+    if args.thresholds is not None:
+        try:
+            thresholds = [float(x) for x in args.thresholds.split(",")]
+        except ValueError:
+            thresholds = [float("nan")]
+        if not thresholds or not all(0 <= x < 1 for x in thresholds):
+            raise InputError("command line", "--thresholds", args.thresholds, "comma-separated fractions of peak torque in [0, 1)")
+    result = pareto(m, traj, g, args.law, args.zeta, args.initial_error, thresholds, say=lambda t: print(t, file=sys.stderr))
+    paths = write(result, Path(args.out))
+    sys.stdout.write(markdown(result))
+    print(f"wrote {', '.join(str(p) for p in paths)}")
 
 
 def _verify(args: argparse.Namespace) -> int:
@@ -329,8 +412,22 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--prefix", help="C symbol prefix (default: the robot's name)")
     s.add_argument("--force", action="store_true", help="generate even if the sampled loop is predicted unstable")
+    s.add_argument("--budget", help="prune to the cheapest controller whose certified torque error is within this: "
+                   "a percentage of each joint's peak torque on the trajectory (1%%) or N m (2.5Nm)")
+    s.add_argument("--max-ops", type=int, metavar="N", help="prune to at most N operations per step (the smallest bound within)")
     s.add_argument("--out", required=True, help="output directory")
     s.set_defaults(run=_generate)
+    s = sub.add_parser("pareto", help="operations per step against certified bound and tracking: the pruned controllers' front")
+    s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
+    s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
+    s.add_argument("--law", default="robust", help="robust (default) or adaptive")
+    s.add_argument("--zeta", type=int, help="prune the paper's selection with zeta functions (default: p, every term)")
+    s.add_argument("--initial-error", type=float, default=0.2, help="bound on |q_e(0)| in rad for E_q (default 0.2)")
+    s.add_argument("--thresholds", help="comma-separated pruning thresholds, fractions of peak torque (default: 21 from 0.5 to 1e-5)")
+    s.add_argument("--gains", help="a gains TOML file")
+    s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")
+    s.add_argument("--out", default="zetagen-pareto", help="folder for pareto.md, pareto.json, pareto.png (default ./zetagen-pareto)")
+    s.set_defaults(run=_pareto)
     s = sub.add_parser("ops", help="operations per step, bound and tracking for every zeta")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")

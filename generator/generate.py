@@ -54,12 +54,13 @@ def _ops_line(ops: dict) -> str:
 
 
 def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None,
-           exact_ops: dict | None = None, built: Built | None = None) -> Generated:
+           exact_ops: dict | None = None, built: Built | None = None, selection: dict | None = None) -> Generated:
     """Lower the law, print it, and prepare every file and the report (nothing is written).
 
     trajectory: the one the law was designed along (recorded for `verify`; None over the
     workspace); exact_ops: the report's `ops_exact` (default: the law's own counts);
-    built: the law already lowered (`controller.build`), if the caller has it.
+    built: the law already lowered (`controller.build`), if the caller has it;
+    selection: how a pruned controller was picked (`zetagen generate --budget`), for the report.
     """
     m = law.model if hasattr(law, "model") else law.simplified.model
     prefix = check_prefix(prefix or default_prefix(m.robot.name))
@@ -78,6 +79,9 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         zeta_out = m.p
     ops = prog.ops()
     ops["cycles"] = prog.cycles()
+    pruning = None
+    if simplified is not None and "pruning" in simplified.bounds:
+        pruning = dict(simplified.bounds["pruning"], rho="constant" if law.rho_max is not None else "state")
     traj_id = None
     if trajectory is not None:
         t = np.linspace(0.0, float(trajectory.tf), 101)
@@ -85,7 +89,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     inputs = {"version": __version__, "robot": m.robot.digest, "law": law_name, "zeta": zeta_out, "scalar": scalar, "prefix": prefix,
               "dt": g.dt, "W": g.W, "Pqq": g.Pqq, "Omega": g.Omega, "Ptheta": np.asarray(g.ptheta_spec, dtype=float),
               "boundary_layer": getattr(law, "boundary_layer", None), "payload_range": g.payload_range, "trajectory": traj_id,
-              "domain": getattr(simplified, "domain", None)}
+              "domain": getattr(simplified, "domain", None), "pruning": pruning}
     digest = _digest(inputs)
     ntheta = built.state_size
     theta0 = [literal(v, scalar) + "," for v in built.state_init]
@@ -113,7 +117,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "robot_file": _where(m.robot),
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
-        "files": sorted(files) + ["report.json"],
+        "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
     }
     files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
     return Generated(prefix, files, report, built)
@@ -131,6 +135,7 @@ def _bounds(law, m) -> dict | None:
     s = law.simplified
     return {"alpha": {m.coefficients[r]: float(s.bounds["alpha"][r]) for r in s.simplified},
             "D": law.dD.tolist(), "C": law.dC.tolist(), "G": law.dG.tolist(), "B": law.dB.tolist(), "k": law.k,
+            "rho_max": None if law.rho_max is None else law.rho_max.tolist(),
             "source": s.bounds.get("source")}
 
 

@@ -128,7 +128,8 @@ def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.Error
         s.bounds["alpha"][changed] = s.search((m.K - K)[changed])  # Eq. 9
     widest, source = s.bounds["alpha"], "Eq. 9"
     if errors is not None:
-        widest = s.bounds["Dalpha"] = eqs.tracking_bounds(s, errors)  # Eq. 10
+        # Eq. 10; the trajectory lies in the tube, so its (denser) maximum is a floor for the tube's
+        widest = s.bounds["Dalpha"] = np.maximum(eqs.tracking_bounds(s, errors), s.bounds["alpha"])
         source = "Eq. 10"
     s.bounds.update(eqs.model_bounds(s, widest))
     s.bounds["source"] = source
@@ -190,7 +191,7 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
     torque-error bound is the nominal model's (Eq. 10 over the E_q of the initial
     errors qe0, qde0). paper_zetas adds the paper's unpruned selections for comparison.
     """
-    from .control.factory import law_bounds, simplified_law
+    from .control.factory import law_bounds, simplified_law, varied_max
     from .controller import build
     from .simplify import simplify
 
@@ -202,9 +203,10 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
     base = simplify(m, zeta, trajectory)
     sig = significance(m, base.K, mo, errors)
     out: list[Candidate] = []
+    varied = varied_max(base, errors) if law == "robust" else None
 
     def add(s, threshold, forms):
-        b = law_bounds(law, s, gains, errors)
+        b = law_bounds(law, s, gains, errors, varied)
         tb = torque_bound(m, s.bounds["Dalpha"], mo)
         for rho in forms:
             rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd) if rho == "constant" else None

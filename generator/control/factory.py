@@ -57,13 +57,29 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     return simplified_law(name, s, gains, b, bl, rho_max)
 
 
-def law_bounds(name: str, s, gains: Gains, errors) -> dict:
+def law_bounds(name: str, s, gains: Gains, errors, varied: np.ndarray | None = None) -> dict:
     """The bound matrices the simplified law `name` uses on s: its own (Eq. 9/10) for
-    simplified, Eq. 44 over the payload set for robust (nominal estimates) and adaptive (refit)."""
+    simplified, Eq. 44 over the payload set for robust (nominal estimates) and adaptive (refit).
+
+    On a pruned model (`generator.prune`) the robust law's Eq. 44 bound is the triangle
+    inequality of `bounds.payload_shortcut`: its Eq. 10 bound plus kappa times the
+    maximum of the last link's part of each coefficient (`varied`, the same for every
+    pruned model of a robot and tube, so computed once for a whole front).
+    """
     if name == "simplified":
         return s.bounds
     low, high = gains.payload_range
+    if name == "robust" and "pruning" in s.bounds:
+        if varied is None:
+            varied = varied_max(s, errors)
+        kappa = max(abs(1 - low), abs(high - 1))
+        return eqs.model_bounds(s, s.bounds["Dalpha"] + kappa * varied)
     return eqs.model_bounds(s, eqs.payload_search(s, low, high, refit=(name == "adaptive"), errors=errors))
+
+
+def varied_max(s, errors) -> np.ndarray:
+    """(r,) max over the tube of |the last link's part of each coefficient| (Eq. 44's varied part)."""
+    return eqs._search(s, errors)(eqs.payload_scaled_K(s, 2.0) - s.model.K)
 
 
 def simplified_law(name: str, s, gains: Gains, bounds: dict, boundary_layer: float | None = None, rho_max=None):

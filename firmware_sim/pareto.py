@@ -1,0 +1,141 @@
+"""`zetagen pareto`: operations per step against the certified bound and the closed-loop tracking.
+
+Every pruned controller of `generator.prune.candidates` (and the paper's plain
+zeta selections, for comparison) is run in closed loop against the nominal
+plant twice: from the initial error its bounds assume (the E_q of Eq. 42) and
+from rest on the trajectory, where what remains is the model error and the
+sampling alone. Both are RMS |q_e| over the trajectory, all joints.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from generator.control import ExactLaw
+from generator.controller import cheapest_exact
+from generator.prune import candidates, front
+
+from .loop import simulate
+from .plant import Plant
+
+# Armstrong, Khatib and Burdick (1986): the explicit PUMA 560 model and its 1 %-significance simplification
+AKB_EXPLICIT, AKB_SIMPLIFIED = 1165, 305
+
+
+def paper_zetas(m) -> list[int]:
+    """A spread of the paper's zeta up to the largest term count (past it nothing is simplified)."""
+    top = int(np.count_nonzero(m.K, axis=1).max())
+    return sorted({z for z in (1, 2, 4, 8, 16, 32) if z < top} | {top})
+
+
+def pareto(m, trajectory, gains, law: str = "robust", zeta: int | None = None, qe0: float = 0.2, thresholds=None,
+           zetas=None, say=None) -> dict:
+    """{"candidates", "front_bound", "front_rms", "exact", "peak", ...}: see the module docstring."""
+    from generator.prune import THRESHOLDS
+
+    mo, cands = candidates(m, trajectory, gains, law, zeta, qe0, thresholds=THRESHOLDS if thresholds is None else thresholds,
+                           paper_zetas=paper_zetas(m) if zetas is None else zetas, say=say)
+    plant = Plant(m)
+    h = gains.dt / max(1, int(round(gains.dt / 0.001)))
+
+    def rms(lw, e0: float) -> float:
+        cl = simulate(plant, lw.step, trajectory, trajectory.tf, gains.dt, h, e0, state=lw.initial_state())
+        return float("inf") if cl.diverged else float(np.sqrt(np.mean(cl.qe**2)))
+
+    for c in cands:
+        c.rms, c.rms_from_rest = rms(c.law, qe0), rms(c.law, 0.0)
+        if say:
+            say(f"{c.ops['total']} operations: RMS q_e {c.rms:.4g} rad from {qe0:g} rad, {c.rms_from_rest:.3g} rad from rest")
+    exact_law, built = cheapest_exact(m, gains)
+    exact = {"ops": dict(built.program.ops(), cycles=built.program.cycles()), "form": built.form,
+             "rms": rms(exact_law, qe0), "rms_from_rest": rms(ExactLaw(m, gains, exact_law.coriolis), 0.0)}
+    return {"robot": m.robot.name, "trajectory": trajectory.name, "law": law, "dt": gains.dt, "qe0": qe0,
+            "peak": mo.peak, "candidates": cands, "front_bound": front(cands, "relative_bound"),
+            "front_rms": front(cands, "rms"), "exact": exact}
+
+
+def _row(c, on_bound: bool, on_rms: bool) -> dict:
+    return {"threshold": c.threshold, "zeta": c.zeta, "rho": c.rho, "terms": c.terms, "form": c.form,
+            "ops": {k: int(v) for k, v in c.ops.items()}, "torque_bound": c.torque_bound.tolist(),
+            "relative_bound": c.relative_bound, "rms": c.rms, "rms_from_rest": c.rms_from_rest,
+            "front_bound": on_bound, "front_rms": on_rms}
+
+
+def rows(result: dict) -> list[dict]:
+    """Every candidate as a plain dict, cheapest first, with its place on the two fronts."""
+    fb = {id(c) for c in result["front_bound"]}
+    fr = {id(c) for c in result["front_rms"]}
+    cands = sorted(result["candidates"], key=lambda c: (c.ops["total"], c.relative_bound))
+    return [_row(c, id(c) in fb, id(c) in fr) for c in cands]
+
+
+def markdown(result: dict) -> str:
+    """The table: one line per candidate, the fronts marked."""
+    ex = result["exact"]
+    out = [f"Pareto front of `{result['law']}` controllers for {result['robot']} along `{result['trajectory']}` "
+           f"(T_s = {result['dt'] * 1e3:g} ms). Exact law: {ex['ops']['total']} operations, RMS q_e {ex['rms']:.4g} rad from "
+           f"{result['qe0']:g} rad initial error, {ex['rms_from_rest']:.3g} rad from rest.", "",
+           "| operations | est. cycles | model | rho | terms | certified torque error (% of peak, worst joint) | "
+           "RMS q_e from initial error (rad) | RMS q_e from rest (rad) | front |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows(result):
+        model = f"pruned at {r['threshold']:g}" if r["threshold"] is not None else f"paper, zeta = {r['zeta']}"
+        marks = "/".join(k for k, on in (("bound", r["front_bound"]), ("RMS", r["front_rms"])) if on)
+        out.append(f"| {r['ops']['total']} | {r['ops']['cycles']} | {model} | {r['rho']} | {r['terms']} | "
+                   f"{100 * r['relative_bound']:.3g} | {r['rms']:.4g} | {r['rms_from_rest']:.3g} | {marks} |")
+    return "\n".join(out) + "\n"
+
+
+def plot(result: dict, path: Path) -> None:
+    """Operations against the certified bound (left) and the RMS tracking error (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cands = result["candidates"]
+    ex = result["exact"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, key, label in ((axes[0], "relative_bound", "certified torque error / peak torque (worst joint)"),
+                           (axes[1], "rms", f"RMS |q_e| from {result['qe0']:g} rad initial error [rad]")):
+        scale = 100.0 if key == "relative_bound" else 1.0
+        for rho, marker in (("state", "o"), ("constant", "s")):
+            pts = [c for c in cands if c.threshold is not None and c.rho == rho]
+            ax.scatter([c.ops["total"] for c in pts], [scale * getattr(c, key) for c in pts], marker=marker, s=18,
+                       facecolors="none" if rho == "state" else None, label=f"pruned, rho {rho}")
+        paper = [c for c in cands if c.threshold is None]
+        ax.scatter([c.ops["total"] for c in paper], [scale * getattr(c, key) for c in paper], marker="^", color="k", s=22,
+                   label="paper's zeta sweep")
+        fr = front(cands, key)
+        ax.step([c.ops["total"] for c in fr], [scale * getattr(c, key) for c in fr], where="post", color="C3", linewidth=1,
+                label="front")
+        ax.axvline(ex["ops"]["total"], color="C2", linestyle="--", linewidth=0.8, label=f"exact law ({ex['ops']['total']})")
+        if result["robot"].startswith("puma560"):
+            ax.axvline(AKB_SIMPLIFIED, color="grey", linestyle=":", linewidth=0.8, label="Armstrong et al. 305 (dynamics only)")
+        if key == "rms":
+            ax.axhline(ex["rms"], color="C2", linewidth=0.8, label="exact law RMS")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("operations per step")
+        ax.set_ylabel(("%, " if key == "relative_bound" else "") + label)
+        ax.legend(fontsize=7)
+    axes[0].set_title(f"{result['robot']}: {result['law']} law")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write(result: dict, out: Path) -> list[Path]:
+    """pareto.md, pareto.json and pareto.png into `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "pareto.md", out / "pareto.json", out / "pareto.png"]
+    paths[0].write_text(markdown(result))
+    summary = {k: result[k] for k in ("robot", "trajectory", "law", "dt", "qe0")}
+    summary.update(peak=result["peak"].tolist(), exact=result["exact"], candidates=rows(result))
+    paths[1].write_text(json.dumps(summary, indent=2) + "\n")
+    plot(result, paths[2])
+    return paths
