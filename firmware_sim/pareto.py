@@ -4,7 +4,9 @@ Every pruned controller of `generator.prune.candidates` (and the paper's plain
 zeta selections, for comparison) is run in closed loop against the nominal
 plant twice: from the initial error its bounds assume (the E_q of Eq. 42) and
 from rest on the trajectory, where what remains is the model error and the
-sampling alone. Both are RMS |q_e| over the trajectory, all joints.
+sampling alone. Both are RMS |q_e| over the trajectory, all joints. The
+tracking front is on the second: from 0.2 rad the initial transient, the same
+for every law (about 0.13 rad on the PUMA 560), dominates the first.
 """
 from __future__ import annotations
 
@@ -31,12 +33,12 @@ def paper_zetas(m) -> list[int]:
 
 
 def pareto(m, trajectory, gains, law: str = "robust", zeta: int | None = None, qe0: float = 0.2, thresholds=None,
-           zetas=None, say=None) -> dict:
+           zetas=None, per_coefficient: bool = False, say=None) -> dict:
     """{"candidates", "front_bound", "front_rms", "exact", "peak", ...}: see the module docstring."""
     from generator.prune import THRESHOLDS
 
     mo, cands = candidates(m, trajectory, gains, law, zeta, qe0, thresholds=THRESHOLDS if thresholds is None else thresholds,
-                           paper_zetas=paper_zetas(m) if zetas is None else zetas, say=say)
+                           paper_zetas=paper_zetas(m) if zetas is None else zetas, per_coefficient=per_coefficient, say=say)
     plant = Plant(m)
     h = gains.dt / max(1, int(round(gains.dt / 0.001)))
 
@@ -53,7 +55,7 @@ def pareto(m, trajectory, gains, law: str = "robust", zeta: int | None = None, q
              "rms": rms(exact_law, qe0), "rms_from_rest": rms(ExactLaw(m, gains, exact_law.coriolis), 0.0)}
     return {"robot": m.robot.name, "trajectory": trajectory.name, "law": law, "dt": gains.dt, "qe0": qe0,
             "peak": mo.peak, "candidates": cands, "front_bound": front(cands, "relative_bound"),
-            "front_rms": front(cands, "rms"), "exact": exact}
+            "front_rms": front(cands, "rms_from_rest"), "exact": exact}
 
 
 def _row(c, on_bound: bool, on_rms: bool) -> dict:
@@ -82,7 +84,7 @@ def markdown(result: dict) -> str:
            "|---|---|---|---|---|---|---|---|---|"]
     for r in rows(result):
         model = f"pruned at {r['threshold']:g}" if r["threshold"] is not None else f"paper, zeta = {r['zeta']}"
-        marks = "/".join(k for k, on in (("bound", r["front_bound"]), ("RMS", r["front_rms"])) if on)
+        marks = "/".join(k for k, on in (("bound", r["front_bound"]), ("RMS from rest", r["front_rms"])) if on)
         out.append(f"| {r['ops']['total']} | {r['ops']['cycles']} | {model} | {r['rho']} | {r['terms']} | "
                    f"{100 * r['relative_bound']:.3g} | {r['rms']:.4g} | {r['rms_from_rest']:.3g} | {marks} |")
     return "\n".join(out) + "\n"
@@ -99,12 +101,12 @@ def plot(result: dict, path: Path) -> None:
     ex = result["exact"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, key, label in ((axes[0], "relative_bound", "certified torque error / peak torque (worst joint)"),
-                           (axes[1], "rms", f"RMS |q_e| from {result['qe0']:g} rad initial error [rad]")):
+                           (axes[1], "rms_from_rest", "RMS |q_e| from rest on the trajectory [rad]")):
         scale = 100.0 if key == "relative_bound" else 1.0
         for rho, marker in (("state", "o"), ("constant", "s")):
             pts = [c for c in cands if c.threshold is not None and c.rho == rho]
             ax.scatter([c.ops["total"] for c in pts], [scale * getattr(c, key) for c in pts], marker=marker, s=18,
-                       facecolors="none" if rho == "state" else None, label=f"pruned, rho {rho}")
+                       facecolors="none" if rho == "state" else "C0", edgecolors="C0", label=f"pruned, rho {rho}")
         paper = [c for c in cands if c.threshold is None]
         ax.scatter([c.ops["total"] for c in paper], [scale * getattr(c, key) for c in paper], marker="^", color="k", s=22,
                    label="paper's zeta sweep")
@@ -114,8 +116,8 @@ def plot(result: dict, path: Path) -> None:
         ax.axvline(ex["ops"]["total"], color="C2", linestyle="--", linewidth=0.8, label=f"exact law ({ex['ops']['total']})")
         if result["robot"].startswith("puma560"):
             ax.axvline(AKB_SIMPLIFIED, color="grey", linestyle=":", linewidth=0.8, label="Armstrong et al. 305 (dynamics only)")
-        if key == "rms":
-            ax.axhline(ex["rms"], color="C2", linewidth=0.8, label="exact law RMS")
+        if key == "rms_from_rest":
+            ax.axhline(ex["rms_from_rest"], color="C2", linewidth=0.8, label="exact law RMS")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("operations per step")

@@ -71,7 +71,8 @@ def rebuild(report: dict):
     law = make_law(report["law"], m, g, traj, report["zeta"], boundary_layer=gd["boundary_layer"],
                    workspace=report.get("domain") == "workspace",
                    coriolis="slotine-li" if report["form"] == "slotine-li" else "christoffel",
-                   threshold=pruning.get("threshold"), rho=pruning.get("rho", "state"))
+                   threshold=pruning.get("threshold"), rho=pruning.get("rho", "state"),
+                   per_coefficient=pruning.get("per_coefficient", False))
     return law, m, traj
 
 

@@ -198,6 +198,8 @@ def _generate(args: argparse.Namespace) -> None:
     pruned = args.budget is not None or args.max_ops is not None
     if pruned and args.law not in ("robust", "adaptive"):
         raise InputError("command line", "--law", args.law, "robust or adaptive with --budget or --max-ops")
+    if args.per_coefficient and not pruned:
+        raise InputError("command line", "--per-coefficient", "(given)", "--budget or --max-ops with it (the pruning's starting point)")
     if pruned and args.workspace:
         raise InputError("command line", "--workspace", "(given)", "a trajectory with --budget or --max-ops (pruning measures along it)")
     if simplified and args.zeta is None and not pruned:
@@ -270,7 +272,7 @@ def _pick(args: argparse.Namespace, m, g, traj):
     if args.max_ops is not None and args.max_ops < 1:
         raise InputError("command line", "--max-ops", args.max_ops, "a positive number of operations per step")
     print(f"pruning {m.robot.name} along {traj.name}: counting every candidate ...", file=sys.stderr)
-    mo, cands = candidates(m, traj, g, args.law, args.zeta, boundary_layer=g.boundary_layer)
+    mo, cands = candidates(m, traj, g, args.law, args.zeta, boundary_layer=g.boundary_layer, per_coefficient=args.per_coefficient)
     if args.budget is not None:
         budget = value * mo.peak if kind == "relative" else np.full(m.n, value)
     try:
@@ -312,7 +314,8 @@ def _pareto(args: argparse.Namespace) -> None:
             thresholds = [float("nan")]
         if not thresholds or not all(0 <= x < 1 for x in thresholds):
             raise InputError("command line", "--thresholds", args.thresholds, "comma-separated fractions of peak torque in [0, 1)")
-    result = pareto(m, traj, g, args.law, args.zeta, args.initial_error, thresholds, say=lambda t: print(t, file=sys.stderr))
+    result = pareto(m, traj, g, args.law, args.zeta, args.initial_error, thresholds, per_coefficient=args.per_coefficient,
+                    say=lambda t: print(t, file=sys.stderr))
     paths = write(result, Path(args.out))
     sys.stdout.write(markdown(result))
     print(f"wrote {', '.join(str(p) for p in paths)}")
@@ -415,6 +418,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--budget", help="prune to the cheapest controller whose certified torque error is within this: "
                    "a percentage of each joint's peak torque on the trajectory (1%%) or N m (2.5Nm)")
     s.add_argument("--max-ops", type=int, metavar="N", help="prune to at most N operations per step (the smallest bound within)")
+    s.add_argument("--per-coefficient", action="store_true", help="with --budget or --max-ops: prune the paper's per-coefficient selection")
     s.add_argument("--out", required=True, help="output directory")
     s.set_defaults(run=_generate)
     s = sub.add_parser("pareto", help="operations per step against certified bound and tracking: the pruned controllers' front")
@@ -423,6 +427,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--law", default="robust", help="robust (default) or adaptive")
     s.add_argument("--zeta", type=int, help="prune the paper's selection with zeta functions (default: p, every term)")
     s.add_argument("--initial-error", type=float, default=0.2, help="bound on |q_e(0)| in rad for E_q (default 0.2)")
+    s.add_argument("--per-coefficient", action="store_true", help="start from the paper's per-coefficient selection at --zeta")
     s.add_argument("--thresholds", help="comma-separated pruning thresholds, fractions of peak torque (default: 21 from 0.5 to 1e-5)")
     s.add_argument("--gains", help="a gains TOML file")
     s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")

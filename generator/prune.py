@@ -5,12 +5,15 @@ to zeta terms K_ml phi_l in every coefficient alpha_m. Along a trajectory most
 of them contribute almost nothing to the torque: the contribution of a term to
 joint i is |K_ml phi_l(q)| times what alpha_m multiplies in Eq. 1 (a_j for
 d_ij, qd_j qd_k for h_ijk, 1 for g_i). A term whose largest contribution, over
-the trajectory, is below `threshold` times joint i's peak torque on it is
-dropped; the terms a coefficient keeps are re-estimated by least squares along
-the trajectory (the paper's Eq. 4 estimate on those functions), and a
-coefficient with none left is dropped whole. What is dropped is a model error:
-Eq. 10 bounds it over the tracking-error set E_q, so the robust law (Eq. 34)
-compensates it with the same guarantee as the paper's simplification.
+the trajectory and its tube q_r + E_q, is below `threshold` times the joint's
+peak torque on the trajectory is dropped (a coefficient with none left is
+dropped whole); the kept terms keep their estimates. What is dropped is a model
+error: Eq. 10 bounds it over E_q, so the robust law (Eq. 34) compensates it
+with the same guarantee as the paper's simplification.
+
+`candidates` builds the controllers of a grid of thresholds and counts each with
+the code generator's own counter (the objective); `front` is their Pareto front
+against the certified torque-error bound; `pick` answers a budget.
 """
 from __future__ import annotations
 
@@ -93,7 +96,7 @@ def significance(m: ExactModel, K: np.ndarray, mo: Motion, errors: eqs.ErrorSet 
 
 
 def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.ErrorSet | None = None,
-          refit: bool = False) -> Simplified:
+          refit: bool = False, memo: dict | None = None) -> Simplified:
     """base without its terms of significance below `threshold` (a fraction of peak torque).
 
     The kept terms keep the base's estimates, so the error is the base's plus the
@@ -102,7 +105,9 @@ def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.Error
     smaller along the trajectory, but on the PUMA 560 a larger maximum over the
     tube of Eq. 10, which is what the law's bounds use. Bounds:
     "alpha" the Eq. 9 maximum along the trajectory, "Dalpha" Eq. 10's over `errors`
-    if given, and the Eqs. 26-33 matrices from the wider one.
+    if given, and the Eqs. 26-33 matrices from the wider one. memo: a dict shared by
+    calls with the same base and errors; each coefficient's error is searched once
+    (the searches treat coefficients independently, so the bounds are the same).
     """
     if not threshold >= 0.0:
         raise ValueError(f"prune: threshold = {threshold!r}: expected a fraction of the peak torque >= 0")
@@ -123,18 +128,31 @@ def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.Error
     used = tuple(int(l) for l in np.flatnonzero(np.any(K != 0, axis=0)))
     s = replace(base, selected=used, simplified=tuple(changed), K=K, weights=base.metric.omega[changed],
                 per_coefficient=tuple(fits), fits=tuple(fits), bounds={})
+    memo = {} if memo is None else memo
+    dk = m.K - K
+    keys = {c: dk[c].tobytes() for c in changed}
+    new = sorted({keys[c]: c for c in changed if keys[c] not in memo}.values())
+    if new:
+        found = [s.search(dk[new])]  # Eq. 9
+        if errors is not None:
+            found.append(eqs._search(s, errors)(dk[new]))  # Eq. 10
+        for i, c in enumerate(new):
+            memo[keys[c]] = tuple(float(f[i]) for f in found)
     s.bounds["alpha"] = np.zeros(len(m.coefficients))
-    if changed:
-        s.bounds["alpha"][changed] = s.search((m.K - K)[changed])  # Eq. 9
+    for c in changed:
+        s.bounds["alpha"][c] = memo[keys[c]][0]
     widest, source = s.bounds["alpha"], "Eq. 9"
     if errors is not None:
-        # Eq. 10; the trajectory lies in the tube, so its (denser) maximum is a floor for the tube's
-        widest = s.bounds["Dalpha"] = np.maximum(eqs.tracking_bounds(s, errors), s.bounds["alpha"])
+        # the trajectory lies in the tube, so its (denser) maximum is a floor for the tube's
+        widest = s.bounds["Dalpha"] = np.zeros(len(m.coefficients))
+        for c in changed:
+            widest[c] = max(memo[keys[c]][1], memo[keys[c]][0])
         source = "Eq. 10"
     s.bounds.update(eqs.model_bounds(s, widest))
     s.bounds["source"] = source
     s.bounds["pruning"] = {"threshold": float(threshold), "terms": int(np.count_nonzero(K)),
-                           "base_terms": int(np.count_nonzero(base.K)), "coefficients": int(np.count_nonzero(np.any(K != 0, axis=1)))}
+                           "base_terms": int(np.count_nonzero(base.K)), "coefficients": int(np.count_nonzero(np.any(K != 0, axis=1))),
+                           "per_coefficient": base.per_coefficient is not None}
     return s
 
 
@@ -181,10 +199,11 @@ class Candidate:
 
 def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int | None = None, qe0: float = 0.2,
                qde0: float = 0.0, thresholds=THRESHOLDS, rho_forms=RHO_FORMS, boundary_layer: float | None = None,
-               paper_zetas=(), say=None) -> tuple[Motion, list[Candidate]]:
+               paper_zetas=(), per_coefficient: bool = False, say=None) -> tuple[Motion, list[Candidate]]:
     """Every pruned controller of the grid, counted by the code generator's own counter.
 
-    For each threshold the paper's selection at `zeta` (default: p, every term) is
+    For each threshold the paper's selection at `zeta` (default: p, every term; with
+    per_coefficient, its per-coefficient variant) is
     pruned (`prune`), the law's bounds are computed on it (robust: Eq. 44 over the
     payload set; adaptive: the same, re-estimated), and the law is built in each
     rho form and lowered to the IR: its operation count is the objective. The
@@ -200,7 +219,7 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
     zeta = m.p if zeta is None else int(zeta)
     mo = motion(m, trajectory)
     errors = eqs.error_set(m, trajectory.sample(0.0)[0], qe0, qde0, gains.Pqq, gains.Omega)
-    base = simplify(m, zeta, trajectory)
+    base = simplify(m, zeta, trajectory, per_coefficient=per_coefficient)
     sig = significance(m, base.K, mo, errors)
     out: list[Candidate] = []
     varied = varied_max(base, errors) if law == "robust" else None
@@ -218,8 +237,9 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
             if say:
                 say(out[-1].describe())
 
+    memo: dict = {}
     for th in thresholds:
-        add(prune(base, float(th), sig, errors), float(th), rho_forms)
+        add(prune(base, float(th), sig, errors, memo=memo), float(th), rho_forms)
     for z in paper_zetas:
         add(simplify(m, int(z), trajectory, errors=errors), None, ("state",))
     return mo, out

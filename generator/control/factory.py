@@ -11,7 +11,7 @@ from . import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, Si
 
 def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | None = None, qe0: float = 0.2,
              qde0: float = 0.0, boundary_layer: float | None = None, workspace: bool = False, coriolis: str = "christoffel",
-             threshold: float | None = None, rho: str = "state"):
+             threshold: float | None = None, rho: str = "state", per_coefficient: bool = False):
     """The law `name` (one of LAWS) for the model, with the simplified model and bounds the simplified laws need.
 
     simplified: Eq. 34 with the Eq. 10 bounds over the E_q of the initial errors (Eqs. 41-43);
@@ -21,7 +21,8 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     position in it (no tracking-error set is needed). trajectory may then be None.
     threshold: prune the simplified model's terms below this fraction of peak torque
     (`generator.prune`, along the trajectory). rho: "state" for Eq. 34's braces, "constant"
-    for their bound along the motion (`bounds.rho_bound`).
+    for their bound along the motion (`bounds.rho_bound`). per_coefficient: the paper's
+    per-coefficient selection (each coefficient its own zeta functions).
     """
     if name not in LAWS:
         raise ValueError(f"law = {name!r}: expected one of {', '.join(LAWS)}")
@@ -38,11 +39,11 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     if threshold is not None:
         from ..prune import motion, prune, significance
 
-        base = simplify(m, zeta, **where)
+        base = simplify(m, zeta, per_coefficient=per_coefficient, **where)
         mo = motion(m, trajectory)
         s = prune(base, threshold, significance(m, base.K, mo, errors), errors)
     else:
-        s = simplify(m, zeta, errors=errors if name == "simplified" else None, **where)
+        s = simplify(m, zeta, errors=errors if name == "simplified" else None, per_coefficient=per_coefficient, **where)
     b = law_bounds(name, s, gains, errors)
     rho_max = None
     if rho == "constant":
