@@ -11,7 +11,7 @@ compiled with `gcc -O2` and measured by
 - static operations per step (CasADi's algorithm counted like zetagen's IR),
 - x86-64 instructions per step: `valgrind --tool=callgrind --toggle-collect` on
   the step function alone (repeatable, unlike seconds),
-- nanoseconds per step from a C timing loop (median of 5),
+- nanoseconds per step from a C timing loop (the fastest of 7 runs),
 each as a ratio to the CasADi-generated controller of the same run. The
 simplified law (Eq. 34) is measured the same way against zeta, Pinocchio
 (CRBA for D, its Coriolis matrix, RNEA for G) gives the same law's torque as a
@@ -20,6 +20,7 @@ numerical cross-check and a per-call time from Python, and the published PUMA
 """
 from __future__ import annotations
 
+import json
 import os
 import platform
 import re
@@ -147,13 +148,14 @@ def instructions(exe: Path, fn: str, steps: int = 200) -> float:
     return int(m.group(1)) / steps
 
 
-def nanoseconds(exe: Path, budget: float = 0.2, repeats: int = 5) -> float:
-    """Median ns per step of the timing loop, with enough steps for about `budget` s per run."""
+def nanoseconds(exe: Path, budget: float = 0.2, repeats: int = 7) -> float:
+    """ns per step of the timing loop, the fastest of `repeats` runs of about `budget` s each (on a shared
+    machine the others measure the neighbours too)."""
     per = float(subprocess.run([str(exe), "1000"], capture_output=True, text=True, check=True).stdout.split()[1])
     steps = max(1000, int(budget / max(per * 1e-9, 1e-12)))
     runs = [float(subprocess.run([str(exe), str(steps)], capture_output=True, text=True, check=True).stdout.split()[1])
             for _ in range(repeats)]
-    return float(np.median(runs))
+    return float(np.min(runs))
 
 
 def run_outputs(exe: Path, steps: int) -> float:
@@ -269,8 +271,8 @@ def markdown(results: list[dict], took: float) -> str:
            "The law is Eq. 16 (exact model) with the paper's gains at T_s = 2 ms, double precision. The CasADi rows are "
            "`Function.generate` of that law written directly from the CasADi model (Lagrange–Euler D, Christoffel C, G), "
            "the same expressions zetagen starts from. Instructions are x86-64 instructions per step inside the step "
-           "function (callgrind, `--toggle-collect`, sin/cos included); ns per step from a C timing loop (median of 5, "
-           "including a new state each step). Ratios are to the CasADi controller without `cse` of the same run. "
+           "function (callgrind, `--toggle-collect`, sin/cos included); ns per step from a C timing loop (the fastest of 7 "
+           "runs of 0.2 s, including a new state each step). Ratios are to the CasADi controller without `cse` of the same run. "
            "zetagen's emitted exact controller may use the Slotine–Li factorisation of C (the same torques along the "
            "motion, a different C(q, qd) v for v ≠ qd); the Christoffel row is the same law as CasADi's term for term.", ""]
     for r in results:
@@ -306,9 +308,14 @@ def markdown(results: list[dict], took: float) -> str:
         out.append(f"- {label}: {ratio:.3g} of CasADi's instructions (target ≤ {target:g}): **{verdict}**.")
     pr = next((x for x in r["rows"] if x["kind"] == "pruned"), None)
     if sim["instructions"] / base > 1 / 20:
-        out.append(f"  The paper's plain ζ selection keeps up to ζ terms in each of the {len(generator.exact_model('puma560').coefficients)} "
-                   "coefficients, so at the demo's ζ it still evaluates hundreds of terms (see "
-                   "[operation-counts.md](operation-counts.md)); the cost-aware pruning of the same law reaches "
+        full = r["sweep"][-1]
+        met = [x["zeta"] for x in r["sweep"] if x["instructions"] / base <= 1 / 20]
+        out.append(f"  Why: the demo's rule (half the largest term count) keeps up to ζ terms in each of the "
+                   f"{len(generator.exact_model('puma560').coefficients)} coefficients, and the basis form of the model costs "
+                   f"more than the recursion the exact controller uses: at ζ = {full['zeta']} (nothing simplified) it takes "
+                   f"{full['ops']} operations against the exact law's {ex['ops']}. The plain selection reaches 1/20 only at "
+                   + (f"ζ ≤ {max(met)}" if met else "no ζ") + " (see [operation-counts.md](operation-counts.md) for the bounds "
+                   "there); the cost-aware pruning of the same law (issue 6) reaches "
                    + (f"{pr['instructions'] / base:.3g} of CasADi's instructions at 1 % significance." if pr else "far fewer."))
     out += ["", "![operations and instructions against ζ](performance.png)", ""]
     return "\n".join(out) + "\n"
@@ -354,6 +361,7 @@ def main() -> int:
             os.chdir(cwd)
     took = time.perf_counter() - t0
     (ROOT / "docs" / "performance.md").write_text(markdown(results, took))
+    (ROOT / "docs" / "performance.json").write_text(json.dumps(results, indent=1, default=lambda o: o.item()) + "\n")
     plot(results, ROOT / "docs" / "performance.png")
     print("wrote docs/performance.md and docs/performance.png")
     return 0
