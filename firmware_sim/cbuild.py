@@ -23,7 +23,10 @@ def cdef_of(header: str, prefix: str, scalar: str) -> str:
     m = re.search(r"/\* cdef: begin \*/(.*?)/\* cdef: end \*/", header, re.S)
     if m is None:
         raise ValueError(f"{prefix}.h has no cdef markers")
-    return f"typedef {scalar} {prefix}_real;\n" + m.group(1)
+    return f"typedef {'int32_t' if scalar == 'q' else scalar} {prefix}_real;\n" + m.group(1)
+
+
+_LIMIT = 2**31 - 1
 
 
 class CController:
@@ -50,8 +53,10 @@ class CController:
         self.n = int(re.search(r"_N (\d+)", header).group(1))
         self._init = getattr(self.lib, f"{prefix}_init")
         self._step = getattr(self.lib, f"{prefix}_step")
-        self._dtype = np.float64 if scalar == "double" else np.float32
+        self._dtype = {"double": np.float64, "float": np.float32, "q": np.int32}[scalar]
         self._tau = self.ffi.new(f"{prefix}_real[{self.n}]")
+        # fixed point: the Q formats of the arguments (x holds x * 2^-FRAC), from the header
+        self.frac = {k.lower(): int(v) for k, v in re.findall(rf"#define {prefix.upper()}_FRAC_(\w+) (\d+)", header)}
 
     def initial_state(self):
         s = self.ffi.new(f"{self.prefix}_state *")
@@ -71,6 +76,20 @@ class CController:
     def step(self, state, q, qd, qr, qdr, qddr, smooth: bool = False) -> np.ndarray:
         if smooth:
             raise ValueError("the compiled controller has no smooth variant; check the Python law instead")
+        if self.scalar == "q":
+            args = [self.to_fixed(x, name) for x, name in zip((q, qd, qr, qdr, qddr), ("q", "qd", "qr", "qdr", "qddr"))]
+            self._step(state, *(self._arg(a) for a in args), self._tau)
+            return np.array(list(self._tau), dtype=float) * 2.0 ** -self.frac["tau"]
         args = [np.ascontiguousarray(x, dtype=self._dtype) for x in (q, qd, qr, qdr, qddr)]
         self._step(state, *(self._arg(a) for a in args), self._tau)
         return np.array(list(self._tau), dtype=float)
+
+    def to_fixed(self, x, name: str) -> np.ndarray:
+        """An argument in its Q format, rounded to nearest (and clipped to the int32 range)."""
+        v = np.round(np.asarray(x, dtype=float) * 2.0 ** self.frac[name])
+        return np.clip(v, -_LIMIT, _LIMIT).astype(np.int32)
+
+    def raw_step(self, state, *args) -> np.ndarray:
+        """The step on raw int32 arguments (fixed point), returning raw int32 torques."""
+        self._step(state, *(self._arg(np.asarray(a, dtype=np.int32)) for a in args), self._tau)
+        return np.array(list(self._tau), dtype=np.int64)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -38,6 +39,10 @@ from .loop import simulate
 from .plant import Plant
 
 ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-O2", "-std=c99"]
+# fixed point: a part without an FPU, soft-float ABI; the object must need no floating-point runtime
+ARM_M3 = ["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft", "-O2", "-std=c99"]
+FLOAT_RUNTIME = re.compile(r"^(__aeabi_[fd]\w*|__(add|sub|mul|div|neg|cmp|eq|ne|lt|le|gt|ge|unord|fix|fixuns|float|floatun|extend|trunc)[sdt]f\w*"
+                           r"|sinf?|cosf?|tanf?|sqrtf?|fabsf?|floorf?|ceilf?|fmodf?|expf?|logf?|powf?|atan2?f?|fminf?|fmaxf?)$")
 ALLOCATORS = ("malloc", "free", "calloc", "realloc")
 TOLERANCE = {"double": 1e-10, "float": 1e-4}
 
@@ -80,8 +85,9 @@ def _run(cmd: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
 
 
-def check_compilers(d: Path, prefix: str) -> list[Check]:
+def check_compilers(d: Path, prefix: str, scalar: str = "double") -> list[Check]:
     out = []
+    target, flags = ("cortex-m3 build", ARM_M3) if scalar == "q" else ("cortex-m4 build", ARM)
     src = str(d / f"{prefix}.c")
     with tempfile.TemporaryDirectory() as tmp:
         for cc in ("gcc", "clang"):
@@ -92,18 +98,22 @@ def check_compilers(d: Path, prefix: str) -> list[Check]:
             out.append(Check(f"{cc} strict", r.returncode == 0, (r.stderr.strip().splitlines() or ["no warnings"])[0]))
         arm = shutil.which("arm-none-eabi-gcc")
         if arm is None:
-            out.append(Check("cortex-m4 build", None, "arm-none-eabi-gcc not installed (apt: gcc-arm-none-eabi)"))
+            out.append(Check(target, None, "arm-none-eabi-gcc not installed (apt: gcc-arm-none-eabi)"))
         else:
             obj = f"{tmp}/arm.o"
-            r = _run([arm, *ARM, "-Wall", "-Wextra", "-Werror", "-c", src, "-o", obj])
+            r = _run([arm, *flags, "-Wall", "-Wextra", "-Werror", "-c", src, "-o", obj])
             if r.returncode != 0:
-                out.append(Check("cortex-m4 build", False, r.stderr.strip().splitlines()[0]))
+                out.append(Check(target, False, r.stderr.strip().splitlines()[0]))
             else:
                 size = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[-1].split()
-                out.append(Check("cortex-m4 build", True, f"text {size[0]} B, data {size[1]} B, bss {size[2]} B"))
-                syms = _run(["arm-none-eabi-nm", obj]).stdout
-                bad = [s for s in ALLOCATORS if any(line.split()[-1] == s for line in syms.splitlines() if line.strip())]
+                out.append(Check(target, True, f"text {size[0]} B, data {size[1]} B, bss {size[2]} B"))
+                names = [line.split()[-1] for line in _run(["arm-none-eabi-nm", obj]).stdout.splitlines() if line.strip()]
+                bad = [s for s in ALLOCATORS if s in names]
                 out.append(Check("no allocator", not bad, "references " + ", ".join(bad) if bad else "no malloc/free/calloc/realloc"))
+                if scalar == "q":
+                    fp = sorted(x for x in names if FLOAT_RUNTIME.match(x))
+                    out.append(Check("no floating point", not fp, "references " + ", ".join(fp) if fp
+                                     else "no __aeabi_f*/__aeabi_d* or libm symbols"))
     return out
 
 
@@ -214,6 +224,10 @@ def sanitized_loop(directory: str) -> None:
 
 
 def check_op_count(d: Path, report: dict) -> Check:
+    if report["scalar"] == "q":
+        ops = report["fixed"]["ops"]
+        return Check("operation count", None, "fixed point: integer operations counted statically: " +
+                     ", ".join(f"{k} {v}" for k, v in ops.items()))
     if shutil.which("g++") is None:
         return Check("operation count", None, "g++ not installed")
     prefix, n = report["prefix"], report["n"]
@@ -269,16 +283,104 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     gen = render(law, report["law"], scalar, prefix, traj, report["ops_exact"], selection=report.get("selection"))
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
-    checks += check_compilers(d, prefix)
+    checks += check_compilers(d, prefix, scalar)
     try:
         c = CController(d, prefix, scalar)
     except Exception as e:  # no compiler, or code that does not build: report it, do not crash
         return checks + [Check("host build", False, f"cffi could not build the controller: {str(e).splitlines()[0]}")]
     rng = np.random.default_rng(0)
+    if scalar == "q":
+        checks.append(check_fixed_torques(c, law, report, rng))
+        checks.append(check_sampled(law, traj, m))
+        checks.append(check_fixed_loop(c, law, traj, m))
+        checks.append(check_fixed_ranges(law, traj, m, report))
+        return checks
     checks.append(check_torques(c, law, traj, m, scalar, rng))
     checks.append(check_sampled(law, traj, m))
     checks.append(check_closed_loop(c, law, traj, m, scalar))
     return checks
+
+
+def _envelope(report: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    return {k: (np.array(lo), np.array(hi)) for k, (lo, hi) in report["fixed"]["envelope"].items()}
+
+
+def check_fixed_torques(c: CController, law, report: dict, rng: np.random.Generator, count: int = 1000) -> Check:
+    """Fixed point against the double law at random states of the envelope: |difference| <= the generator's
+    bound on every joint (where no sign argument is within its error of zero), and no saturation."""
+    from generator import ir
+    from generator.controller import build
+
+    prog = build(law).program
+    env = _envelope(report)
+    bound = np.array(report["fixed"]["error_bound"]["tau"])
+    disc = [(prog.body[int(t[1:])].args[0], e) for t, e in report["fixed"]["discontinuities"]]
+    worst, used, saturated = np.zeros(len(bound)), 0, 0
+    for _ in range(count):
+        x = {k: rng.uniform(lo, hi) for k, (lo, hi) in env.items()}
+        _, temps = ir.evaluate(prog, x, temps=True)
+        if any(abs(temps[o.ref] if o.kind == "t" else x[o.ref][o.index]) <= e for o, e in disc):
+            continue  # a sign within its own error of zero: the two may pick different sides
+        st = c.initial_state()
+        got = c.step(st, x["q"], x["qd"], x["qr"], x["qdr"], x["qddr"])
+        ref = law.step(law.initial_state(), x["q"], x["qd"], x["qr"], x["qdr"], x["qddr"])
+        worst = np.maximum(worst, np.abs(got - ref))
+        saturated += int(st.saturation)
+        used += 1
+    ratio = float((worst / bound).max())
+    ok = ratio <= 1.0 and saturated == 0 and used >= count // 2
+    return Check("torques", ok, f"{used} envelope states, worst |fixed - double| {worst.max():.3g} N m = {ratio:.3g} of the "
+                 f"computed bound; saturated in {saturated}")
+
+
+def check_fixed_ranges(law, traj, m, report: dict) -> Check:
+    """The range analysis against what the closed loop shows: every temporary, at every sample of the double law's
+    loops at payloads 0.8, 1 and 1.2, lies in its analysed interval (and every input in the envelope)."""
+    from generator import ir
+    from generator.controller import build
+
+    prog = build(law).program
+    lo = np.array([v["range"][0] for v in report["fixed"]["variables"]])
+    hi = np.array([v["range"][1] for v in report["fixed"]["variables"]])
+    env = _envelope(report)
+    g = law.gains
+    h = g.dt / max(1, int(round(g.dt / 0.001)))
+    seen_lo, seen_hi, outside = np.full(len(lo), np.inf), np.full(len(lo), -np.inf), 0
+    for scale in (0.8, 1.0, 1.2):
+        run = simulate(Plant(m, scale), law.step, traj, float(traj.tf), g.dt, h, 0.2, state=law.initial_state())
+        qr, qdr, qddr = traj.sample(run.t)
+        for k in range(0, len(run.t), 5):
+            x = {"q": run.q[k], "qd": run.qd[k], "qr": qr[k], "qdr": qdr[k], "qddr": qddr[k]}
+            outside += sum(int(np.any(x[n] < env[n][0]) or np.any(x[n] > env[n][1])) for n in env)
+            _, t = ir.evaluate(prog, x, temps=True)
+            t = np.array(t)
+            seen_lo, seen_hi = np.minimum(seen_lo, t), np.maximum(seen_hi, t)
+    ok = outside == 0 and bool(np.all(seen_lo >= lo) and np.all(seen_hi <= hi))
+    width = np.maximum(hi - lo, 1e-300)
+    used = float(np.max((seen_hi - seen_lo) / width))
+    return Check("ranges", ok, f"{len(lo)} variables inside their analysed ranges along the loops (largest share of a range "
+                 f"used {used:.2g}); inputs outside the envelope at {outside} samples")
+
+
+def check_fixed_loop(c: CController, law, traj, m) -> Check:
+    """The fixed-point controller in closed loop at payloads 0.8, 1 and 1.2: RMS |q_e| within 10 % of the
+    double law's, and no saturation."""
+    g = law.gains
+    h = g.dt / max(1, int(round(g.dt / 0.001)))
+    worst, sat, parts = 0.0, 0, []
+    for scale in (0.8, 1.0, 1.2):
+        plant = Plant(m, scale)
+        st = c.initial_state()
+        a = simulate(plant, c.step, traj, float(traj.tf), g.dt, h, 0.2, state=st)
+        b = simulate(plant, law.step, traj, float(traj.tf), g.dt, h, 0.2, state=law.initial_state())
+        if a.diverged or b.diverged:
+            return Check("closed loop", False, f"diverged at payload {scale}: fixed {a.diverged}, double {b.diverged}")
+        ra, rb = float(np.sqrt(np.mean(a.qe**2))), float(np.sqrt(np.mean(b.qe**2)))
+        worst = max(worst, abs(ra - rb) / rb)
+        sat += int(st.saturation)
+        parts.append(f"{ra:.4g}/{rb:.4g}")
+    return Check("closed loop", worst <= 0.1 and sat == 0, f"RMS q_e fixed/double at payload 0.8, 1, 1.2: {', '.join(parts)} rad "
+                 f"(worst {100 * worst:.2g} % apart, limit 10 %); saturated in {sat} runs")
 
 
 def table(checks: list[Check]) -> str:

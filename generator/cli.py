@@ -208,8 +208,12 @@ def _generate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--zeta", args.zeta, f"an integer in 1..{m.p} (p for {m.robot.name})")
     if args.workspace and args.trajectory:
         raise InputError("command line", "--trajectory", args.trajectory, "no trajectory with --workspace")
-    if args.scalar not in ("double", "float"):
-        raise InputError("command line", "--scalar", args.scalar, "double or float")
+    if args.scalar not in ("double", "float", "q"):
+        raise InputError("command line", "--scalar", args.scalar, "double, float or q (fixed point)")
+    if args.scalar == "q" and args.workspace:
+        raise InputError("command line", "--scalar", "q", "a trajectory with fixed point (its range analysis runs on it)")
+    if args.scalar == "q" and args.law in ("exact-adaptive", "adaptive"):
+        raise InputError("command line", "--scalar", "q", "the exact or robust law (the adaptive estimates have no envelope yet)")
     prefix = check_prefix(args.prefix) if args.prefix else default_prefix(m.robot.name)
     traj = None if args.workspace else _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
@@ -408,7 +412,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--zeta", type=int, help="functions of the simplified model (not needed for exact laws)")
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
     s.add_argument("--workspace", action="store_true", help="simplify over the joint-limit box instead of a trajectory")
-    s.add_argument("--scalar", default="double", help="double (default) or float")
+    s.add_argument("--scalar", default="double", help="double (default), float, or q: int32 fixed point with formats "
+                   "from a range analysis over the trajectory's envelope")
     s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")
     s.add_argument("--payload-range", type=float, nargs=2, metavar=("LO", "HI"), help="last-link mass scales for Eq. 44")
     s.add_argument("--gains", help="a gains TOML file")

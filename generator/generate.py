@@ -19,6 +19,7 @@ from . import __version__
 from .control import SimplifiedLaw
 from .controller import Built, build
 from .errors import InputError
+from .fixed import FixedPrinter, analyse, envelope, lut_error
 from .ir import KINDS
 from .printer import Printer, literal
 from .report import environment
@@ -69,7 +70,17 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     g = law.gains
     real = f"{prefix}_real"
     names = {"q": "q", "qd": "qd", "qr": "qr", "qdr": "qdr", "qddr": "qddr", "theta": "s->theta"}
-    printer = Printer(scalar, real, names)
+    targets = {"tau": "tau", "theta_next": "theta_next"}
+    fixed = None
+    if scalar == "q":
+        if trajectory is None:
+            raise ValueError("fixed point: the range analysis needs the trajectory (its envelope); not over the workspace")
+        plan = analyse(prog, envelope(law, trajectory))
+        fixed = FixedPrinter(plan, prefix, names)
+        body, writes, helpers = fixed.body(), fixed.writes(targets), fixed.helpers()
+    else:
+        printer = Printer(scalar, real, names)
+        body, writes, helpers = printer.body(prog), printer.writes(prog, targets), []
     simplified = getattr(law, "simplified", None)
     if simplified is not None:
         basis = [m.basis[l] for l in simplified.used_functions()]
@@ -92,14 +103,22 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
               "domain": getattr(simplified, "domain", None), "pruning": pruning}
     digest = _digest(inputs)
     ntheta = built.state_size
+    if fixed is not None and ntheta:
+        raise ValueError("fixed point: the adaptive laws' estimates have no envelope yet; use --scalar double or float")
     theta0 = [literal(v, scalar) + "," for v in built.state_init]
+    members = [f"{real} theta[{ntheta}]; /* the adaptive estimates */"] if ntheta else []
+    if fixed is not None:
+        members.append("uint32_t saturation; /* set to 1 when a value saturated (outside the envelope); the caller clears it */")
+    init = ["s->saturation = 0u;"] if fixed is not None else ([] if ntheta else ["s->reserved = 0;"])
     ctx = {
         "version": __version__, "prefix": prefix, "macro": prefix.upper(), "guard": prefix.upper() + "_H", "robot": m.robot.name,
         "n": m.n, "law": law_name, "zeta": zeta_out, "scalar": scalar, "dt": repr(float(g.dt)), "form": built.form, "digest": digest,
         "basis": basis, "ops_line": _ops_line(ops), "ntheta": ntheta,
-        "state_member": f"{real} theta[{ntheta}]; /* the adaptive estimates */" if ntheta else "int reserved; /* this law keeps no state */",
+        "state_members": members or ["int reserved; /* this law keeps no state */"], "init_lines": init,
         "theta0_rows": [" ".join(theta0[i : i + 4]) for i in range(0, len(theta0), 4)],
-        "body": printer.body(prog), "writes": printer.writes(prog, {"tau": "tau", "theta_next": "theta_next"}),
+        "body": body, "writes": writes, "helpers": helpers, "includes": ["stdint.h"] if fixed is not None else ["math.h"],
+        "fixed": fixed is not None,
+        "fixed_formats": [] if fixed is None else list(fixed.plan.input_frac.items()) + list(fixed.plan.output_frac.items()),
     }
     env = environment()
     files = {f"{prefix}.h": env.get_template("controller.h.j2").render(**ctx),
@@ -118,9 +137,27 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
         "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
+        "fixed": None if fixed is None else _fixed_report(fixed),
     }
     files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
     return Generated(prefix, files, report, built)
+
+
+def _fixed_report(fp: FixedPrinter) -> dict:
+    """Formats, ranges, headroom and error bounds of a fixed-point step, and its operation counts."""
+    plan = fp.plan
+    head = plan.headroom()
+    return {
+        "inputs": plan.input_frac, "outputs": plan.output_frac,
+        "envelope": {k: [lo.tolist(), hi.tolist()] for k, (lo, hi) in plan.envelope.items()},
+        "error_bound": {k: v.tolist() for k, v in plan.output_error.items()},
+        "discontinuities": [[f"t{t}", e] for t, e in plan.discontinuities],
+        "lut": {"bits": plan.lut_bits, "entries": 2**plan.lut_bits + 1, "max_error": lut_error(plan.lut_bits)},
+        "variables": [{"name": f"t{i.out}", "op": i.op, "range": list(r), "frac": f, "headroom_bits": h}
+                      for i, r, f, h in zip(plan.program.body, plan.ranges, plan.frac, head)],
+        "min_headroom_bits": min(head, default=float("inf")),
+        "ops": dict(fp.counts, total=sum(fp.counts.values())),
+    }
 
 
 def _where(thing) -> str:

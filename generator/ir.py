@@ -106,8 +106,10 @@ def lower(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, c
     return Program(name, tuple((n, int(e.numel())) for n, e in inputs), sizes_out, tuple(body), tuple(full))
 
 
-def evaluate(program: Program, values: dict[str, list[float]]) -> dict[str, list[float]]:
-    """Run a Program in Python (double), for checking the printers against the IR."""
+def evaluate(program: Program, values: dict[str, list[float]], temps: bool = False):
+    """Run a Program in Python (double), for checking the printers against the IR.
+
+    Returns the outputs {name: list}, and with temps=True also every temporary's value (a list)."""
     import math
 
     t: list[float] = []
@@ -133,4 +135,4 @@ def evaluate(program: Program, values: dict[str, list[float]]) -> dict[str, list
     out = {n: [0.0] * size for n, size in program.outputs}
     for n, i, o in program.writes:
         out[n][i] = val(o)
-    return out
+    return (out, t) if temps else out
