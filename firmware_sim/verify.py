@@ -228,6 +228,8 @@ def check_op_count(d: Path, report: dict) -> Check:
         ops = report["fixed"]["ops"]
         return Check("operation count", None, "fixed point: integer operations counted statically: " +
                      ", ".join(f"{k} {v}" for k, v in ops.items()))
+    if report.get("trig") == "lut":
+        return Check("operation count", None, "sin/cos from the table: the IR counts each as one sin or cos")
     if shutil.which("g++") is None:
         return Check("operation count", None, "g++ not installed")
     prefix, n = report["prefix"], report["n"]
@@ -280,7 +282,8 @@ def verify(directory: str | Path) -> list[Check]:
 def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     law, m, traj = rebuild(report)
     checks = []
-    gen = render(law, report["law"], scalar, prefix, traj, report["ops_exact"], selection=report.get("selection"))
+    gen = render(law, report["law"], scalar, prefix, traj, report["ops_exact"], selection=report.get("selection"),
+                 trig=report.get("trig", "libm"))
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix, scalar)

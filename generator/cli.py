@@ -183,6 +183,8 @@ def _paper(args: argparse.Namespace) -> None:
 
 
 def _generate(args: argparse.Namespace) -> None:
+    args.trig_given = args.trig is not None
+    args.trig = args.trig or ("lut" if args.scalar == "q" else "libm")
     from firmware_sim.plant import Plant
     from firmware_sim.sampled import check
 
@@ -210,6 +212,10 @@ def _generate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--trajectory", args.trajectory, "no trajectory with --workspace")
     if args.scalar not in ("double", "float", "q"):
         raise InputError("command line", "--scalar", args.scalar, "double, float or q (fixed point)")
+    if args.trig not in ("libm", "lut"):
+        raise InputError("command line", "--trig", args.trig, "libm or lut")
+    if args.scalar == "q" and args.trig == "libm" and args.trig_given:
+        raise InputError("command line", "--trig", "libm", "lut with --scalar q (fixed point has no libm)")
     if args.scalar == "q" and args.workspace:
         raise InputError("command line", "--scalar", "q", "a trajectory with fixed point (its range analysis runs on it)")
     if args.scalar == "q" and args.law in ("exact-adaptive", "adaptive"):
@@ -243,8 +249,8 @@ def _generate(args: argparse.Namespace) -> None:
             raise InputError("command line", "--dt", g.dt, f"a sampling period the loop is stable at (spectral radius "
                              f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
     # the exact law is already the cheapest form: its own counts are ops_exact
-    gen = (render(law, args.law, args.scalar, prefix, traj, built=built) if args.law == "exact"
-           else render(law, args.law, args.scalar, prefix, traj, exact_ops(law), selection=selection))
+    gen = (render(law, args.law, args.scalar, prefix, traj, built=built, trig=args.trig) if args.law == "exact"
+           else render(law, args.law, args.scalar, prefix, traj, exact_ops(law), selection=selection, trig=args.trig))
     paths = write(gen, args.out)
     ops = gen.report["ops"]
     print(f"wrote {', '.join(str(p) for p in paths)}")
@@ -414,6 +420,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--workspace", action="store_true", help="simplify over the joint-limit box instead of a trajectory")
     s.add_argument("--scalar", default="double", help="double (default), float, or q: int32 fixed point with formats "
                    "from a range analysis over the trajectory's envelope")
+    s.add_argument("--trig", help="libm (default for double and float) or lut: sin and cos from a 1025-entry table, "
+                   "linearly interpolated (always for q)")
     s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")
     s.add_argument("--payload-range", type=float, nargs=2, metavar=("LO", "HI"), help="last-link mass scales for Eq. 44")
     s.add_argument("--gains", help="a gains TOML file")

@@ -55,13 +55,16 @@ def _ops_line(ops: dict) -> str:
 
 
 def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None,
-           exact_ops: dict | None = None, built: Built | None = None, selection: dict | None = None) -> Generated:
+           exact_ops: dict | None = None, built: Built | None = None, selection: dict | None = None,
+           trig: str = "libm", envelope_q: dict | None = None) -> Generated:
     """Lower the law, print it, and prepare every file and the report (nothing is written).
 
     trajectory: the one the law was designed along (recorded for `verify`; None over the
     workspace); exact_ops: the report's `ops_exact` (default: the law's own counts);
     built: the law already lowered (`controller.build`), if the caller has it;
-    selection: how a pruned controller was picked (`zetagen generate --budget`), for the report.
+    selection: how a pruned controller was picked (`zetagen generate --budget`), for the report;
+    trig: "libm" or "lut" (a sine table; fixed point always uses one); envelope_q: the fixed-point
+    operating envelope {input: (lo (n,), hi (n,))} (default: `fixed.envelope` of the trajectory).
     """
     m = law.model if hasattr(law, "model") else law.simplified.model
     prefix = check_prefix(prefix or default_prefix(m.robot.name))
@@ -75,12 +78,13 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     if scalar == "q":
         if trajectory is None:
             raise ValueError("fixed point: the range analysis needs the trajectory (its envelope); not over the workspace")
-        plan = analyse(prog, envelope(law, trajectory))
+        plan = analyse(prog, envelope(law, trajectory) if envelope_q is None else envelope_q)
         fixed = FixedPrinter(plan, prefix, names)
         body, writes, helpers = fixed.body(), fixed.writes(targets), fixed.helpers()
     else:
-        printer = Printer(scalar, real, names)
-        body, writes, helpers = printer.body(prog), printer.writes(prog, targets), []
+        printer = Printer(scalar, real, names, trig, prefix)
+        body, writes, helpers = printer.body(prog), printer.writes(prog, targets), printer.helpers(prog)
+    trig = "lut" if scalar == "q" else trig
     simplified = getattr(law, "simplified", None)
     if simplified is not None:
         basis = [m.basis[l] for l in simplified.used_functions()]
@@ -100,7 +104,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     inputs = {"version": __version__, "robot": m.robot.digest, "law": law_name, "zeta": zeta_out, "scalar": scalar, "prefix": prefix,
               "dt": g.dt, "W": g.W, "Pqq": g.Pqq, "Omega": g.Omega, "Ptheta": np.asarray(g.ptheta_spec, dtype=float),
               "boundary_layer": getattr(law, "boundary_layer", None), "payload_range": g.payload_range, "trajectory": traj_id,
-              "domain": getattr(simplified, "domain", None), "pruning": pruning}
+              "domain": getattr(simplified, "domain", None), "pruning": pruning, "trig": trig}
     digest = _digest(inputs)
     ntheta = built.state_size
     if fixed is not None and ntheta:
@@ -116,7 +120,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "basis": basis, "ops_line": _ops_line(ops), "ntheta": ntheta,
         "state_members": members or ["int reserved; /* this law keeps no state */"], "init_lines": init,
         "theta0_rows": [" ".join(theta0[i : i + 4]) for i in range(0, len(theta0), 4)],
-        "body": body, "writes": writes, "helpers": helpers, "includes": ["stdint.h"] if fixed is not None else ["math.h"],
+        "body": body, "writes": writes, "helpers": helpers, "includes": ["stdint.h"] if fixed is not None else ([] if trig == "lut" and not _needs_math(prog) else ["math.h"]),
         "fixed": fixed is not None,
         "fixed_formats": [] if fixed is None else list(fixed.plan.input_frac.items()) + list(fixed.plan.output_frac.items()),
     }
@@ -137,10 +141,16 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
         "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
-        "fixed": None if fixed is None else _fixed_report(fixed),
+        "fixed": None if fixed is None else _fixed_report(fixed), "trig": trig,
     }
     files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
     return Generated(prefix, files, report, built)
+
+
+def _needs_math(prog) -> bool:
+    """Whether the printed step calls libm (beyond the sine table)."""
+    return any(i.op not in ("add", "sub", "neg", "twice", "mul", "sq", "div", "inv", "sin", "cos", "sign", "lt", "le", "eq",
+                            "ne", "not", "if_else_zero") for i in prog.body)
 
 
 def _fixed_report(fp: FixedPrinter) -> dict:

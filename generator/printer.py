@@ -32,12 +32,18 @@ def literal(value: float, scalar: str) -> str:
 
 
 class Printer:
-    """Prints one Program; `names` maps each input (and output) vector to its C spelling."""
+    """Prints one Program; `names` maps each input (and output) vector to its C spelling.
 
-    def __init__(self, scalar: str, real: str, names: dict[str, str]) -> None:
+    trig = "lut": sin and cos from a table of 2^LUT_BITS + 1 entries over one turn,
+    linearly interpolated (`helpers` prints it, prefixed by `prefix`), instead of libm.
+    """
+
+    def __init__(self, scalar: str, real: str, names: dict[str, str], trig: str = "libm", prefix: str = "zg") -> None:
         if scalar not in ("double", "float"):
             raise ValueError(f"printer: scalar = {scalar!r}: expected 'double' or 'float'")
-        self.scalar, self.real, self.names = scalar, real, names
+        if trig not in ("libm", "lut"):
+            raise ValueError(f"printer: trig = {trig!r}: expected 'libm' or 'lut'")
+        self.scalar, self.real, self.names, self.trig, self.prefix = scalar, real, names, trig, prefix
         self.suffix = "f" if scalar == "float" else ""
 
     def operand(self, o: Operand) -> str:
@@ -60,6 +66,9 @@ class Printer:
             return f"{a[0]} * {a[0]}"
         if op == "inv":
             return f"{literal(1.0, self.scalar)} / {a[0]}"
+        if op in ("sin", "cos") and self.trig == "lut":
+            quarter = literal(0.25 if op == "cos" else 0.0, self.scalar)
+            return f"{self.prefix}_lut({a[0]}, {quarter})"
         if op in _CALLS:
             return f"{_CALLS[op]}{self.suffix}({', '.join(a)})"
         if op in _CMP:
@@ -78,3 +87,31 @@ class Printer:
     def writes(self, program: Program, targets: dict[str, str]) -> list[str]:
         """Assignments of the outputs; `targets` maps each output vector to its C spelling."""
         return [f"{targets[n]}[{i}] = {self.operand(o)};" for n, i, o in program.writes]
+
+    def helpers(self, program: Program) -> list[str]:
+        """The sine table and its interpolation, when trig = "lut" and the step has sin or cos."""
+        if self.trig != "lut" or not any(i.op in ("sin", "cos") for i in program.body):
+            return []
+        from .fixed import LUT_BITS, lut_error
+
+        P, S, B = self.prefix, self.scalar, LUT_BITS
+        table = [literal(float(v), S) for v in np.sin(2 * np.pi * np.arange(2**B + 1) / 2**B)]
+        rows = [", ".join(table[i:i + 6]) + "," for i in range(0, len(table), 6)]
+        one, zero = literal(1.0, S), literal(0.0, S)
+        bound = lut_error(B) + (1e-6 if S == "float" else 1e-12)
+        return [
+            f"/* sin over one turn, {2**B + 1} entries: |interpolated - sin| <= {bound:.3g} */",
+            f"static const {S} {P}_sin_table[{2**B + 1}] = {{", *[f"    {r}" for r in rows], "};", "",
+            "/* sin(x + 2 pi quarter) by linear interpolation in the table (quarter = 1/4 gives cos) */",
+            f"static {S} {P}_lut({S} x, {S} quarter)",
+            "{",
+            f"    const {S} turns = x * {literal(1 / (2 * np.pi), S)} + quarter;",
+            f"    {S} frac = turns - ({S})(long)turns;",
+            f"    {S} pos;",
+            "    unsigned long i;",
+            f"    if (frac < {zero}) {{", f"        frac += {one};", "    }",
+            f"    pos = frac * {literal(float(2**B), S)};",
+            "    i = (unsigned long)pos;",
+            f"    if (i > {2**B - 1}ul) {{", f"        i = {2**B - 1}ul;", "    }",
+            f"    return {P}_sin_table[i] + ({P}_sin_table[i + 1ul] - {P}_sin_table[i]) * (pos - ({S})i);",
+            "}", ""]

@@ -1,0 +1,179 @@
+"""Fixed-point controllers (--scalar q) and the sine table (--trig lut)."""
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+import generator
+from firmware_sim.cbuild import CController
+from firmware_sim.verify import verify
+from generator.fixed import LUT_BITS, lut_error
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+
+
+def zetagen(*args):
+    return subprocess.run([sys.executable, "-m", "generator", *args], capture_output=True, text=True, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def fixed_dirs(tmp_path_factory):
+    """Fixed-point controllers: bartoszewicz3 exact and robust, puma560 exact (T_s = 2 ms)."""
+    out = {}
+    for name, robot, extra in (("b-exact", "bartoszewicz3", ["--law", "exact"]),
+                               ("b-robust", "bartoszewicz3", ["--law", "robust", "--zeta", "2"]),
+                               ("p-exact", "puma560", ["--law", "exact"])):
+        d = tmp_path_factory.mktemp(name)
+        r = zetagen("generate", robot, *extra, "--scalar", "q", "--dt", "0.002", "--out", str(d))
+        assert r.returncode == 0, r.stderr
+        out[name] = d
+    return out
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", ["b-exact", "b-robust", "p-exact"])
+def test_fixed_point_controller_verifies(fixed_dirs, name):
+    """Every check passes: strict compiles, Cortex-M3 soft-float with no floating-point runtime, the torque within the
+    generator's bound over the envelope, the analysed ranges covering the closed loop's, RMS within 10 % of the double
+    law at payloads 0.8, 1 and 1.2 without saturation, sanitizers."""
+    checks = {c.name: c for c in verify(fixed_dirs[name])}
+    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    for key in ("torques", "ranges", "closed loop", "no floating point", "gcc strict"):
+        assert checks[key].passed, (key, checks[key].detail)
+    rep = json.loads((fixed_dirs[name] / "report.json").read_text())
+    fx = rep["fixed"]
+    assert fx["min_headroom_bits"] >= 1.0 and all(0 <= v["frac"] <= 60 for v in fx["variables"])
+    assert fx["ops"]["total"] == sum(fx["ops"][k] for k in ("add", "mul", "shift", "sat", "cmp", "lut"))
+    # every store saturates (a sign is exactly +-1 or 0)
+    assert fx["ops"]["sat"] >= sum(v["op"] != "sign" for v in fx["variables"])
+
+
+@needs_gcc
+def test_outside_the_envelope_saturates_and_flags(tmp_path):
+    """A controller analysed for a sixteenth of the envelope, run on the whole trajectory: the step raises the flag,
+    and every torque is the double law's or at the rail on its side (saturation, never wrap-around)."""
+    from generator.control import make_gains
+    from generator.controller import cheapest_exact
+    from generator.fixed import envelope
+    from generator.generate import render, write
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    law, built = cheapest_exact(m, make_gains(3, dt=0.002))
+    small = {k: (lo / 16, hi / 16) for k, (lo, hi) in envelope(law, traj).items()}
+    write(render(law, "exact", "q", None, traj, built=built, envelope_q=small), tmp_path)
+    c = CController(tmp_path, "bartoszewicz3", "q")
+    rail = (2**31 - 1) * 2.0 ** -c.frac["tau"]
+    flagged = 0
+    for t in np.linspace(0.0, traj.tf, 50):
+        qr, qdr, qddr = traj.sample(t)
+        q, qd = qr + 0.1, qdr - 0.3
+        inside = all(np.all((x >= small[k][0]) & (x <= small[k][1]))
+                     for k, x in (("q", q), ("qd", qd), ("qr", qr), ("qdr", qdr), ("qddr", qddr)))
+        st = c.initial_state()
+        got = c.step(st, q, qd, qr, qdr, qddr)
+        flagged += int(st.saturation)
+        assert not (inside and st.saturation)
+        assert np.all(np.abs(got) <= rail)
+    assert flagged > 0
+
+
+@needs_gcc
+def test_saturating_helpers_clamp_and_round(fixed_dirs, tmp_path):
+    """The helpers every store goes through: beyond +-(2^31 - 1) they return the rail and set the flag (no
+    wrap-around); right shifts round to nearest, halves up."""
+    body = """    uint32_t f = 0u;
+    long long r[10];
+    r[0] = bartoszewicz3_sat(INT64_C(1) << 40, &f); r[1] = (long long)f; f = 0u;
+    r[2] = bartoszewicz3_sat(-(INT64_C(1) << 40), &f); r[3] = (long long)f; f = 0u;
+    r[4] = bartoszewicz3_sat(INT64_C(2147483647), &f); r[5] = (long long)f;
+    r[6] = bartoszewicz3_rs(5, 1); r[7] = bartoszewicz3_rs(-5, 1); r[8] = bartoszewicz3_rs(-6, 2); r[9] = bartoszewicz3_rs(7, 2);
+    printf("%lld %lld %lld %lld %lld %lld %lld %lld %lld %lld\\n", r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9]);"""
+    out = _harness(tmp_path, fixed_dirs["b-exact"], "bartoszewicz3", body, parse=str).split()
+    assert [int(v) for v in out] == [2**31 - 1, 1, -(2**31 - 1), 1, 2**31 - 1, 0, 3, -2, -1, 2]
+
+
+def _harness(tmp_path, d, prefix, body, parse=float):
+    src = tmp_path / "lut.c"
+    src.write_text(f'#include <math.h>\n#include <stdio.h>\n#include "{d / (prefix + ".c")}"\n'
+                   f"int main(void) {{\n{body}\n    return 0;\n}}\n")
+    exe = tmp_path / "lut"
+    r = subprocess.run(["gcc", "-std=c99", "-O2", f"-I{d}", str(src), "-o", str(exe), "-lm"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return parse(subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout)
+
+
+@needs_gcc
+def test_fixed_sine_table_meets_its_stated_error(fixed_dirs, tmp_path):
+    """The Q30 table's interpolation, over 2^22 phases of a turn (every 1024th phase step), stays within lut_error."""
+    d = fixed_dirs["b-exact"]
+    body = """    double worst = 0.0;
+    unsigned long k;
+    for (k = 0; k < 4194304ul; ++k) {
+        const uint32_t ph = (uint32_t)(k * 1024ul + (k % 1021ul));
+        const double v = (double)bartoszewicz3_sin(ph) / 1073741824.0;
+        const double e = fabs(v - sin(6.283185307179586 * (double)ph / 4294967296.0));
+        if (e > worst) worst = e;
+    }
+    printf("%.17g\\n", worst);"""
+    worst = _harness(tmp_path, d, "bartoszewicz3", body)
+    assert 0 < worst <= lut_error(LUT_BITS)
+    assert worst > 0.5 * (2 * np.pi / 2**LUT_BITS) ** 2 / 8  # and the stated error is not loose by more than 2x
+
+
+@needs_gcc
+def test_float_sine_table_verifies_and_meets_its_error(tmp_path):
+    d = tmp_path / "f"
+    r = zetagen("generate", "bartoszewicz3", "--law", "exact", "--scalar", "float", "--trig", "lut", "--dt", "0.002",
+                "--out", str(d))
+    assert r.returncode == 0, r.stderr
+    src = (d / "bartoszewicz3.c").read_text()
+    assert "sinf(" not in src and "cosf(" not in src and "#include <math.h>" not in src
+    body = """    double worst = 0.0;
+    long k;
+    for (k = -2000000; k <= 2000000; ++k) {
+        const float x = (float)k * 5e-6f;
+        const double e = fabs((double)bartoszewicz3_lut(x, 0.0f) - sin((double)x));
+        const double c = fabs((double)bartoszewicz3_lut(x, 0.25f) - cos((double)x));
+        if (e > worst) worst = e;
+        if (c > worst) worst = c;
+    }
+    printf("%.17g\\n", worst);"""
+    worst = _harness(tmp_path, d, "bartoszewicz3", body)
+    assert worst <= lut_error(LUT_BITS) + 1e-6
+    checks = {c.name: c for c in verify(d)}
+    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+
+
+@pytest.mark.parametrize("extra, field", [
+    (["--law", "adaptive", "--zeta", "2", "--scalar", "q"], "--scalar"),
+    (["--law", "robust", "--zeta", "2", "--scalar", "q", "--workspace"], "--scalar"),
+    (["--law", "exact", "--scalar", "q", "--trig", "libm"], "--trig"),
+    (["--law", "exact", "--trig", "table"], "--trig"),
+    (["--law", "exact", "--scalar", "q15"], "--scalar"),
+])
+def test_fixed_point_errors(tmp_path, extra, field):
+    r = zetagen("generate", "bartoszewicz3", *extra, "--dt", "0.002", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_error_bound_grows_with_coarser_inputs():
+    """The propagated bound is the formats' doing: dropping input precision raises it (and never lowers it)."""
+    from generator.control import make_gains
+    from generator.controller import cheapest_exact
+    from generator.fixed import analyse, envelope
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    law, built = cheapest_exact(m, make_gains(3, dt=0.002))
+    env = envelope(law, traj)
+    base = analyse(built.program, env)
+    wide = {k: (lo * 64, hi * 64) for k, (lo, hi) in env.items()}  # six bits fewer for every input
+    coarse = analyse(built.program, wide)
+    assert np.all(coarse.output_error["tau"] > base.output_error["tau"])
+    assert min(coarse.input_frac.values()) <= min(base.input_frac.values()) - 6
