@@ -116,6 +116,35 @@ def pruning_section() -> list[str]:
     return lines
 
 
+def fixed_section() -> list[str]:
+    """Operation counts of the fixed-point builds (--scalar q): integer operations per step by kind."""
+    from generator.control.factory import make_law
+    from generator.controller import cheapest_exact
+    from generator.fixed import FIXED_KINDS
+    from generator.generate import render
+
+    rows = []
+    for name, label, law_of in (
+            ("bartoszewicz3", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
+            ("bartoszewicz3", "robust, ζ = 2", lambda m, g, t: make_law("robust", m, g, t, 2)),
+            ("puma560", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
+            ("puma560", "robust, pruned at 0.3 %, constant rho", lambda m, g, t: make_law("robust", m, g, t, threshold=0.003, rho="constant"))):
+        m = generator.exact_model(name)
+        traj = generator.load_trajectory(generator.default_trajectory(name))
+        law = law_of(m, make_gains(m.n, dt=DT), traj)
+        gen = render(law, "exact" if label == "exact" else "robust", "q", None, traj)
+        fx = gen.report["fixed"]
+        rows.append(f"| {name} | {label} | {gen.report['ops']['total']} | " + " | ".join(str(fx["ops"][k]) for k in FIXED_KINDS)
+                    + f" | {fx['ops']['total']} | {max(fx['error_bound']['tau']):.2g} |")
+    return ["## Fixed-point builds (`--scalar q`)", "",
+            "Integer operations per step of the same laws as int32 fixed point ([fixed-point.md](fixed-point.md)): `mul` "
+            "32×32→64-bit products (the phase and the interpolation of each sine included), `shift` alignments and rounding "
+            "shifts, `add` additions, subtractions and rounding biases, `sat` saturating stores, `cmp` comparisons (sign, "
+            "abs), `lut` table look-ups. The largest torque-error bound is the generator's, from the formats.", "",
+            "| robot | law | IR operations | " + " | ".join(FIXED_KINDS) + " | total | largest error bound (N m) |",
+            "|" + "---|" * (len(FIXED_KINDS) + 5)] + rows + [""]
+
+
 def main() -> int:
     results = {}
     for name in ROBOTS:
@@ -173,7 +202,7 @@ def main() -> int:
             "only what its torque sees, which leaves the torques unchanged and drops multiplications by constants: "
             + "; ".join(f"{k}'s bare Slotine-Li recursion takes {a} operations on the file's inertias, {b} on the regrouped ones"
                         for k, (a, b) in regrouped.items()) + "."]
-    out += [""] + pruning_section()
+    out += [""] + fixed_section() + pruning_section()
     (ROOT / "docs" / "operation-counts.md").write_text("\n".join(out) + "\n")
     print("wrote docs/operation-counts.md, docs/operation-counts.png and docs/pruning-puma560.png")
     return 0
