@@ -64,8 +64,15 @@ class CController:
         return s
 
     def theta(self, state) -> np.ndarray:
-        """The adaptive estimates held in a state."""
-        return np.array(list(state.theta), dtype=float)
+        """The adaptive estimates held in a state (in their units, also for fixed point)."""
+        raw = np.array(list(state.theta), dtype=float)
+        return raw * 2.0 ** -self.frac["theta"] if self.scalar == "q" else raw
+
+    def set_theta(self, state, theta) -> None:
+        """Put estimates into a state (rounded into their Q format for fixed point)."""
+        vals = self.to_fixed(theta, "theta") if self.scalar == "q" else np.asarray(theta, dtype=float)
+        for i, v in enumerate(vals):
+            state.theta[i] = int(v) if self.scalar == "q" else float(v)
 
     def _arg(self, a) -> object:
         a = np.ascontiguousarray(a, dtype=self._dtype)

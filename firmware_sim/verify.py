@@ -321,12 +321,15 @@ def check_fixed_torques(c: CController, law, report: dict, rng: np.random.Genera
     worst, used, saturated = np.zeros(len(bound)), 0, 0
     for _ in range(count):
         x = {k: rng.uniform(lo, hi) for k, (lo, hi) in env.items()}
+        st, ps = c.initial_state(), law.initial_state()
+        if "theta" in x:  # the same estimates in both: the C state's, rounded into its format
+            c.set_theta(st, x["theta"])
+            x["theta"] = ps[:] = c.theta(st)
         _, temps = ir.evaluate(prog, x, temps=True)
         if any(abs(temps[o.ref] if o.kind == "t" else x[o.ref][o.index]) <= e for o, e in disc):
             continue  # a sign within its own error of zero: the two may pick different sides
-        st = c.initial_state()
         got = c.step(st, x["q"], x["qd"], x["qr"], x["qdr"], x["qddr"])
-        ref = law.step(law.initial_state(), x["q"], x["qd"], x["qr"], x["qdr"], x["qddr"])
+        ref = law.step(ps, x["q"], x["qd"], x["qr"], x["qdr"], x["qddr"])
         worst = np.maximum(worst, np.abs(got - ref))
         saturated += int(st.saturation)
         used += 1
@@ -349,11 +352,13 @@ def check_fixed_ranges(law, traj, m, report: dict) -> Check:
     g = law.gains
     h = g.dt / max(1, int(round(g.dt / 0.001)))
     seen_lo, seen_hi, outside = np.full(len(lo), np.inf), np.full(len(lo), -np.inf), 0
+    theta0 = law.initial_state()
     for scale in (0.8, 1.0, 1.2):
         run = simulate(Plant(m, scale), law.step, traj, float(traj.tf), g.dt, h, 0.2, state=law.initial_state())
-        qr, qdr, qddr = traj.sample(run.t)
         for k in range(0, len(run.t), 5):
-            x = {"q": run.q[k], "qd": run.qd[k], "qr": qr[k], "qdr": qdr[k], "qddr": qddr[k]}
+            x = {"q": run.q[k], "qd": run.qd[k], "qr": run.qr[k], "qdr": run.qdr[k], "qddr": run.qddr[k]}
+            if len(theta0):  # the estimates the step at k started from
+                x["theta"] = theta0 if k == 0 else run.states[k - 1]
             outside += sum(int(np.any(x[n] < env[n][0]) or np.any(x[n] > env[n][1])) for n in env)
             _, t = ir.evaluate(prog, x, temps=True)
             t = np.array(t)

@@ -218,8 +218,6 @@ def _generate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--trig", "libm", "lut with --scalar q (fixed point has no libm)")
     if args.scalar == "q" and args.workspace:
         raise InputError("command line", "--scalar", "q", "a trajectory with fixed point (its range analysis runs on it)")
-    if args.scalar == "q" and args.law in ("exact-adaptive", "adaptive"):
-        raise InputError("command line", "--scalar", "q", "the exact or robust law (the adaptive estimates have no envelope yet)")
     prefix = check_prefix(args.prefix) if args.prefix else default_prefix(m.robot.name)
     traj = None if args.workspace else _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)

@@ -114,7 +114,37 @@ def envelope(law, trajectory, qe0: float = 0.2, qde0: float = 0.0, samples: int 
     (qr_lo, qr_hi), qdr_iv = span(qr), span(qdr)
     env = {"q": (qr_lo - radius, qr_hi + radius), "qr": (qr_lo, qr_hi),
            "qd": (np.minimum(-v, qdr_iv[0]), np.maximum(v, qdr_iv[1])), "qdr": qdr_iv, "qddr": span(qddr)}
+    if len(law.initial_state()):
+        env["theta"] = theta_envelope(law, error_set(m, qr[0], qe0, qde0, g.Pqq, g.Omega).V_max)
     return env
+
+
+def theta_envelope(law, V_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where the adaptive estimates stay: the true parameters over the payload set, plus the Lyapunov radius.
+
+    V = 1/2 s^T D s + 1/2 q_e^T P_qq q_e + 1/2 theta~^T P_theta theta~ does not increase
+    (Eqs. 22, 47), so |theta_hat - theta| <= sqrt(2 V(0) / lambda_min(P_theta)), with V(0) at
+    most the Eq. 41 V_max plus the estimates' initial term at the worse end of the payload set.
+    """
+    from .bounds import _refit, payload_scaled_K
+
+    theta0 = law.initial_state()
+    low, high = law.gains.payload_range
+    if hasattr(law, "simplified"):
+        s = law.simplified
+        true = [law.parameters(_refit(s, payload_scaled_K(s, c)), s.model.B) for c in (low, 1.0, high)]
+    else:
+        m = law.model
+        true = []
+        for c in (low, 1.0, high):
+            th = m.theta.copy()
+            th[10 * (m.n - 1):] *= c
+            true.append(th)
+    P = np.linalg.inv(law.Ptheta_inv)
+    V0 = V_max + max(0.5 * float((theta0 - t) @ P @ (theta0 - t)) for t in true)
+    r = math.sqrt(2.0 * V0 / float(np.linalg.eigvalsh(0.5 * (P + P.T)).min()))
+    T = np.array(true)
+    return T.min(axis=0) - r, T.max(axis=0) + r
 
 
 def _mul_iv(a, b):
@@ -217,7 +247,8 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
     for name, size in program.outputs:
         ws = [(i, o) for n, i, o in program.writes if n == name]
         fs = [info(o)[2] if o.kind != "const" else frac_for(abs(o.ref)) for _, o in ws]
-        output_frac[name] = min(f for f in fs if f is not None)
+        # the estimates' update is stored back into the state, in the estimates' own format
+        output_frac[name] = input_frac["theta"] if name == "theta_next" else min(f for f in fs if f is not None)
         vec = np.zeros(size)
         for (i, o), f in zip(ws, fs):
             _, e, fx = info(o)

@@ -19,7 +19,7 @@ from . import __version__
 from .control import SimplifiedLaw
 from .controller import Built, build
 from .errors import InputError
-from .fixed import FixedPrinter, analyse, envelope, lut_error
+from .fixed import FixedPrinter, analyse, envelope, lut_error, quantise
 from .ir import KINDS
 from .printer import Printer, literal
 from .report import environment
@@ -107,9 +107,11 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
               "domain": getattr(simplified, "domain", None), "pruning": pruning, "trig": trig}
     digest = _digest(inputs)
     ntheta = built.state_size
-    if fixed is not None and ntheta:
-        raise ValueError("fixed point: the adaptive laws' estimates have no envelope yet; use --scalar double or float")
-    theta0 = [literal(v, scalar) + "," for v in built.state_init]
+    if fixed is not None:
+        ftheta = fixed.plan.input_frac.get("theta", 0)
+        theta0 = [f"INT32_C({quantise(v, ftheta)})," for v in built.state_init]
+    else:
+        theta0 = [literal(v, scalar) + "," for v in built.state_init]
     members = [f"{real} theta[{ntheta}]; /* the adaptive estimates */"] if ntheta else []
     if fixed is not None:
         members.append("uint32_t saturation; /* set to 1 when a value saturated (outside the envelope); the caller clears it */")

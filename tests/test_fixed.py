@@ -22,10 +22,11 @@ def zetagen(*args):
 
 @pytest.fixture(scope="module")
 def fixed_dirs(tmp_path_factory):
-    """Fixed-point controllers: bartoszewicz3 exact and robust, puma560 exact (T_s = 2 ms)."""
+    """Fixed-point controllers: bartoszewicz3 exact, robust and adaptive, puma560 exact (T_s = 2 ms)."""
     out = {}
     for name, robot, extra in (("b-exact", "bartoszewicz3", ["--law", "exact"]),
                                ("b-robust", "bartoszewicz3", ["--law", "robust", "--zeta", "2"]),
+                               ("b-adaptive", "bartoszewicz3", ["--law", "adaptive", "--zeta", "2"]),
                                ("p-exact", "puma560", ["--law", "exact"])):
         d = tmp_path_factory.mktemp(name)
         r = zetagen("generate", robot, *extra, "--scalar", "q", "--dt", "0.002", "--out", str(d))
@@ -35,11 +36,11 @@ def fixed_dirs(tmp_path_factory):
 
 
 @needs_gcc
-@pytest.mark.parametrize("name", ["b-exact", "b-robust", "p-exact"])
+@pytest.mark.parametrize("name", ["b-exact", "b-robust", "b-adaptive", "p-exact"])
 def test_fixed_point_controller_verifies(fixed_dirs, name):
     """Every check passes: strict compiles, Cortex-M3 soft-float with no floating-point runtime, the torque within the
-    generator's bound over the envelope, the analysed ranges covering the closed loop's, RMS within 10 % of the double
-    law at payloads 0.8, 1 and 1.2 without saturation, sanitizers."""
+    generator's bound over the envelope, the analysed ranges covering the closed loop's (the adaptive estimates' too),
+    RMS within 10 % of the double law at payloads 0.8, 1 and 1.2 without saturation, sanitizers."""
     checks = {c.name: c for c in verify(fixed_dirs[name])}
     assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
     for key in ("torques", "ranges", "closed loop", "no floating point", "gcc strict"):
@@ -150,7 +151,6 @@ def test_float_sine_table_verifies_and_meets_its_error(tmp_path):
 
 
 @pytest.mark.parametrize("extra, field", [
-    (["--law", "adaptive", "--zeta", "2", "--scalar", "q"], "--scalar"),
     (["--law", "robust", "--zeta", "2", "--scalar", "q", "--workspace"], "--scalar"),
     (["--law", "exact", "--scalar", "q", "--trig", "libm"], "--trig"),
     (["--law", "exact", "--trig", "table"], "--trig"),
@@ -160,6 +160,28 @@ def test_fixed_point_errors(tmp_path, extra, field):
     r = zetagen("generate", "bartoszewicz3", *extra, "--dt", "0.002", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_estimates_envelope_holds_the_true_parameters_and_the_lyapunov_radius():
+    """The adaptive estimates' envelope contains the true parameters of every payload in the set, with room
+    around them, and the estimates of a closed loop at the payload set's ends stay inside it."""
+    from firmware_sim.loop import simulate
+    from firmware_sim.plant import Plant
+    from generator.control import make_gains
+    from generator.control.factory import make_law
+    from generator.fixed import envelope
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    g = make_gains(3, dt=0.002)
+    law = make_law("adaptive", m, g, traj, 2)
+    lo, hi = envelope(law, traj)["theta"]
+    th0 = law.initial_state()
+    assert np.all(lo < th0) and np.all(th0 < hi)
+    for scale in (0.8, 1.2):
+        run = simulate(Plant(m, scale), law.step, traj, traj.tf, g.dt, 0.001, 0.2, state=law.initial_state())
+        S = np.array(run.states)
+        assert np.all(S >= lo) and np.all(S <= hi)
 
 
 def test_error_bound_grows_with_coarser_inputs():
