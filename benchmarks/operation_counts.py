@@ -25,6 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import generator  # noqa: E402
+import numpy as np  # noqa: E402
 from firmware_sim.opsweep import ops_sweep  # noqa: E402
 from generator.control import make_gains  # noqa: E402
 from generator.ir import KINDS  # noqa: E402
@@ -145,6 +146,55 @@ def fixed_section() -> list[str]:
             "|" + "---|" * (len(FIXED_KINDS) + 5)] + rows + [""]
 
 
+def target_section() -> list[str]:
+    """Instructions per step on the emulated targets (firmware_sim.firmware: exact, from QEMU's trace)."""
+    import shutil
+    import tempfile
+
+    from firmware_sim.firmware import CLOCK_HZ, build, instructions
+    from generator.control.factory import make_law
+    from generator.controller import cheapest_exact
+    from generator.generate import render, write
+
+    if shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None:
+        return ["## On the target", "", "(qemu-system-arm or gcc-arm-none-eabi not installed: not measured)", ""]
+    cols = [("cortex-m4", "double"), ("cortex-m4", "float"), ("cortex-m4", "q"), ("cortex-m3", "float"), ("cortex-m3", "q")]
+    rows = []
+    for name, label, law_of in (
+            ("bartoszewicz3", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
+            ("bartoszewicz3", "robust, ζ = 2", lambda m, g, t: make_law("robust", m, g, t, 2)),
+            ("puma560", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
+            ("puma560", "robust, pruned at 0.3 %", lambda m, g, t: make_law("robust", m, g, t, threshold=0.003, rho="constant"))):
+        m = generator.exact_model(name)
+        traj = generator.load_trajectory(generator.default_trajectory(name))
+        law = law_of(m, make_gains(m.n, dt=DT), traj)
+        qr, qdr, qddr = traj.sample(np.array([0.3, 0.6, 0.9]) * traj.tf)
+        samples = [(qr[k] + 0.05, qdr[k], qr[k], qdr[k], qddr[k]) for k in range(3)]
+        cells, ops = [], None
+        for target, scalar in cols:
+            with tempfile.TemporaryDirectory() as tmp:
+                gen = render(law, "exact" if label == "exact" else "robust", scalar, None, traj)
+                ops = gen.report["ops"]["total"]
+                write(gen, tmp)
+                frac = {k: int(v) for k, v in (gen.report["fixed"] or {}).get("inputs", {}).items()}
+                frac.update((gen.report["fixed"] or {}).get("outputs", {}))
+                img = build(tmp, gen.prefix, scalar, m.n, target, out=Path(tmp) / "fw")
+                worst = max(instructions(img, frac, samples))
+            cells.append(f"{worst} ({CLOCK_HZ / worst / 1e3:.0f} kHz)")
+            print("target", name, label, target, scalar, worst, flush=True)
+        rows.append(f"| {name} | {label} | {ops} | " + " | ".join(cells) + " |")
+    return ["## On the target", "",
+            "Instructions per control step of the generated controller built as firmware (`firmware_sim.firmware`, "
+            "arm-none-eabi-gcc -O2, newlib) and run under QEMU (`mps2-an386` Cortex-M4F, `mps2-an385` Cortex-M3), counted "
+            "exactly from the execution trace between two markers around the step (the largest of three steps; libm's sin "
+            "and cos included). In brackets: the largest control rate a 168 MHz part would sustain if it ran one "
+            "instruction per cycle (an assumption: flash wait states and multi-cycle instructions lower it; the M4F's "
+            "FPU is single precision, so double runs in software there, as float does on the M3). `zetagen verify DIR "
+            "--target cortex-m4` measures the same for any controller.", "",
+            "| robot | law | IR operations | " + " | ".join(f"{t} {sc}" for t, sc in cols) + " |",
+            "|" + "---|" * (len(cols) + 3)] + rows + [""]
+
+
 def main() -> int:
     results = {}
     for name in ROBOTS:
@@ -202,7 +252,7 @@ def main() -> int:
             "only what its torque sees, which leaves the torques unchanged and drops multiplications by constants: "
             + "; ".join(f"{k}'s bare Slotine-Li recursion takes {a} operations on the file's inertias, {b} on the regrouped ones"
                         for k, (a, b) in regrouped.items()) + "."]
-    out += [""] + fixed_section() + pruning_section()
+    out += [""] + fixed_section() + target_section() + pruning_section()
     (ROOT / "docs" / "operation-counts.md").write_text("\n".join(out) + "\n")
     print("wrote docs/operation-counts.md, docs/operation-counts.png and docs/pruning-puma560.png")
     return 0

@@ -267,12 +267,14 @@ int main() {{
                  + ("" if same else f": {dynamic} vs {static}"))
 
 
-def verify(directory: str | Path) -> list[Check]:
+def verify(directory: str | Path, target: str | None = None) -> list[Check]:
+    """The host-in-the-loop checks; with target ("cortex-m4" or "cortex-m3") also the firmware-in-the-loop ones."""
     report, d = load(directory)
     prefix, scalar = report["prefix"], report["scalar"]
     sanitized = start_sanitizers(d)  # runs alongside the other checks
     try:
-        return _checks(report, d, prefix, scalar) + [end_sanitizers(sanitized), check_op_count(d, report)]
+        out = _checks(report, d, prefix, scalar) + [end_sanitizers(sanitized), check_op_count(d, report)]
+        return out + (check_firmware(report, d, target) if target else [])
     finally:
         if isinstance(sanitized, subprocess.Popen) and sanitized.poll() is None:
             sanitized.kill()  # only when a check above raised
@@ -389,6 +391,43 @@ def check_fixed_loop(c: CController, law, traj, m) -> Check:
         parts.append(f"{ra:.4g}/{rb:.4g}")
     return Check("closed loop", worst <= 0.1 and sat == 0, f"RMS q_e fixed/double at payload 0.8, 1, 1.2: {', '.join(parts)} rad "
                  f"(worst {100 * worst:.2g} % apart, limit 10 %); saturated in {sat} runs")
+
+
+def check_firmware(report: dict, d: Path, target: str) -> list[Check]:
+    """The controller as firmware on the emulated target: its build (size, stack), the closed loop across the
+    emulator boundary against the host build of the same C, and the instructions of one step."""
+    from .firmware import CLOCK_HZ, Firmware, FirmwareError, build, instructions, qemu_command
+
+    prefix, scalar, n = report["prefix"], report["scalar"], report["n"]
+    try:
+        img = build(d, prefix, scalar, n, target)
+    except FirmwareError as e:
+        return [Check(f"{target} firmware", None if "not installed" in str(e) else False, str(e))]
+    out = [Check(f"{target} firmware", True, f"text {img.text} B, data {img.data} B, bss {img.bss} B (with newlib and "
+                 f"the message loop); step stack {img.stack} B")]
+    m = generator.exact_model(report.get("robot_file") or report["robot"])
+    traj = _loop_trajectory(m, generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None)
+    if traj is None:
+        return out + [Check("firmware loop", None, "no trajectory to run along")]
+    host = CController(d, prefix, scalar)
+    dt = float(report["dt"])
+    h = dt / max(1, int(round(dt / 0.001)))
+    try:
+        with Firmware(qemu_command(img), scalar, n, host.frac) as fw:
+            a = simulate(Plant(m), fw.step, traj, float(traj.tf), dt, h, 0.2)
+        b = simulate(Plant(m), host.step, traj, float(traj.tf), dt, h, 0.2, state=host.initial_state())
+        dq = float(np.abs(a.q - b.q).max()) if len(a.t) == len(b.t) else float("inf")
+        tol = {"q": 0.0, "double": 1e-9, "float": 1e-3}[scalar]  # integers are exact; floating point differs in libm
+        out.append(Check("firmware loop", dq <= tol, f"{len(a.t)} samples through qemu ({img.target}); max |q_fw - q_host| "
+                         f"{dq:.2e} rad (limit {tol:g}); RMS q_e {np.sqrt(np.mean(a.qe**2)):.4g} rad"))
+        qr, qdr, qddr = traj.sample(np.array([0.3, 0.6, 0.9]) * float(traj.tf))
+        counts = instructions(img, host.frac, [(qr[k] + 0.05, qdr[k], qr[k], qdr[k], qddr[k]) for k in range(3)])
+        worst = max(counts)
+        out.append(Check("target instructions", len(counts) == 3, f"{', '.join(map(str, counts))} per step (exact, traced); "
+                         f"at {CLOCK_HZ / 1e6:g} MHz and 1 instruction per cycle: {CLOCK_HZ / worst / 1e3:.1f} kHz at most"))
+    except FirmwareError as e:
+        out.append(Check("firmware loop", False, str(e)))
+    return out
 
 
 def table(checks: list[Check]) -> str:

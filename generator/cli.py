@@ -332,7 +332,9 @@ def _pareto(args: argparse.Namespace) -> None:
 def _verify(args: argparse.Namespace) -> int:
     from firmware_sim.verify import table, verify
 
-    checks = verify(args.dir)
+    if args.target is not None and args.target not in ("cortex-m4", "cortex-m3"):
+        raise InputError("command line", "--target", args.target, "cortex-m4 or cortex-m3")
+    checks = verify(args.dir, args.target)
     print(table(checks))
     failed = [c.name for c in checks if c.passed is False]
     print("verify: " + ("FAILED: " + ", ".join(failed) if failed else "all checks passed"))
@@ -457,6 +459,8 @@ def parser() -> argparse.ArgumentParser:
     s.set_defaults(run=_demo)
     s = sub.add_parser("verify", help="compile a generated controller and check it host-in-the-loop")
     s.add_argument("dir", help="a directory written by zetagen generate")
+    s.add_argument("--target", help="also run it as firmware on an emulated cortex-m4 (mps2-an386) or cortex-m3 "
+                   "(mps2-an385) under qemu-system-arm: the closed loop across the emulator and the instructions per step")
     s.set_defaults(run=_verify)
     s = sub.add_parser("paper", help="reproduce the paper's Section 4: figures, data and the table of claims")
     s.add_argument("--out", default="paper", help="folder for the figures and data (replaced; default ./paper)")
