@@ -101,11 +101,15 @@ def derivative(series: dict[Term, np.ndarray], k: int) -> dict[Term, np.ndarray]
     return out
 
 
-def sample_and_transform(fn: ca.Function, degrees: list[int], revolute: np.ndarray, n_out: int) -> dict:
+def sample_and_transform(fn: ca.Function, degrees: list[int], revolute: np.ndarray, n_out: int, chunk: int = 256) -> dict:
     """Exact coefficients of a vector function of q that has the given degree per coordinate.
 
     fn maps q (n,) to a dense (n_out, 1) column (for us: one value per theta entry
-    and per model entry). Returns {(powers, freq): complex (n_out,)}.
+    and per model entry). Returns {(powers, freq): complex (n_out,)}, without the
+    (powers, freq) whose coefficients are all below 1e-14 of the largest of their
+    chunk of outputs (rounding noise, which `_clean` would zero anyway). The
+    transforms run on `chunk` outputs at a time, so memory stays at the samples
+    (5^(n-1) points for D) times the chunk, not times every output.
     """
     n = len(degrees)
     axes = []
@@ -117,21 +121,25 @@ def sample_and_transform(fn: ca.Function, degrees: list[int], revolute: np.ndarr
             axes.append(np.linspace(-1.0, 1.0, d + 1) if d else np.zeros(1))
     shape = [len(a) for a in axes]
     grid = np.array(list(itertools.product(*axes))).T  # (n, N)
-    values = np.array(fn.map(grid.shape[1])(grid)).T.reshape(*shape, n_out)
-
-    data = values.astype(complex)
-    for j, d in enumerate(degrees):
-        if revolute[j]:
-            data = np.fft.fft(data, axis=j) / shape[j]
-        elif d:
-            vander = np.vander(axes[j], d + 1, increasing=True)  # columns q^0..q^d
-            data = np.moveaxis(np.tensordot(np.linalg.inv(vander), np.moveaxis(data, j, 0), axes=1), 0, j)
-    out = {}
-    for idx in itertools.product(*[range(s) for s in shape]):
-        powers = tuple(0 if revolute[j] else idx[j] for j in range(n))
-        # FFT index i stands for frequency i (i <= d) or i - m (i > d)
-        freq = tuple((idx[j] if idx[j] <= degrees[j] else idx[j] - shape[j]) if revolute[j] else 0 for j in range(n))
-        out[(powers, freq)] = data[idx]
+    values = np.array(fn.map(grid.shape[1])(grid))  # (n_out, N)
+    inv_vander = {j: np.linalg.inv(np.vander(axes[j], degrees[j] + 1, increasing=True))  # columns q^0..q^d
+                  for j in range(n) if not revolute[j] and degrees[j]}
+    out: dict = {}
+    for c0 in range(0, n_out, chunk):
+        data = values[c0:c0 + chunk].T.reshape(*shape, -1).astype(complex)
+        for j, d in enumerate(degrees):
+            if revolute[j]:
+                data = np.fft.fft(data, axis=j) / shape[j]
+            elif d:
+                data = np.moveaxis(np.tensordot(inv_vander[j], np.moveaxis(data, j, 0), axes=1), 0, j)
+        flat = data.reshape(-1, data.shape[-1])
+        mag = np.abs(flat).max(axis=1)
+        for k in np.flatnonzero(mag > 1e-14 * max(mag.max(), 1e-300)):
+            idx = np.unravel_index(k, shape)
+            powers = tuple(0 if revolute[j] else int(idx[j]) for j in range(n))
+            # FFT index i stands for frequency i (i <= d) or i - m (i > d)
+            freq = tuple((int(idx[j]) if idx[j] <= degrees[j] else int(idx[j]) - shape[j]) if revolute[j] else 0 for j in range(n))
+            out.setdefault((powers, freq), np.zeros(n_out, dtype=complex))[c0:c0 + chunk] = flat[k]
     return out
 
 

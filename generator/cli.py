@@ -329,6 +329,36 @@ def _pareto(args: argparse.Namespace) -> None:
     print(f"wrote {', '.join(str(p) for p in paths)}")
 
 
+def _floats_arg(text: str | None, field: str):
+    if text is None:
+        return None
+    try:
+        return [float(x) for x in text.split(",")]
+    except ValueError:
+        raise InputError("command line", field, text, "comma-separated numbers, one per moving joint") from None
+
+
+def _import_urdf(args: argparse.Namespace) -> None:
+    import os
+    import tempfile
+
+    from .robot import parse_robot
+    from .urdf import urdf_to_toml
+
+    text = urdf_to_toml(args.file, args.base, args.tip, _floats_arg(args.armature, "--armature"),
+                        _floats_arg(args.acceleration, "--acceleration"), args.name)
+    robot = parse_robot(text.encode(), f"{args.file} (imported)")  # what is written must load
+    if args.out is None:
+        sys.stdout.write(text)
+        return
+    out = Path(args.out)
+    fd, tmp = tempfile.mkstemp(prefix=".zetagen-", suffix=".toml", dir=out.parent if str(out.parent) else ".")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, out)
+    print(f"wrote {out}: {robot.name}, {robot.n} joints ({', '.join(j.name for j in robot.joints)})")
+
+
 def _verify(args: argparse.Namespace) -> int:
     from firmware_sim.verify import table, verify
 
@@ -457,6 +487,15 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
     s.set_defaults(run=_demo)
+    s = sub.add_parser("import-urdf", help="the serial chain between two links of a URDF, as a robot TOML file")
+    s.add_argument("file", help="a URDF file")
+    s.add_argument("--base", help="the base link (default: the root link)")
+    s.add_argument("--tip", help="the tip link (default: the only leaf); what hangs beyond it is carried rigidly")
+    s.add_argument("--armature", help="reflected rotor inertias J1,J2,... (kg m^2; default 0)")
+    s.add_argument("--acceleration", help="acceleration limits A1,A2,... (rad/s^2; URDF has none; default 10 x velocity)")
+    s.add_argument("--name", help="the robot's name (default: the URDF's)")
+    s.add_argument("--out", help="the TOML file to write (default: standard output)")
+    s.set_defaults(run=_import_urdf)
     s = sub.add_parser("verify", help="compile a generated controller and check it host-in-the-loop")
     s.add_argument("dir", help="a directory written by zetagen generate")
     s.add_argument("--target", help="also run it as firmware on an emulated cortex-m4 (mps2-an386) or cortex-m3 "

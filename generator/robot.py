@@ -163,12 +163,20 @@ def shipped_robots() -> list[str]:
     return sorted(p.name[:-5] for p in resources.files("generator.robots").iterdir() if p.name.endswith(".toml"))
 
 
-def load_robot(name_or_path: str | Path) -> Robot:
-    """Load a shipped robot by name (see `shipped_robots()`) or a robot TOML file by path.
+def load_robot(name_or_path: str | Path, base: str | None = None, tip: str | None = None, **urdf) -> Robot:
+    """Load a shipped robot by name (see `shipped_robots()`), a robot TOML file, or a URDF file by path.
 
-    Raises `InputError` (one line: file, field, value, expected) on any bad input.
+    For a URDF (`.urdf`), the serial chain from link `base` (default: the root) to link
+    `tip` (default: the only leaf) is imported (`generator.urdf`); `urdf` takes its
+    `armature` and `acceleration` options. Raises `InputError` (one line: file, field,
+    value, expected) on any bad input.
     """
     text = str(name_or_path)
+    if text.lower().endswith(".urdf"):
+        from .urdf import urdf_to_toml
+
+        toml = urdf_to_toml(text, base, tip, **urdf)
+        return parse_robot(toml.encode(), f"{text} (URDF, {base or 'root'} to {tip or 'leaf'})")
     if text in shipped_robots():
         res = resources.files("generator.robots") / f"{text}.toml"
         return parse_robot(res.read_bytes(), f"{text}.toml (shipped)")
@@ -336,7 +344,9 @@ class _Parser:
             pre, after = geometry.transform(geometry.rpy(*r), xyz), np.eye(4)
 
         lim = jd["limits"]
-        self.table(lim, f"{f}.limits", {"position", "velocity", "acceleration"}, {"position", "velocity", "acceleration"})
+        self.table(lim, f"{f}.limits", {"position", "velocity", "acceleration", "effort"}, {"position", "velocity", "acceleration"})
+        if "effort" in lim and not self.number(lim["effort"], f"{f}.limits.effort") > 0:
+            raise self.err(f"{f}.limits.effort", lim["effort"], "a positive torque (N m) or force (N) limit")
         pos = self.vector(lim["position"], f"{f}.limits.position", 2)
         vel = self.number(lim["velocity"], f"{f}.limits.velocity")
         acc = self.number(lim["acceleration"], f"{f}.limits.acceleration")

@@ -1,0 +1,138 @@
+"""URDF import (generator.urdf): against Pinocchio's own URDF parser, round trips, and clear errors."""
+import pathlib
+import subprocess
+import sys
+import sysconfig
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROOT, random_states
+
+from generator.errors import InputError
+from generator.recursive import inverse_dynamics
+from generator.robot import load_robot, parse_robot
+from generator.urdf import urdf_to_toml
+
+pin = pytest.importorskip("pinocchio")
+DATA = pathlib.Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots"
+ARMS = {"ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"), "panda": ("panda_description/urdf/panda.urdf", "panda_link8")}
+needs_data = pytest.mark.skipif(not DATA.exists(), reason="example-robot-data is not installed")
+
+
+def _pin_reduced(path: pathlib.Path, names: list[str]):
+    """Pinocchio's model of the URDF with every joint off our chain locked at zero (a gripper's fingers)."""
+    full = pin.buildModelFromUrdf(str(path))
+    lock = [full.getJointId(nm) for nm in full.names[1:] if nm not in names]
+    return pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+
+
+@needs_data
+@pytest.mark.parametrize("arm", sorted(ARMS))
+def test_imported_arm_agrees_with_pinocchio(arm):
+    """D, G and tau of the imported chain (zetagen's own recursion) equal Pinocchio's from the URDF, to 1e-9."""
+    f, tip = ARMS[arm]
+    robot = load_robot(str(DATA / f), tip=tip)
+    n = robot.n
+    assert n == (6 if arm == "ur5" else 7)
+    ref = _pin_reduced(DATA / f, [j.name for j in robot.joints])
+    data = ref.createData()
+    q, qd, qdd = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd"))
+    z = ca.SX.zeros(n)
+    tau = ca.Function("tau", [q, qd, qdd], [inverse_dynamics(robot, q, qd, qdd)])
+    D = ca.Function("D", [q], [ca.jacobian(inverse_dynamics(robot, q, z, qdd, gravity=False), qdd)])
+    Q, QD, QDD = random_states(robot, 50, 3)
+    for k in range(50):
+        t_pin = pin.rnea(ref, data, Q[k], QD[k], QDD[k])
+        g_pin = pin.computeGeneralizedGravity(ref, data, Q[k])
+        d_pin = pin.crba(ref, data, Q[k])
+        d_pin = np.triu(d_pin) + np.triu(d_pin, 1).T
+        scale = np.abs(t_pin).max()
+        assert np.abs(np.array(tau(Q[k], QD[k], QDD[k])).ravel() - t_pin).max() <= 1e-9 * scale
+        zero = np.zeros(n)
+        assert np.abs(np.array(tau(Q[k], zero, zero)).ravel() - g_pin).max() <= 1e-9 * max(1.0, np.abs(g_pin).max())
+        assert np.abs(np.array(D(Q[k])) - d_pin).max() <= 1e-9 * np.abs(d_pin).max()
+    assert robot.velocity_limits.min() > 0
+
+
+@needs_data
+@pytest.mark.parametrize("arm", sorted(ARMS))
+def test_written_toml_loads_back_to_the_same_robot(arm, tmp_path):
+    f, tip = ARMS[arm]
+    out = tmp_path / f"{arm}.toml"
+    r = subprocess.run([sys.executable, "-m", "generator", "import-urdf", str(DATA / f), "--tip", tip, "--out", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    a, b = load_robot(str(DATA / f), tip=tip), load_robot(out)
+    for ja, jb, ba, bb in zip(a.joints, b.joints, a.bodies(), b.bodies()):
+        assert np.allclose(ja.placement, jb.placement, rtol=0, atol=1e-12) and np.allclose(ja.axis, jb.axis)
+        assert np.allclose(ba.pseudo, bb.pseudo, rtol=1e-12, atol=1e-15)
+        assert ja.position_limits == jb.position_limits and ja.velocity_limit == jb.velocity_limit
+
+
+_ARM = """<robot name="toy">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.1 0 0" rpy="0 0 0.3"/><mass value="2"/>
+    <inertia ixx="0.01" iyy="0.02" izz="0.03" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.05 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l3"><inertial><mass value="0.5"/><inertia ixx="0.001" iyy="0.001" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="2" effort="10"/></joint>
+  <joint name="f12" type="fixed"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0" rpy="0.2 0 0"/></joint>
+  <joint name="j3" type="continuous"><parent link="l2"/><child link="l3"/><origin xyz="0.2 0 0"/><axis xyz="0 1 0"/>
+    <limit velocity="3" effort="5"/><dynamics damping="0.1"/></joint>
+  EXTRA
+</robot>"""
+
+
+def _toy(tmp_path, extra: str = "", text: str | None = None) -> pathlib.Path:
+    p = tmp_path / "toy.urdf"
+    p.write_text(text if text is not None else _ARM.replace("EXTRA", extra))
+    return p
+
+
+def test_fixed_joints_are_merged_exactly(tmp_path):
+    """The fixed link's inertia moves onto the moving link before it: the toy arm equals Pinocchio's parse."""
+    p = _toy(tmp_path)
+    robot = load_robot(str(p))
+    assert [j.name for j in robot.joints] == ["j1", "j3"] and robot.joints[1].position_limits == (-2 * np.pi, 2 * np.pi)
+    assert np.allclose(robot.viscous_friction, np.diag([0.0, 0.1]))
+    ref = pin.buildModelFromUrdf(str(p))
+    data = ref.createData()
+    q, qd, qdd = (ca.SX.sym(k, 2) for k in ("q", "qd", "qdd"))
+    tau = ca.Function("tau", [q, qd, qdd], [inverse_dynamics(robot, q, qd, qdd)])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        x = [rng.uniform(-2, 2, 2) for _ in range(3)]
+        q_pin = np.array([x[0][0], np.cos(x[0][1]), np.sin(x[0][1])])  # a continuous joint is (cos, sin) in Pinocchio
+        t_pin = pin.rnea(ref, data, q_pin, x[1], x[2])
+        assert np.abs(np.array(tau(*x)).ravel() - t_pin).max() <= 1e-12 * np.abs(t_pin).max()
+
+
+@pytest.mark.parametrize("extra, text, field", [
+    ('<link name="b"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+     '<joint name="jb" type="revolute"><parent link="l1"/><child link="b"/><axis xyz="0 0 1"/>'
+     '<limit lower="-1" upper="1" velocity="1" effort="1"/></joint>', None, "joint[jb]"),
+    ("", _ARM.replace('<mass value="0.5"/>', '<mass value="0"/>').replace("EXTRA", ""), "link[l3]"),
+    ("", _ARM.replace('type="continuous"', 'type="floating"').replace("EXTRA", ""), "joint[j3]@type"),
+    ("", _ARM.replace('<dynamics damping="0.1"/>', '<mimic joint="j1"/>').replace("EXTRA", ""), "joint[j3]/mimic"),
+    ("", _ARM.replace("</robot>", ""), "(XML)"),
+    ("", _ARM.replace('velocity="2" effort="10"', 'effort="10"').replace("EXTRA", ""), "joint[j1]/limit@velocity"),
+])
+def test_what_is_not_a_serial_arm_is_a_clear_error(tmp_path, extra, text, field):
+    p = _toy(tmp_path, extra, text)
+    with pytest.raises(InputError) as e:
+        load_robot(str(p), tip="l3")
+    assert field in str(e.value) and "\n" not in str(e.value)
+    r = subprocess.run([sys.executable, "-m", "generator", "import-urdf", str(p), "--tip", "l3", "--out", str(tmp_path / "o.toml")],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "o.toml").exists()
+
+
+def test_base_must_be_an_ancestor_of_the_tip(tmp_path):
+    p = _toy(tmp_path)
+    with pytest.raises(InputError, match="--base"):
+        urdf_to_toml(p, base="l3", tip="l1")
+    assert parse_robot(urdf_to_toml(p).encode(), "x").n == 2  # the only leaf is the default tip
