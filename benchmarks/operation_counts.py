@@ -30,7 +30,19 @@ from firmware_sim.opsweep import ops_sweep  # noqa: E402
 from generator.control import make_gains  # noqa: E402
 from generator.ir import KINDS  # noqa: E402
 
-ROBOTS = ("bartoszewicz3", "puma560")
+ROBOTS = ("bartoszewicz3", "puma560", "ur5")
+# the UR5's light wrist needs gains scaled to its inertia and the Delta C_1 form below Eq. 40 (docs/examples)
+GAINS_FILE = {"ur5": ROOT / "docs" / "examples" / "ur5_gains.toml"}
+DC1 = {"ur5": "alternative"}
+
+
+def gains_for(name: str, n: int):
+    from generator.control import load_gains
+
+    if name in GAINS_FILE:
+        g = load_gains(str(GAINS_FILE[name]), n)
+        return make_gains(n, g.W, g.Pqq, g.Omega, g.ptheta_spec, DT, g.boundary_layer, g.payload_range, g.source)
+    return make_gains(n, dt=DT)
 DT = 0.002
 
 
@@ -38,7 +50,7 @@ def build_count(m) -> dict:
     from generator.control import ExactLaw
     from generator.controller import build
 
-    b = build(ExactLaw(m, make_gains(m.n, dt=DT), "slotine-li"))
+    b = build(ExactLaw(m, gains_for(m.robot.name, m.n), "slotine-li"))
     return dict(b.program.ops(), cycles=b.program.cycles())
 
 
@@ -200,7 +212,7 @@ def main() -> int:
     for name in ROBOTS:
         m = generator.exact_model(name)
         traj = generator.load_trajectory(generator.default_trajectory(name))
-        results[name] = ops_sweep(m, traj, make_gains(m.n, dt=DT), say=lambda s: print(name, s, flush=True))
+        results[name] = ops_sweep(m, traj, gains_for(name, m.n), say=lambda s: print(name, s, flush=True), dc1=DC1.get(name, "k"))
     fig, ax = plt.subplots(figsize=(7, 4))
     regrouped = {}
     for name, res in results.items():
@@ -225,7 +237,9 @@ def main() -> int:
            "(direct cos/sin of each joint combination, or angle-sum recurrences on the single joints).", "",
            f"Law: Eq. 34 on the simplified model with the Eq. 9 bounds of the trajectory simplification, the paper's gains "
            f"(W = 40I, P_qq = 4I, Ω = I), T_s = {DT * 1e3:g} ms, from 0.2 rad initial error, nominal payload, along the robot's "
-           "default trajectory. Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
+           "default trajectory (the UR5, imported from its URDF: the gains of `docs/examples/ur5_gains.toml`, the paper's "
+           "scaled by its inertia matrix, and the Delta C_1 form below Eq. 40, since its light wrist makes the paper's "
+           "gains and k I unstable at any T_s >= 1 ms). Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
            "![operations against ζ](operation-counts.png)", ""]
     from generator.controller import cheapest_exact
 
@@ -233,7 +247,7 @@ def main() -> int:
     for name, res in results.items():
         m = generator.exact_model(name)
         regrouped[name] = regrouping_gain(m)
-        law, b = cheapest_exact(m, make_gains(m.n, dt=DT))
+        law, b = cheapest_exact(m, gains_for(name, m.n))
         res["exact"].update(form=b.form, ops=b.program.ops(), cycles=b.program.cycles(),
                             candidates=dict(res["exact"]["candidates"], **{"slotine-li": build_count(m)}))
         e = res["exact"]

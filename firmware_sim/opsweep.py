@@ -17,7 +17,7 @@ from .loop import simulate
 from .plant import Plant
 
 
-def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None) -> dict:
+def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None, dc1: str = "k") -> dict:
     """{"rows": [...], "exact": {...}}: per zeta the ops (by kind), cycles, largest bound, RMS and final max |q_e|."""
     zetas = list(range(1, m.p + 1)) if zetas is None else list(zetas)
     t_final = float(traj.tf) if t_final is None else t_final
@@ -37,7 +37,7 @@ def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None
         if s.zeta > top and cache is not None:
             rows.append(dict(cache, zeta=s.zeta))
             continue
-        law = SimplifiedLaw(s, gains)
+        law = SimplifiedLaw(s, gains, dc1=dc1)
         b = build(law)
         rms, last = closed_loop(law)
         row = {"zeta": s.zeta, "form": b.form, "ops": b.program.ops(), "cycles": b.program.cycles(),

@@ -77,7 +77,7 @@ def rebuild(report: dict):
                    workspace=report.get("domain") == "workspace",
                    coriolis="slotine-li" if report["form"] == "slotine-li" else "christoffel",
                    threshold=pruning.get("threshold"), rho=pruning.get("rho", "state"),
-                   per_coefficient=pruning.get("per_coefficient", False))
+                   per_coefficient=pruning.get("per_coefficient", False), dc1=report.get("dc1") or "k")
     return law, m, traj
 
 

@@ -239,7 +239,9 @@ def _generate(args: argparse.Namespace) -> None:
     elif args.budget is not None or args.max_ops is not None:
         law, selection = _pick(args, m, g, traj)
     else:
-        law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace)
+        if args.dc1 not in ("k", "alternative"):
+            raise InputError("command line", "--dc1", args.dc1, "k (the paper's k I) or alternative (the form below Eq. 40)")
+        law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace, dc1=args.dc1)
     if traj is not None:
         verdict = check(Plant(m), law, traj, g.dt)
         print(verdict.summary(), file=sys.stderr)
@@ -450,6 +452,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--workspace", action="store_true", help="simplify over the joint-limit box instead of a trajectory")
     s.add_argument("--scalar", default="double", help="double (default), float, or q: int32 fixed point with formats "
                    "from a range analysis over the trajectory's envelope")
+    s.add_argument("--dc1", default="k", help="the robust laws' Delta C_1 term: k (default, the paper's k I with "
+                   "k > sum Delta C_ij) or alternative (-SG(s) Delta C |s|, below Eq. 40: no extra linear gain)")
     s.add_argument("--trig", help="libm (default for double and float) or lut: sin and cos from a 1025-entry table, "
                    "linearly interpolated (always for q)")
     s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")

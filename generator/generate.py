@@ -104,7 +104,8 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     inputs = {"version": __version__, "robot": m.robot.digest, "law": law_name, "zeta": zeta_out, "scalar": scalar, "prefix": prefix,
               "dt": g.dt, "W": g.W, "Pqq": g.Pqq, "Omega": g.Omega, "Ptheta": np.asarray(g.ptheta_spec, dtype=float),
               "boundary_layer": getattr(law, "boundary_layer", None), "payload_range": g.payload_range, "trajectory": traj_id,
-              "domain": getattr(simplified, "domain", None), "pruning": pruning, "trig": trig}
+              "domain": getattr(simplified, "domain", None), "pruning": pruning, "trig": trig,
+              "dc1": getattr(law, "dc1", None)}
     digest = _digest(inputs)
     ntheta = built.state_size
     if fixed is not None:
@@ -143,7 +144,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
         "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
-        "fixed": None if fixed is None else _fixed_report(fixed), "trig": trig,
+        "fixed": None if fixed is None else _fixed_report(fixed), "trig": trig, "dc1": getattr(law, "dc1", None),
     }
     files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
     return Generated(prefix, files, report, built)

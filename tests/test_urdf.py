@@ -136,3 +136,19 @@ def test_base_must_be_an_ancestor_of_the_tip(tmp_path):
     with pytest.raises(InputError, match="--base"):
         urdf_to_toml(p, base="l3", tip="l1")
     assert parse_robot(urdf_to_toml(p).encode(), "x").n == 2  # the only leaf is the default tip
+
+
+def test_ur5_pipeline_generates_and_verifies(tmp_path):
+    """The shipped UR5 (imported from its URDF): the robust law at the demo's rule for zeta (half the largest term
+    count) with the inertia-scaled gains of docs/examples, generated at 2 ms and verified host-in-the-loop."""
+    import generator
+    from firmware_sim.verify import verify
+
+    m = generator.exact_model("ur5")
+    z = max(1, int(np.count_nonzero(m.K, axis=1).max()) // 2)
+    r = subprocess.run([sys.executable, "-m", "generator", "generate", "ur5", "--law", "robust", "--zeta", str(z), "--dc1",
+                        "alternative", "--gains", str(ROOT / "docs" / "examples" / "ur5_gains.toml"), "--dt", "0.002",
+                        "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    checks = {c.name: c for c in verify(tmp_path)}
+    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}

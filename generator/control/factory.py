@@ -11,7 +11,7 @@ from . import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, Si
 
 def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | None = None, qe0: float = 0.2,
              qde0: float = 0.0, boundary_layer: float | None = None, workspace: bool = False, coriolis: str = "christoffel",
-             threshold: float | None = None, rho: str = "state", per_coefficient: bool = False):
+             threshold: float | None = None, rho: str = "state", per_coefficient: bool = False, dc1: str = "k"):
     """The law `name` (one of LAWS) for the model, with the simplified model and bounds the simplified laws need.
 
     simplified: Eq. 34 with the Eq. 10 bounds over the E_q of the initial errors (Eqs. 41-43);
@@ -22,7 +22,9 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     threshold: prune the simplified model's terms below this fraction of peak torque
     (`generator.prune`, along the trajectory). rho: "state" for Eq. 34's braces, "constant"
     for their bound along the motion (`bounds.rho_bound`). per_coefficient: the paper's
-    per-coefficient selection (each coefficient its own zeta functions).
+    per-coefficient selection (each coefficient its own zeta functions). dc1: "k" (the
+    paper's k I) or "alternative" (the form below Eq. 40, for arms whose light links a
+    large k I would make fast).
     """
     if name not in LAWS:
         raise ValueError(f"law = {name!r}: expected one of {', '.join(LAWS)}")
@@ -55,7 +57,7 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
         rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd)
     elif rho != "state":
         raise ValueError(f"make_law: rho = {rho!r}: expected 'state' or 'constant'")
-    return simplified_law(name, s, gains, b, bl, rho_max)
+    return simplified_law(name, s, gains, b, bl, rho_max, dc1)
 
 
 def law_bounds(name: str, s, gains: Gains, errors, varied: np.ndarray | None = None) -> dict:
@@ -83,14 +85,15 @@ def varied_max(s, errors) -> np.ndarray:
     return eqs._search(s, errors)(eqs.payload_scaled_K(s, 2.0) - s.model.K)
 
 
-def simplified_law(name: str, s, gains: Gains, bounds: dict, boundary_layer: float | None = None, rho_max=None):
+def simplified_law(name: str, s, gains: Gains, bounds: dict, boundary_layer: float | None = None, rho_max=None,
+                   dc1: str = "k"):
     """The simplified law `name` ("simplified", "robust" or "adaptive") on s with the given bounds."""
     bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
     if name == "simplified":
-        return SimplifiedLaw(s, gains, bounds=bounds, boundary_layer=bl, rho_max=rho_max)
+        return SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
     if name == "robust":
-        return SimplifiedLaw(s, gains, bounds=bounds, boundary_layer=bl, name="robust", rho_max=rho_max)
-    return SimplifiedAdaptiveLaw(s, gains, bounds=bounds, boundary_layer=bl, rho_max=rho_max)
+        return SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, name="robust", rho_max=rho_max)
+    return SimplifiedAdaptiveLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
 
 
 def default_zeta(m: ExactModel) -> int:
