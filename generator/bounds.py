@@ -102,7 +102,10 @@ def _search(s: Simplified, errors: ErrorSet | None):
         return BoxMax(s.model) if s.trajectory is None else TrajectoryMax(s.model, s.trajectory)
     if s.trajectory is None:
         raise ValueError("bounds: Eq. 10 needs the trajectory; a workspace simplification already bounds the whole box")
-    return lambda dk: tube_max(s.model, s.trajectory, dk, errors.shape)
+    # the trajectory lies in the tube, and its own search samples it twenty times more densely
+    # than the tube's: its maximum is a floor the tube's must reach
+    along = s.search if isinstance(s.search, TrajectoryMax) else TrajectoryMax(s.model, s.trajectory)
+    return lambda dk: np.maximum(tube_max(s.model, s.trajectory, dk, errors.shape), along(dk))
 
 
 def tracking_bounds(s: Simplified, errors: ErrorSet) -> np.ndarray:

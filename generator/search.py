@@ -189,7 +189,7 @@ def _max_over_points(phi, derivs, dk: np.ndarray, pts: np.ndarray, project, refi
     return best
 
 
-def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times: int = 1001, directions: int = 32, refine: int = 16) -> np.ndarray:
+def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times: int = 1001, directions: int = 128, refine: int = 16) -> np.ndarray:
     """max over t in [0, tf] and q_e in E_q of |e_m(q_r(t) + q_e)| (Eq. 10).
 
     E_q = {shape @ u : |u| <= 1} (an ellipsoid, `shape` (n, n)). The dense set

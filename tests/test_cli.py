@@ -17,7 +17,7 @@ def test_models_lists_every_shipped_robot():
     out = zetagen("models")
     assert out.returncode == 0
     names = [line.split()[0] for line in out.stdout.splitlines()]
-    assert names == ROBOTS == ["bartoszewicz3", "planar2", "puma560", "puma560_3"]
+    assert names == ROBOTS == ["bartoszewicz3", "planar2", "puma560", "puma560_3", "ur5"]
 
 
 def test_inspect_text_shows_n_p_basis_and_counts():
