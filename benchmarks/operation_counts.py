@@ -129,22 +129,29 @@ def pruning_section() -> list[str]:
     return lines
 
 
-def fixed_section() -> list[str]:
-    """Operation counts of the fixed-point builds (--scalar q): integer operations per step by kind."""
+def embedded_controllers():
+    """(robot, label, model, trajectory, law) of the controllers the fixed-point and target tables measure."""
     from generator.control.factory import make_law
     from generator.controller import cheapest_exact
-    from generator.fixed import FIXED_KINDS
-    from generator.generate import render
 
-    rows = []
     for name, label, law_of in (
             ("bartoszewicz3", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
             ("bartoszewicz3", "robust, ζ = 2", lambda m, g, t: make_law("robust", m, g, t, 2)),
             ("puma560", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
-            ("puma560", "robust, pruned at 0.3 %, constant rho", lambda m, g, t: make_law("robust", m, g, t, threshold=0.003, rho="constant"))):
+            ("puma560", "robust, pruned at 0.3 %, constant rho",
+             lambda m, g, t: make_law("robust", m, g, t, threshold=0.003, rho="constant"))):
         m = generator.exact_model(name)
         traj = generator.load_trajectory(generator.default_trajectory(name))
-        law = law_of(m, make_gains(m.n, dt=DT), traj)
+        yield name, label, m, traj, law_of(m, make_gains(m.n, dt=DT), traj)
+
+
+def fixed_section() -> list[str]:
+    """Operation counts of the fixed-point builds (--scalar q): integer operations per step by kind."""
+    from generator.fixed import FIXED_KINDS
+    from generator.generate import render
+
+    rows = []
+    for name, label, m, traj, law in embedded_controllers():
         gen = render(law, "exact" if label == "exact" else "robust", "q", None, traj)
         fx = gen.report["fixed"]
         rows.append(f"| {name} | {label} | {gen.report['ops']['total']} | " + " | ".join(str(fx["ops"][k]) for k in FIXED_KINDS)
@@ -164,22 +171,13 @@ def target_section() -> list[str]:
     import tempfile
 
     from firmware_sim.firmware import CLOCK_HZ, build, instructions
-    from generator.control.factory import make_law
-    from generator.controller import cheapest_exact
     from generator.generate import render, write
 
     if shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None:
         return ["## On the target", "", "(qemu-system-arm or gcc-arm-none-eabi not installed: not measured)", ""]
     cols = [("cortex-m4", "double"), ("cortex-m4", "float"), ("cortex-m4", "q"), ("cortex-m3", "float"), ("cortex-m3", "q")]
     rows = []
-    for name, label, law_of in (
-            ("bartoszewicz3", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
-            ("bartoszewicz3", "robust, ζ = 2", lambda m, g, t: make_law("robust", m, g, t, 2)),
-            ("puma560", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
-            ("puma560", "robust, pruned at 0.3 %", lambda m, g, t: make_law("robust", m, g, t, threshold=0.003, rho="constant"))):
-        m = generator.exact_model(name)
-        traj = generator.load_trajectory(generator.default_trajectory(name))
-        law = law_of(m, make_gains(m.n, dt=DT), traj)
+    for name, label, m, traj, law in embedded_controllers():
         qr, qdr, qddr = traj.sample(np.array([0.3, 0.6, 0.9]) * traj.tf)
         samples = [(qr[k] + 0.05, qdr[k], qr[k], qdr[k], qddr[k]) for k in range(3)]
         cells, ops = [], None
