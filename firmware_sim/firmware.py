@@ -18,6 +18,7 @@ import selectors
 import shutil
 import subprocess
 import tempfile
+import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -123,8 +124,6 @@ class Firmware:
             raise FirmwareError(f"the firmware did not start as expected: {banner!r} (expected 'R {n} {self.words}')")
 
     def _line(self) -> str:
-        import time
-
         deadline = time.monotonic() + self.timeout
         while b"\n" not in self._buf:
             left = deadline - time.monotonic()

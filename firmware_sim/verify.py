@@ -295,10 +295,11 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
         return checks + [Check("host build", False, f"cffi could not build the controller: {str(e).splitlines()[0]}")]
     rng = np.random.default_rng(0)
     if scalar == "q":
-        checks.append(check_fixed_torques(c, law, report, rng))
+        checks.append(check_fixed_torques(c, law, gen.built.program, report, rng))
         checks.append(check_sampled(law, traj, m))
-        checks.append(check_fixed_loop(c, law, traj, m))
-        checks.append(check_fixed_ranges(law, traj, m, report))
+        doubles = _double_loops(law, traj, m)  # both checks read the double law's loops
+        checks.append(check_fixed_loop(c, law, traj, m, doubles))
+        checks.append(check_fixed_ranges(law, gen.built.program, doubles, report))
         return checks
     checks.append(check_torques(c, law, traj, m, scalar, rng))
     checks.append(check_sampled(law, traj, m))
@@ -310,13 +311,11 @@ def _envelope(report: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return {k: (np.array(lo), np.array(hi)) for k, (lo, hi) in report["fixed"]["envelope"].items()}
 
 
-def check_fixed_torques(c: CController, law, report: dict, rng: np.random.Generator, count: int = 1000) -> Check:
+def check_fixed_torques(c: CController, law, prog, report: dict, rng: np.random.Generator, count: int = 1000) -> Check:
     """Fixed point against the double law at random states of the envelope: |difference| <= the generator's
     bound on every joint (where no sign argument is within its error of zero), and no saturation."""
     from generator import ir
-    from generator.controller import build
 
-    prog = build(law).program
     env = _envelope(report)
     bound = np.array(report["fixed"]["error_bound"]["tau"])
     disc = [(prog.body[int(t[1:])].args[0], e) for t, e in report["fixed"]["discontinuities"]]
@@ -341,22 +340,27 @@ def check_fixed_torques(c: CController, law, report: dict, rng: np.random.Genera
                  f"computed bound; saturated in {saturated}")
 
 
-def check_fixed_ranges(law, traj, m, report: dict) -> Check:
+PAYLOADS = (0.8, 1.0, 1.2)  # the fixed-point loops run at the ends and the middle of the default payload set
+
+
+def _double_loops(law, traj, m) -> dict:
+    """{payload scale: the double Python law's closed loop from 0.2 rad initial error}."""
+    g = law.gains
+    h = g.dt / max(1, int(round(g.dt / 0.001)))
+    return {s: simulate(Plant(m, s), law.step, traj, float(traj.tf), g.dt, h, 0.2, state=law.initial_state()) for s in PAYLOADS}
+
+
+def check_fixed_ranges(law, prog, doubles: dict, report: dict) -> Check:
     """The range analysis against what the closed loop shows: every temporary, at every sample of the double law's
     loops at payloads 0.8, 1 and 1.2, lies in its analysed interval (and every input in the envelope)."""
     from generator import ir
-    from generator.controller import build
 
-    prog = build(law).program
     lo = np.array([v["range"][0] for v in report["fixed"]["variables"]])
     hi = np.array([v["range"][1] for v in report["fixed"]["variables"]])
     env = _envelope(report)
-    g = law.gains
-    h = g.dt / max(1, int(round(g.dt / 0.001)))
     seen_lo, seen_hi, outside = np.full(len(lo), np.inf), np.full(len(lo), -np.inf), 0
     theta0 = law.initial_state()
-    for scale in (0.8, 1.0, 1.2):
-        run = simulate(Plant(m, scale), law.step, traj, float(traj.tf), g.dt, h, 0.2, state=law.initial_state())
+    for run in doubles.values():
         for k in range(0, len(run.t), 5):
             x = {"q": run.q[k], "qd": run.qd[k], "qr": run.qr[k], "qdr": run.qdr[k], "qddr": run.qddr[k]}
             if len(theta0):  # the estimates the step at k started from
@@ -372,17 +376,15 @@ def check_fixed_ranges(law, traj, m, report: dict) -> Check:
                  f"used {used:.2g}); inputs outside the envelope at {outside} samples")
 
 
-def check_fixed_loop(c: CController, law, traj, m) -> Check:
+def check_fixed_loop(c: CController, law, traj, m, doubles: dict) -> Check:
     """The fixed-point controller in closed loop at payloads 0.8, 1 and 1.2: RMS |q_e| within 10 % of the
-    double law's, and no saturation."""
+    double law's (`doubles`, from `_double_loops`), and no saturation."""
     g = law.gains
     h = g.dt / max(1, int(round(g.dt / 0.001)))
     worst, sat, parts = 0.0, 0, []
-    for scale in (0.8, 1.0, 1.2):
-        plant = Plant(m, scale)
+    for scale, b in doubles.items():
         st = c.initial_state()
-        a = simulate(plant, c.step, traj, float(traj.tf), g.dt, h, 0.2, state=st)
-        b = simulate(plant, law.step, traj, float(traj.tf), g.dt, h, 0.2, state=law.initial_state())
+        a = simulate(Plant(m, scale), c.step, traj, float(traj.tf), g.dt, h, 0.2, state=st)
         if a.diverged or b.diverged:
             return Check("closed loop", False, f"diverged at payload {scale}: fixed {a.diverged}, double {b.diverged}")
         ra, rb = float(np.sqrt(np.mean(a.qe**2))), float(np.sqrt(np.mean(b.qe**2)))

@@ -76,6 +76,7 @@ class Plan:
     ranges: list[tuple[float, float]]  # per temporary
     frac: list[int]  # per temporary
     error: list[float]  # per temporary: max |fixed - exact|
+    work: list[int | None]  # per temporary: the int64 format an addition or comparison aligns in (None elsewhere)
     output_error: dict[str, np.ndarray]  # per output vector: the bound on each element
     discontinuities: list[tuple[int, float]] = field(default_factory=list)  # (temp of a sign argument, its error)
     lut_bits: int = LUT_BITS
@@ -162,6 +163,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
     ranges: list[tuple[float, float]] = []
     frac: list[int] = []
     err: list[float] = []
+    work: list[int | None] = []
     disc: list[tuple[int, float]] = []
 
     def info(o: Operand) -> tuple[tuple[float, float], float, int | None]:
@@ -178,6 +180,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
         args = [info(a) for a in ins.args]
         op = ins.op
         e_round = 0.0
+        fw = None
         if op in ("add", "sub", "twice", "neg", "fmin", "fmax"):
             if op == "twice":
                 args = [args[0], args[0]]
@@ -243,6 +246,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
         ranges.append((float(iv[0]), float(iv[1])))
         frac.append(fc)
         err.append(float(e))
+        work.append(fw)
     output_frac, output_error = {}, {}
     for name, size in program.outputs:
         ws = [(i, o) for n, i, o in program.writes if n == name]
@@ -254,7 +258,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
             _, e, fx = info(o)
             vec[i] = e + (2.0 ** -(output_frac[name] + 1) if fx is None or fx > output_frac[name] else 0.0)
         output_error[name] = vec
-    return Plan(program, input_frac, output_frac, ranges, frac, err, output_error, disc, lut_bits, env)
+    return Plan(program, input_frac, output_frac, ranges, frac, err, work, output_error, disc, lut_bits, env)
 
 
 def work_frac(args, fc: int) -> int:
@@ -319,7 +323,7 @@ class FixedPrinter:
         a = ins.args
         if op in ("add", "sub", "twice", "fmin", "fmax", "neg"):
             args = [a[0], a[0]] if op == "twice" else list(a)
-            fw = work_frac([(self._range(x), 0.0, None if x.kind == "const" else self._ref(x)[1]) for x in args], fc)
+            fw = plan.work[ins.out]
             xs = [self.aligned(x, fw) for x in args]
             if op == "neg":
                 self.counts["add"] += 1
@@ -363,14 +367,6 @@ class FixedPrinter:
             self.counts["cmp"] += 2
             return f"(int32_t)((({x} > 0) - ({x} < 0)) * 1073741824)"
         raise ValueError(f"fixed point: the operation {op!r} has no fixed-point form yet")
-
-    def _range(self, o: Operand) -> tuple[float, float]:
-        if o.kind == "t":
-            return self.plan.ranges[o.ref]
-        if o.kind == "in":
-            lo, hi = self.plan.envelope[o.ref]
-            return float(lo[o.index]), float(hi[o.index])
-        return o.ref, o.ref
 
     def body(self) -> list[str]:
         return [f"const int32_t t{ins.out} = {self.expression(ins)};" for ins in self.plan.program.body]

@@ -81,9 +81,11 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         plan = analyse(prog, envelope(law, trajectory) if envelope_q is None else envelope_q)
         fixed = FixedPrinter(plan, prefix, names)
         body, writes, helpers = fixed.body(), fixed.writes(targets), fixed.helpers()
+        includes = ["stdint.h"]
     else:
         printer = Printer(scalar, real, names, trig, prefix)
         body, writes, helpers = printer.body(prog), printer.writes(prog, targets), printer.helpers(prog)
+        includes = printer.includes(prog)
     trig = "lut" if scalar == "q" else trig
     simplified = getattr(law, "simplified", None)
     if simplified is not None:
@@ -123,7 +125,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "basis": basis, "ops_line": _ops_line(ops), "ntheta": ntheta,
         "state_members": members or ["int reserved; /* this law keeps no state */"], "init_lines": init,
         "theta0_rows": [" ".join(theta0[i : i + 4]) for i in range(0, len(theta0), 4)],
-        "body": body, "writes": writes, "helpers": helpers, "includes": ["stdint.h"] if fixed is not None else ([] if trig == "lut" and not _needs_math(prog) else ["math.h"]),
+        "body": body, "writes": writes, "helpers": helpers, "includes": includes,
         "fixed": fixed is not None,
         "fixed_formats": [] if fixed is None else list(fixed.plan.input_frac.items()) + list(fixed.plan.output_frac.items()),
     }
@@ -148,12 +150,6 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     }
     files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
     return Generated(prefix, files, report, built)
-
-
-def _needs_math(prog) -> bool:
-    """Whether the printed step calls libm (beyond the sine table)."""
-    return any(i.op not in ("add", "sub", "neg", "twice", "mul", "sq", "div", "inv", "sin", "cos", "sign", "lt", "le", "eq",
-                            "ne", "not", "if_else_zero") for i in prog.body)
 
 
 def _fixed_report(fp: FixedPrinter) -> dict:

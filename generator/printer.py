@@ -88,6 +88,13 @@ class Printer:
         """Assignments of the outputs; `targets` maps each output vector to its C spelling."""
         return [f"{targets[n]}[{i}] = {self.operand(o)};" for n, i, o in program.writes]
 
+    def includes(self, program: Program) -> list[str]:
+        """The headers the printed step needs: math.h unless the sine table leaves no libm call."""
+        lut = ("sin", "cos") if self.trig == "lut" else ()
+        if self.trig == "lut" and not any(i.op in _CALLS and i.op not in lut for i in program.body):
+            return []
+        return ["math.h"]
+
     def helpers(self, program: Program) -> list[str]:
         """The sine table and its interpolation, when trig = "lut" and the step has sin or cos."""
         if self.trig != "lut" or not any(i.op in ("sin", "cos") for i in program.body):

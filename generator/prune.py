@@ -142,11 +142,10 @@ def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.Error
     for c in changed:
         s.bounds["alpha"][c] = memo[keys[c]][0]
     widest, source = s.bounds["alpha"], "Eq. 9"
-    if errors is not None:
-        # the trajectory lies in the tube, so its (denser) maximum is a floor for the tube's
+    if errors is not None:  # the tube search is floored by the trajectory's own (bounds._search)
         widest = s.bounds["Dalpha"] = np.zeros(len(m.coefficients))
         for c in changed:
-            widest[c] = max(memo[keys[c]][1], memo[keys[c]][0])
+            widest[c] = memo[keys[c]][1]
         source = "Eq. 10"
     s.bounds.update(eqs.model_bounds(s, widest))
     s.bounds["source"] = source

@@ -84,13 +84,12 @@ def test_pruning_drops_what_is_insignificant(case):
 def test_front_is_monotone_and_dominates(bart_candidates):
     """More operations never give a larger bound on the front, and every candidate is matched or beaten by it."""
     *_, mo, cands = bart_candidates
-    for key in ("relative_bound",):
-        fr = P.front(cands, key)
-        ops = [c.ops["total"] for c in fr]
-        vals = [getattr(c, key) for c in fr]
-        assert ops == sorted(ops) and all(b < a for a, b in zip(vals, vals[1:]))
-        for c in cands:
-            assert any(f.ops["total"] <= c.ops["total"] and getattr(f, key) <= getattr(c, key) for f in fr)
+    fr = P.front(cands, "relative_bound")
+    ops = [c.ops["total"] for c in fr]
+    vals = [c.relative_bound for c in fr]
+    assert ops == sorted(ops) and all(b < a for a, b in zip(vals, vals[1:]))
+    for c in cands:
+        assert any(f.ops["total"] <= c.ops["total"] and f.relative_bound <= c.relative_bound for f in fr)
 
 
 def test_the_count_is_the_generated_codes(bart_candidates):
