@@ -18,8 +18,8 @@ them up to floating-point rounding (about 1e-16 relative). The h_ijk
 expansions of D and of the potential energy term by term, which is exact.
 The build checks the expansion against the CasADi model at random states.
 
-All coefficients are computed per entry of theta, so K is linear in the
-inertial parameters: K = K_theta @ theta.
+The model is linear in theta, and the transform is run on two parameter
+vectors at once: the nominal one (K) and its last-link part (K_last).
 """
 from __future__ import annotations
 
@@ -145,39 +145,57 @@ def sample_and_transform(fn: ca.Function, degrees: list[int], revolute: np.ndarr
 
 @dataclass(frozen=True)
 class Decomposition:
-    """The exact expansion of the model's position-dependent coefficients, linear in theta."""
+    """The exact expansion of the model's position-dependent coefficients at the nominal parameters.
+
+    The model is linear in theta, so the coefficients for the last link (and
+    payload) scaled by s are K + (s - 1) K_last; that is all the bounds of the
+    payload set (Eq. 44) need, and far smaller than K per parameter (r, p, n_theta).
+    """
 
     terms: tuple[Term, ...]  # the canonical basis phi_1..phi_p
     coefficients: tuple[str, ...]  # "d11", "h123", "g2" (1-based), the ordered set a
     indices: tuple[tuple[str, tuple[int, ...]], ...]  # ("d", (i, j)) etc., 0-based, j <= k for h
-    K_theta: np.ndarray  # (r, p, n_theta)
-    K: np.ndarray  # (r, p) at the nominal theta, rounding-level cancellations set to 0
+    K: np.ndarray  # (r, p) at the nominal theta
+    K_last: np.ndarray  # (r, p) the part of K that comes from the last link's ten inertial parameters
 
 
 def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decomposition:
-    """Basis decomposition of D, h, G (see the module docstring for why it is exact)."""
+    """Basis decomposition of D, h, G (see the module docstring for why it is exact).
+
+    Two parameter vectors are transformed together: the nominal theta and its
+    last-link part (the other entries zeroed). Transforming per parameter would
+    cost n_theta times more (a 7-joint arm's D alone has 13257 functions), for
+    nothing the pipeline uses.
+    """
     n = sym.q.shape[0]
     n_theta = sym.theta.shape[0]
+    last = np.zeros(n_theta)
+    last[10 * (n - 1) : 10 * n] = theta[10 * (n - 1) : 10 * n]
+    directions = np.column_stack([theta, last])  # (n_theta, 2)
+    k = directions.shape[1]
+    s = ca.SX.sym("s", k)
+    along = ca.DM(directions) @ s  # theta = directions @ s: the entries are linear in s
+
+    def per_direction(expr: ca.SX) -> ca.Function:
+        expr = ca.substitute(expr, sym.theta, along)
+        return ca.Function("f", [sym.q], [ca.vec(ca.jacobian(expr, s).T)])  # entry-major, direction-minor
+
     upper = [(i, j) for i in range(n) for j in range(i, n)]
     d_entries = ca.vertcat(*[sym.D[i, j] for i, j in upper])
-    # The model is linear in theta, so d(entry)/d(theta) is the per-parameter function.
-    jd = ca.Function("jd", [sym.q], [ca.vec(ca.jacobian(d_entries, sym.theta).T)])
-    jp = ca.Function("jp", [sym.q], [ca.jacobian(sym.potential, sym.theta).T])
-
-    d_series = _clean(canonical_terms(sample_and_transform(jd, [0] + [2] * (n - 1), revolute, len(upper) * n_theta), n), len(upper), n_theta)
-    p_series = _clean(canonical_terms(sample_and_transform(jp, [1] * n, revolute, n_theta), n), 1, n_theta)
-    # The largest coefficient in each family sets the rounding level.
-    d_scale = max(np.abs(c).max() for c in d_series.values())
-    p_scale = max(np.abs(c).max() for c in p_series.values())
+    d_raw = canonical_terms(sample_and_transform(per_direction(d_entries), [0] + [2] * (n - 1), revolute, len(upper) * k), n)
+    p_raw = canonical_terms(sample_and_transform(per_direction(sym.potential), [1] * n, revolute, k), n)
+    # The largest nominal coefficient in each family sets the rounding level.
+    d_series, d_scale = _clean(d_raw, len(upper), k)
+    p_series, p_scale = _clean(p_raw, 1, k)
     p_series = {t: c[0] for t, c in p_series.items()}
 
     def entry(series: dict[Term, np.ndarray], row: int) -> dict[Term, np.ndarray]:
-        return {t: c[row] for t, c in series.items()}
+        return {t: c[row] for t, c in series.items() if np.any(c[row])}
 
     d_of = {ij: entry(d_series, r) for r, ij in enumerate(upper)}
     d_of.update({(j, i): s for (i, j), s in list(d_of.items())})
-    dd = {(i, j, k): derivative(d_of[(i, j)], k) for i in range(n) for j in range(i, n) for k in range(n)}
-    dd.update({(j, i, k): s for (i, j, k), s in list(dd.items())})
+    dd = {(i, j, kk): derivative(d_of[(i, j)], kk) for i in range(n) for j in range(i, n) for kk in range(n)}
+    dd.update({(j, i, kk): s for (i, j, kk), s in list(dd.items())})
 
     names: list[str] = []
     indices: list[tuple[str, tuple[int, ...]]] = []
@@ -188,59 +206,54 @@ def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decompo
         series_list.append(d_of[(i, j)])
     for i in range(n):
         for j in range(n):
-            for k in range(j, n):  # h_ijk = h_ikj
-                s: dict[Term, np.ndarray] = {}
+            for kk in range(j, n):  # h_ijk = h_ikj
+                acc: dict[Term, np.ndarray] = {}
                 # Eq. 1's h_ijk: Christoffel symbol 1/2 (d_ij,k + d_ik,j - d_jk,i)
-                for part, sign in ((dd[(i, j, k)], 0.5), (dd[(i, k, j)], 0.5), (dd[(j, k, i)], -0.5)):
+                for part, sign in ((dd[(i, j, kk)], 0.5), (dd[(i, kk, j)], 0.5), (dd[(j, kk, i)], -0.5)):
                     for t, c in part.items():
-                        s[t] = s[t] + sign * c if t in s else sign * c
-                names.append(f"h{i + 1}{j + 1}{k + 1}")
-                indices.append(("h", (i, j, k)))
-                series_list.append(s)
-    pot = p_series
+                        acc[t] = acc[t] + sign * c if t in acc else sign * c
+                names.append(f"h{i + 1}{j + 1}{kk + 1}")
+                indices.append(("h", (i, j, kk)))
+                series_list.append(acc)
     for i in range(n):
         names.append(f"g{i + 1}")
         indices.append(("g", (i,)))
-        series_list.append(derivative(pot, i))
+        series_list.append(derivative(p_series, i))
 
-    # The Christoffel sums can leave rounding residue where terms cancel exactly.
-    all_terms = sorted({t for s in series_list for t in s}, key=Term.sort_key)
+    # The Christoffel sums leave rounding residue where terms cancel exactly; a
+    # term below the family's rounding level at the nominal theta is absent for this robot.
+    scale = [p_scale if kind == "g" else d_scale for kind, _ in indices]
+    kept = [{t: c for t, c in s.items() if abs(c[0]) > ROUNDING * sc} for s, sc in zip(series_list, scale)]
+    all_terms = sorted({t for s in kept for t in s}, key=Term.sort_key)
     col = {t: l for l, t in enumerate(all_terms)}
-    kt = np.zeros((len(series_list), len(all_terms), n_theta))
-    for m, s in enumerate(series_list):
-        for t, c in s.items():
-            kt[m, col[t]] = c
-    scale = np.array([p_scale if kind == "g" else d_scale for kind, _ in indices])[:, None, None]
-    kt[np.abs(kt) <= ROUNDING * scale] = 0.0
-    # A term whose parameters cancel at the nominal values (to rounding) is absent for this robot.
-    k_nom = kt @ theta
-    k_nom[np.abs(k_nom) <= ROUNDING * (np.abs(kt) @ np.abs(theta))] = 0.0
-
-    used_rows = [m for m in range(len(series_list)) if np.any(k_nom[m])]
-    used_cols = [l for l in range(len(all_terms)) if np.any(k_nom[:, l])]
+    used_rows = [m for m, s in enumerate(kept) if s]
+    kt = np.zeros((len(used_rows), len(all_terms), k))
+    for row, m in enumerate(used_rows):
+        for t, c in kept[m].items():
+            kt[row, col[t]] = c
+    kt[..., 1][np.abs(kt[..., 1]) <= ROUNDING * np.array([scale[m] for m in used_rows])[:, None]] = 0.0
     return Decomposition(
-        terms=tuple(all_terms[l] for l in used_cols),
+        terms=tuple(all_terms),
         coefficients=tuple(names[m] for m in used_rows),
         indices=tuple(indices[m] for m in used_rows),
-        K_theta=kt[np.ix_(used_rows, used_cols)],
-        K=k_nom[np.ix_(used_rows, used_cols)],
+        K=kt[..., 0],
+        K_last=kt[..., 1],
     )
 
 
-def _clean(series: dict[Term, np.ndarray], rows: int, n_theta: int) -> dict[Term, np.ndarray]:
-    """Reshape to (rows, n_theta) and zero what is rounding noise.
+def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term, np.ndarray], float]:
+    """Reshape to (rows, k directions), zero what is rounding noise; returns the series and its scale.
 
-    The noise level is set by the largest coefficient of the family: a parameter
-    the family does not depend on at all (Ixx of a planar link) has only noise.
+    The noise level is set by the family's largest nominal coefficient (column 0).
     """
-    series = {t: c.reshape(rows, n_theta) for t, c in series.items()}
-    scale = max(np.abs(c).max() for c in series.values())
+    series = {t: c.reshape(rows, k) for t, c in series.items()}
+    scale = max(np.abs(c[:, 0]).max() for c in series.values())
     out = {}
     for t, c in series.items():
         c = np.where(np.abs(c) <= ROUNDING * scale, 0.0, c)
         if np.any(c):
             out[t] = c
-    return out
+    return out, scale
 
 
 def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:

@@ -150,11 +150,7 @@ def rho_bound(b: dict, P12: np.ndarray, velocity_limits: np.ndarray, qd_r: np.nd
 
 def payload_scaled_K(s: Simplified, scale: float) -> np.ndarray:
     """(r, p) exact coefficients with the last link (and payload) scaled by `scale`."""
-    m = s.model
-    theta = m.theta.copy()
-    last = slice(10 * (m.n - 1), 10 * m.n)
-    theta[last] *= scale
-    return m.K_theta @ theta
+    return s.model.K + (scale - 1.0) * s.model.K_last
 
 
 def _refit(s: Simplified, K: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ from . import __version__
 from .basis import Decomposition, Term
 from .robot import Robot
 
-FORMAT = 1  # bump when the stored layout or the decomposition's meaning changes
+FORMAT = 2  # bump when the stored layout or the decomposition's meaning changes
 
 
 def directory() -> Path:
@@ -63,8 +63,8 @@ def load(robot: Robot) -> Decomposition | None:
                 terms=terms,
                 coefficients=tuple(str(c) for c in z["coefficients"]),
                 indices=indices,
-                K_theta=z["K_theta"],
                 K=z["K"],
+                K_last=z["K_last"],
             )
     except (OSError, KeyError, ValueError):
         return None
@@ -88,8 +88,8 @@ def store(robot: Robot, dec: Decomposition) -> None:
                 coefficients=np.array(dec.coefficients),
                 kinds=np.array([k for k, _ in dec.indices]),
                 index=index,
-                K_theta=dec.K_theta,
                 K=dec.K,
+                K_last=dec.K_last,
             )
         os.replace(tmp, target)
     except OSError:

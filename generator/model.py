@@ -27,7 +27,8 @@ class ExactModel:
     coefficients : list[str]      the ordered set a of distinct nonzero coefficients, "d11", "h123", "g2"
     indices : list[tuple]         for each coefficient, ("d", (i, j)), ("h", (i, j, k)) or ("g", (i,)), 0-based
     K : (r, p) array              alpha(q) = K @ phi(q)
-    K_theta : (r, p, n_theta)     K = K_theta @ theta (linear in the inertial parameters)
+    K_last : (r, p) array         the last link's part of K: scaling its ten inertial parameters
+                                  (and the payload) by s gives K + (s - 1) K_last
     theta : (n_theta,) array      nominal parameter vector; theta_names gives its entries
     B : (n, n) array              viscous friction, N m s/rad
     """
@@ -50,7 +51,7 @@ class ExactModel:
         self.coefficients: list[str] = list(dec.coefficients)
         self.indices = list(dec.indices)
         self.K = dec.K
-        self.K_theta = dec.K_theta
+        self.K_last = dec.K_last
 
         s = self.symbolic
         th = ca.DM(theta)

@@ -1,10 +1,14 @@
 """Properties of the exact model, and agreement with independent implementations."""
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import PRISMATIC_ROBOT, random_states
 
 import generator
 from firmware_sim import rk4_step
+from generator import basis
+from generator.robot import Body
 
 
 def model_coefficients(m, q):
@@ -61,8 +65,19 @@ def test_basis_is_linearly_independent(model):
     assert np.linalg.matrix_rank(phi) == model.p
 
 
-def test_K_is_linear_in_theta(model):
-    assert np.allclose(model.K_theta @ model.theta, model.K, rtol=0, atol=1e-10 * np.abs(model.K).max())
+def test_K_last_is_the_last_links_part(model):
+    # An independent build of the same arm with the last link (and payload) 1.7 times heavier.
+    r = model.robot
+    links = r.links[:-1] + (Body(r.links[-1].pseudo * 1.7),)
+    payload = None if r.payload is None else Body(r.payload.pseudo * 1.7)
+    heavy = generator.exact_model(dataclasses.replace(r, links=links, payload=payload), use_cache=False)
+    K = model.K + 0.7 * model.K_last
+    on = [model.basis.index(b) for b in heavy.basis]
+    rows = [model.coefficients.index(c) for c in heavy.coefficients]
+    assert np.allclose(K[np.ix_(rows, on)], heavy.K, rtol=0, atol=2 * basis.ROUNDING * np.abs(heavy.K).max())
+    rest = np.ones(K.shape, bool)
+    rest[np.ix_(rows, on)] = False
+    assert np.abs(K[rest]).max(initial=0) <= 2 * basis.ROUNDING * np.abs(heavy.K).max()
 
 
 def test_D_symmetric_positive_definite(model):
@@ -251,7 +266,7 @@ def test_cache_warm_start_and_corrupt_file(tmp_path, monkeypatch):
     assert path.is_file() and not list(tmp_path.glob("*.tmp"))
     warm = generator.exact_model(robot)
     assert warm.basis == cold.basis and warm.coefficients == cold.coefficients and warm.indices == cold.indices
-    assert np.array_equal(warm.K, cold.K) and np.array_equal(warm.K_theta, cold.K_theta)
+    assert np.array_equal(warm.K, cold.K) and np.array_equal(warm.K_last, cold.K_last)
     path.write_bytes(b"not an npz")  # a damaged cache is rebuilt, never trusted
     again = generator.exact_model(robot)
     assert np.array_equal(again.K, cold.K)
