@@ -156,13 +156,10 @@ def payload_scaled_K(s: Simplified, scale: float) -> np.ndarray:
 def _refit(s: Simplified, K: np.ndarray) -> np.ndarray:
     """The simplified model's estimates redone for exact coefficients K (r, p): each row fitted on its own functions."""
     out = K.copy()
-    R = s.metric.R
     for row, fns in zip(s.simplified, s.fits):
         out[row] = 0.0
         if fns:
-            cols = list(fns)
-            x, *_ = np.linalg.lstsq(R[:, cols], R @ K[row], rcond=None)
-            out[row, cols] = x
+            out[row, list(fns)] = s.metric.fit(fns, K[row])
     return out
 
 

@@ -27,14 +27,49 @@ from .model import ExactModel
 from .quadrature import gauss_legendre
 
 
+# Above this many basis functions the metric is kept in a form whose size does not grow
+# as p^2 per step of the selection (a 7-joint arm has p = 13257): along a trajectory a
+# factor with as few rows as the functions' span there needs, over the workspace the
+# Gram matrix itself (the functions are independent over a box, so no factor is smaller,
+# and a Cholesky factor would cost p^3 / 3 for nothing the selection needs).
+LARGE = 2000
+# The largest tensor of one-dimensional integrals `workspace_gram` forms (complex entries).
+TENSOR = 1 << 24
+
+
 @dataclass(frozen=True)
 class Metric:
-    """An inner product on span(phi) and the Eq. 2 weights of every coefficient."""
+    """An inner product on span(phi) and the Eq. 2 weights of every coefficient.
+
+    Exactly one of R and gram is set: R (k, p) with <phi_a, phi_b> = (R^T R)[a, b]
+    (upper triangular (p, p) for p <= LARGE), or gram (p, p) = [<phi_a, phi_b>].
+    """
 
     domain: str  # "trajectory" or "workspace"
-    R: np.ndarray  # (p, p) upper triangular, <phi_a, phi_b> = (R^T R)[a, b]
+    R: np.ndarray | None  # (k, p) factor of the Gram matrix
     omega: np.ndarray  # (r,) omega_m of Eq. 2 for every coefficient of the model
     nodes: int  # quadrature nodes used (0 for the exact workspace integrals)
+    gram: np.ndarray | None = None  # (p, p), kept instead of R for large workspace bases
+
+    def rows(self, idx) -> np.ndarray:
+        """(len(idx), p) <phi_a, phi_l> for a in idx and every l."""
+        idx = np.atleast_1d(idx)
+        return self.gram[idx] if self.gram is not None else self.R[:, idx].T @ self.R
+
+    def norms(self) -> np.ndarray:
+        """(p,) <phi_l, phi_l>."""
+        return np.diag(self.gram).copy() if self.gram is not None else np.einsum("kl,kl->l", self.R, self.R)
+
+    def inner(self, K: np.ndarray) -> np.ndarray:
+        """(r, p) <alpha_m, phi_l> for the coefficients alpha = K phi (K (r, p))."""
+        return K @ self.gram if self.gram is not None else (self.R @ K.T).T @ self.R
+
+    def fit(self, cols, k: np.ndarray) -> np.ndarray:
+        """(len(cols),) least-squares coefficients, in this inner product, of k . phi on the functions cols."""
+        cols = list(cols)
+        if self.gram is not None:
+            return np.linalg.lstsq(self.gram[np.ix_(cols, cols)], self.gram[cols] @ k, rcond=None)[0]
+        return np.linalg.lstsq(self.R[:, cols], self.R @ k, rcond=None)[0]
 
 
 def multipliers(m: ExactModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> list[list[np.ndarray]]:
@@ -61,9 +96,33 @@ def trajectory_metric(m: ExactModel, trajectory, nodes: int = 4000) -> Metric:
     """<f, g> = int_0^tf f g dt along q_r(t); omega_m = sum_i int_0^tf U_mi^2 dt (Eq. 2)."""
     t, w = gauss_legendre(0.0, float(trajectory.tf), nodes)
     q, qd, qdd = trajectory.sample(t)
-    R = np.linalg.qr(m.phi(q) * np.sqrt(w)[:, None], mode="r")
+    F = m.phi(q) * np.sqrt(w)[:, None]
+    R = np.linalg.qr(F, mode="r") if m.p <= LARGE else compressed_factor(F)
     omega = np.array([sum(float(w @ (u * u)) for u in us) for us in multipliers(m, q, qd, qdd)])
     return Metric("trajectory", R, omega, len(t))
+
+
+def compressed_factor(F: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    """(k, p) B = Q^T F with Q (N, k) orthonormal and |F_l - Q B_l| <= tol |F_l| for every column l.
+
+    B^T B is then the Gram matrix F^T F to tol. Along a smooth trajectory the p
+    functions span few dimensions (on the Panda's 4000 nodes, 13257 functions leave
+    under 1e-10 of their energy outside about 400): a randomised range finder (a
+    fixed seed, so the result is reproducible) with k doubled until every column
+    meets the tolerance costs a few N p k, not the N^2 p of a QR. A column whose norm
+    is below tol of the largest is held to tol of the largest.
+    """
+    N, p = F.shape
+    rng = np.random.default_rng(0)
+    size = np.linalg.norm(F, axis=0)
+    floor = np.maximum(size, tol * size.max())
+    k = min(64, N)
+    while True:
+        Q, _ = np.linalg.qr(F @ rng.standard_normal((p, k)))
+        B = Q.T @ F
+        if k == N or np.all(np.linalg.norm(F - Q @ B, axis=0) <= tol * floor):
+            return B
+        k = min(2 * k, N)
 
 
 def workspace_metric(m: ExactModel) -> Metric:
@@ -75,7 +134,7 @@ def workspace_metric(m: ExactModel) -> Metric:
     (j != k), E[qd_j^4] = v_j^4 / 5, and 1 for g_i.
     """
     gram = workspace_gram(m)
-    R = _cholesky_upper(gram)
+    R, gram = (_cholesky_upper(gram), None) if m.p <= LARGE else (None, gram)
     v, a = m.robot.velocity_limits, m.robot.acceleration_limits
     omega = []
     for kind, idx in m.indices:
@@ -87,7 +146,7 @@ def workspace_metric(m: ExactModel) -> Metric:
             omega.append(v[j] ** 4 / 5 if j == k else 2 * v[j] ** 2 * v[k] ** 2 / 9)
         else:
             omega.append(1.0)
-    return Metric("workspace", R, np.array(omega), 0)
+    return Metric("workspace", R, np.array(omega), 0, gram)
 
 
 def workspace_gram(m: ExactModel) -> np.ndarray:
@@ -105,17 +164,60 @@ def workspace_gram(m: ExactModel) -> np.ndarray:
     fmax = 2 * int(np.abs(freq).max(initial=0))
     table = _line_integrals(lim, pmax, fmax)  # (n, pmax+1, 2 fmax+1)
     n = freq.shape[1]
-    P = powers[:, None, :] + powers[None, :, :]  # (p, p, n)
-    gram = np.zeros((len(terms), len(terms)), dtype=complex)
-    for sa, ca_ in ((1, 0), (-1, 1)):
-        for sb, cb in ((1, 0), (-1, 1)):
-            F = sa * freq[:, None, :] + sb * freq[None, :, :]
-            prod = np.ones(F.shape[:2], dtype=complex)
-            for j in range(n):
-                prod *= table[j, P[:, :, j], F[:, :, j] + fmax]
-            gram += c[:, ca_][:, None] * c[:, cb][None, :] * prod
-    gram = gram.real
-    return 0.5 * (gram + gram.T)
+    p = len(terms)
+    # Every product's mean is prod_j table[j, P_j, F_j]. Where the whole tensor of those
+    # products fits, it is formed once (in the same order of factors) and each pair is one
+    # look-up; otherwise the factors are gathered pair by pair, in blocks of rows.
+    width = 2 * fmax + 1
+    sizes = [(2 * int(powers[:, j].max(initial=0)) + 1) * width for j in range(n)]
+    if np.prod(sizes, dtype=float) <= TENSOR:
+        full = np.ones(1, dtype=complex)
+        for j in range(n):  # joint 1's factor first, as in the pairwise product below
+            full = np.multiply.outer(full, table[j, : sizes[j] // width].reshape(-1)).reshape(-1)
+        stride = np.array([int(np.prod(sizes[j + 1 :])) for j in range(n)], dtype=np.int64)  # C order
+        code = (powers * width + freq) @ stride  # (p,) one index per term; sums of two stay in range
+        minus = (powers * width - freq) @ stride
+        off = int(fmax * stride.sum())
+        gram = np.zeros((p, p))
+        block = max(1, (1 << 22) // p)
+        for a0 in range(0, p, block):
+            a = slice(a0, min(p, a0 + block))
+            part = np.zeros((a.stop - a0, p), dtype=complex)
+            for sa, ca_ in ((1, 0), (-1, 1)):
+                ia = code[a] if sa > 0 else minus[a]
+                for sb, cb in ((1, 0), (-1, 1)):
+                    ib = code if sb > 0 else minus
+                    part += c[a, ca_][:, None] * c[:, cb][None, :] * full[ia[:, None] + ib[None, :] + off]
+            gram[a] = part.real
+        return _symmetrised(gram)
+    gram = np.zeros((p, p))
+    block = max(1, (1 << 22) // max(1, p * n))
+    for a0 in range(0, p, block):
+        a = slice(a0, min(p, a0 + block))
+        P = powers[a, None, :] + powers[None, :, :]  # (rows, p, n)
+        part = np.zeros((P.shape[0], p), dtype=complex)
+        for sa, ca_ in ((1, 0), (-1, 1)):
+            for sb, cb in ((1, 0), (-1, 1)):
+                F = sa * freq[a, None, :] + sb * freq[None, :, :]
+                prod = np.ones(F.shape[:2], dtype=complex)
+                for j in range(n):
+                    prod *= table[j, P[:, :, j], F[:, :, j] + fmax]
+                part += c[a, ca_][:, None] * c[:, cb][None, :] * prod
+        gram[a] = part.real
+    return _symmetrised(gram)
+
+
+def _symmetrised(g: np.ndarray, block: int = 1024) -> np.ndarray:
+    """0.5 (g + g^T), in place and block by block (no p x p temporaries for large p)."""
+    p = g.shape[0]
+    for a0 in range(0, p, block):
+        a = slice(a0, min(p, a0 + block))
+        for b0 in range(a0, p, block):
+            b = slice(b0, min(p, b0 + block))
+            x = 0.5 * (g[a, b] + g[b, a].T)
+            g[a, b] = x
+            g[b, a] = x.T
+    return g
 
 
 def _line_integrals(lim: np.ndarray, pmax: int, fmax: int) -> np.ndarray:

@@ -114,7 +114,6 @@ def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.Error
     m = base.model
     keep = (base.K != 0) & (sig >= threshold)
     K = m.K.copy()
-    R = base.metric.R
     changed, fits = [], []
     for c in range(m.K.shape[0]):
         cols = np.flatnonzero(keep[c])
@@ -122,11 +121,12 @@ def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.Error
             continue  # untouched and exact
         K[c] = 0.0
         if len(cols):
-            K[c, cols] = np.linalg.lstsq(R[:, cols], R @ m.K[c], rcond=None)[0] if refit else base.K[c, cols]
+            K[c, cols] = base.metric.fit(cols, m.K[c]) if refit else base.K[c, cols]
         changed.append(c)
         fits.append(tuple(int(l) for l in cols))
     used = tuple(int(l) for l in np.flatnonzero(np.any(K != 0, axis=0)))
-    s = replace(base, selected=used, simplified=tuple(changed), K=K, weights=base.metric.omega[changed],
+    s = replace(base, selected=used, simplified=tuple(changed), estimates=tuple(K[c, list(f)] for c, f in zip(changed, fits)),
+                weights=base.metric.omega[changed],
                 per_coefficient=tuple(fits), fits=tuple(fits), bounds={})
     memo = {} if memo is None else memo
     dk = m.K - K

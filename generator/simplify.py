@@ -11,10 +11,11 @@ in an orthonormal basis of span(phi).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from .metric import Metric, trajectory_metric, workspace_metric
+from .metric import LARGE, Metric, trajectory_metric, workspace_metric
 from .model import ExactModel, assemble
 from .search import BoxMax, TrajectoryMax
 
@@ -39,7 +40,7 @@ class Simplified:
     domain: str  # "trajectory" or "workspace"
     selected: tuple[int, ...]  # indices into model.basis, in selection order
     simplified: tuple[int, ...]  # indices into model.coefficients of the set a (more than zeta terms)
-    K: np.ndarray  # (r, p): alpha_simplified(q) = K @ phi(q)
+    estimates: tuple[np.ndarray, ...]  # per simplified row: its coefficients on the functions fits[i]
     weights: np.ndarray  # (len(simplified),) omega_m of Eq. 2
     per_coefficient: tuple[tuple[int, ...], ...] | None  # the functions of each simplified row, if chosen separately
     fits: tuple[tuple[int, ...], ...]  # per simplified row: the functions its estimate is the least-squares fit on
@@ -47,6 +48,15 @@ class Simplified:
     trajectory: object | None  # the trajectory (None over the workspace)
     bounds: dict = field(default_factory=dict)
     search: object = field(default=None, repr=False, compare=False)  # max |e(q)| over the domain, for more bounds
+
+    @cached_property
+    def K(self) -> np.ndarray:
+        """(r, p): alpha_simplified(q) = K @ phi(q); the exact rows of model.K with the estimates in the set a.
+
+        Formed on first use: a sweep of a large basis holds only the estimates (a few
+        functions per row), not one r x p matrix per zeta.
+        """
+        return _with_estimates(self.model.K, self.simplified, self.fits, self.estimates)
 
     def alpha(self, q: np.ndarray) -> np.ndarray:
         """Simplified coefficients, (r,) or (N, r)."""
@@ -130,17 +140,73 @@ def select(f: np.ndarray, a: np.ndarray, omega: np.ndarray, steps: int) -> tuple
     return selected, history
 
 
+# In the Gram form the remaining norms come from a subtraction, accurate to rounding of
+# the original norm, so dependence is judged at this fraction instead of DEPENDENT.
+GRAM_DEPENDENT = 1e-13
+
+
+def select_gram(metric: Metric, inner: np.ndarray, omega: np.ndarray, steps: int, keep) -> tuple[list[int], dict[int, np.ndarray]]:
+    """The selection of `select`, for large p: from rows of the Gram matrix, never all of it.
+
+    inner (r, p) = <alpha_m, phi_l> for the coefficients to simplify. Each step is one
+    column of a pivoted partial Cholesky factor: with q_j the j-th orthonormalised
+    selected function, L_j[l] = <q_j, phi_l> = (M[u_j, l] - sum_{i<j} L_i[u_j] L_i[l]) / sqrt(d_j),
+    and then <phi_l^(j), phi_l^(j)> = <phi_l, phi_l> - sum_{i<=j} L_i[l]^2 and
+    <alpha_m^(j), phi_l^(j)> = <alpha_m, phi_l> - sum_{i<=j} <alpha_m, q_i> L_i[l] (Eqs. 6-7
+    in this form). A step costs (j + r) p, not r p^2. Returns the selected indices and,
+    for each step count j in `keep`, the estimates (r, j) with the first j functions, on them (Eq. 8).
+    """
+    p = inner.shape[1]
+    keep = set(int(j) for j in keep)
+    norm0 = metric.norms()
+    norms = norm0.copy()
+    proj = np.array(inner, dtype=float)
+    L = np.zeros((min(steps, p), p))
+    A = np.zeros((inner.shape[0], min(steps, p)))  # <alpha_m, q_j>
+    T = np.zeros((min(steps, p), min(steps, p)))  # q_j = sum_i T[j, i] phi_{selected[i]}
+    free = np.ones(p, dtype=bool)
+    selected: list[int] = []
+    out: dict[int, np.ndarray] = {}
+    for j in range(min(steps, p)):
+        free &= norms > GRAM_DEPENDENT * np.maximum(norm0, 1e-300)
+        if not free.any():
+            break
+        with np.errstate(divide="ignore", invalid="ignore"):
+            R = omega @ np.where(free, proj**2 / norms, 0.0)  # Eqs. 3, 5
+        R[~free] = -np.inf
+        best = R.max()
+        u = int(np.flatnonzero(R >= best - TIE * abs(best))[0])
+        d = np.sqrt(norms[u])
+        L[j] = (metric.rows(u)[0] - L[:j, u] @ L[:j]) / d
+        A[:, j] = proj[:, u] / d  # Eq. 4
+        T[j, j] = 1.0 / d
+        T[j, :j] = -(L[:j, u] @ T[:j, :j]) / d
+        selected.append(u)
+        free[u] = False
+        norms -= L[j] ** 2
+        proj -= np.outer(A[:, j], L[j])  # Eq. 7
+    keep.add(len(selected))  # a run that stopped early serves the larger zetas with all it found
+    for k in sorted(keep):
+        if k <= len(selected):
+            out[k] = A[:, :k] @ T[:k, :k]  # Eq. 8, in the original basis: on the functions selected[:k]
+    return selected, out
+
+
 
 
 class _Problem:
-    """What every zeta shares: the metric, the coordinates of the coefficients, the max search."""
+    """What every zeta shares: the metric, the coefficients in it, the max search."""
 
     def __init__(self, m: ExactModel, trajectory, workspace: bool, nodes: int) -> None:
         if workspace == (trajectory is not None):
             raise ValueError("simplify: give either a trajectory or workspace=True")
         self.m, self.trajectory = m, trajectory
         self.metric: Metric = workspace_metric(m) if workspace else trajectory_metric(m, trajectory, nodes)
-        self.coords = self.metric.R @ m.K.T  # (p, r): alpha_m in the metric's orthonormal coordinates
+        self.large = m.p > LARGE
+        if self.large:
+            self.inner = self.metric.inner(m.K)  # (r, p) <alpha_m, phi_l>
+        else:
+            self.coords = self.metric.R @ m.K.T  # (p, r): alpha_m in the metric's orthonormal coordinates
         self.counts = np.count_nonzero(m.K, axis=1)
         self.search = BoxMax(m) if workspace else TrajectoryMax(m, trajectory)
 
@@ -148,8 +214,19 @@ class _Problem:
         """The set a: coefficients with more than zeta terms (step 1)."""
         return np.flatnonzero(self.counts > zeta)
 
+    def _select(self, rows: np.ndarray, omega: np.ndarray, zetas: list[int]):
+        """The greedy selection on the coefficients `rows` for up to max(zetas) steps:
+        (selected, at(j) -> (len(rows), j) the estimates with the first j functions, on them)."""
+        steps = max(zetas)
+        if self.large:
+            sel, kept = select_gram(self.metric, self.inner[rows], omega, steps, zetas)
+            return sel, kept.__getitem__
+        sel, hist = select(self.metric.R, self.coords[:, rows], omega, steps)
+        return sel, lambda j: hist[j - 1][:, sel[:j]]
+
     def estimates(self, zetas: list[int], per_coefficient: bool) -> dict[int, tuple]:
-        """The paper's estimates: zeta -> (rows, selected, S (len(rows), p), per-row selections or None).
+        """The paper's estimates: zeta -> (rows, selected, values, per-row selections or None), with
+        values[i] row i's coefficients on its functions (per[i], or selected when shared).
 
         The set a only changes where zeta crosses a coefficient's term count, and
         for a fixed a the greedy selection for zeta is the first zeta steps of the
@@ -161,28 +238,31 @@ class _Problem:
         if per_coefficient:
             runs = {}
             for r in self.rows(min(zetas)):
-                runs[r] = select(self.metric.R, self.coords[:, [r]], np.ones(1), max(zetas))
+                runs[r] = self._select(np.array([r]), np.ones(1), [z for z in zetas if self.counts[r] > z])
             for z in zetas:
                 rows = self.rows(z)
-                S = np.zeros((len(rows), m.p))
-                per = []
-                for i, r in enumerate(rows):
-                    sel, hist = runs[r]
-                    j = min(z, len(hist))
+                values, per = [], []
+                for r in rows:
+                    sel, at = runs[r]
+                    j = min(z, len(sel))
                     per.append(tuple(sel[:j]))
-                    S[i] = hist[j - 1][0] if j else 0.0
+                    values.append(at(j)[0] if j else np.zeros(0))
                 order = list(dict.fromkeys(u for sel in per for u in sel))  # first use, row by row
-                out[z] = (rows, order, S, tuple(per))
+                out[z] = (rows, order, values, tuple(per))
             return out
         groups: dict[tuple[int, ...], list[int]] = {}
         for z in zetas:
             groups.setdefault(tuple(self.rows(z)), []).append(z)
         for rows_t, zs in groups.items():
             rows = np.array(rows_t, dtype=int)
-            sel, hist = select(self.metric.R, self.coords[:, rows], self.metric.omega[rows], max(zs)) if len(rows) else ([], [])
+            if not len(rows):
+                for z in zs:
+                    out[z] = (rows, [], [], None)
+                continue
+            sel, at = self._select(rows, self.metric.omega[rows], zs)
             for z in zs:
-                j = min(z, len(hist))
-                out[z] = (rows, sel[:j], hist[j - 1] if j else np.zeros((len(rows), m.p)), None)
+                j = min(z, len(sel))
+                out[z] = (rows, sel[:j], list(at(j)) if j else [np.zeros(0)] * len(rows), None)
         return out
 
 
@@ -190,6 +270,15 @@ def _check_zeta(m: ExactModel, zeta) -> int:
     if isinstance(zeta, bool) or not isinstance(zeta, (int, np.integer)) or not 1 <= zeta <= m.p:
         raise ValueError(f"simplify: zeta = {zeta!r}: expected an integer in 1..{m.p} (p for {m.robot.name})")
     return int(zeta)
+
+
+def _with_estimates(K: np.ndarray, rows, fits, estimates) -> np.ndarray:
+    """K (r, p) with each row in `rows` replaced by its estimate on the functions fits[i]."""
+    out = K.copy()
+    for r, cols, values in zip(rows, fits, estimates):
+        out[r] = 0.0
+        out[r, list(cols)] = values
+    return out
 
 
 def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool) -> dict[int, Simplified]:
@@ -200,25 +289,28 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
     chain = sorted(set(range(1, top + 1)) | set(zetas)) if monotone else sorted(set(zetas))
     est = prob.estimates(chain, per_coefficient)
     out: dict[int, Simplified] = {}
-    prev_K = prev_err = prev_fit = None
+    found: dict = {}  # the Eq. 9 errors of estimates already searched (zetas past a run's end share them)
+    prev: dict[int, tuple] = {}  # row -> (fit, estimate, error) at zeta - 1
     for z in chain:
-        rows, sel, S, per = est[z]
-        fit = {int(r): (per[i] if per is not None else tuple(sel)) for i, r in enumerate(rows)}
-        K = m.K.copy()
-        K[rows] = S
+        rows, sel, values, per = est[z]
+        fit = [per[i] if per is not None else tuple(int(u) for u in sel) for i in range(len(rows))]
+        values = list(values)
         err = np.zeros(len(m.coefficients))
         if len(rows):
-            err[rows] = prob.search((m.K - K)[rows])  # Eq. 9
-        if monotone and prev_K is not None:
+            key = (tuple(rows), tuple(fit), b"".join(v.tobytes() for v in values))
+            if key not in found:
+                found[key] = prob.search(m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values))  # Eq. 9
+            err[rows] = found[key]
+        if monotone:
             # An estimate of zeta - 1 that uses only functions still selected is a
             # valid estimate for zeta; keep it where its certified bound is smaller.
             for i, r in enumerate(rows):
                 allowed = set(per[i]) if per is not None else set(sel)
-                if prev_err[r] < err[r] and set(np.flatnonzero(prev_K[r])) <= allowed:
-                    K[r], err[r], fit[int(r)] = prev_K[r], prev_err[r], prev_fit[int(r)]
-        prev_K, prev_err, prev_fit = K, err, fit
-        out[z] = Simplified(m, z, prob.metric.domain, tuple(int(u) for u in sel), tuple(int(r) for r in rows), K,
-                            prob.metric.omega[rows], per, tuple(fit[int(r)] for r in rows), prob.metric, prob.trajectory,
+                if r in prev and prev[r][2] < err[r] and {c for c, v in zip(*prev[r][:2]) if v} <= allowed:
+                    fit[i], values[i], err[r] = prev[r]
+            prev = {int(r): (fit[i], values[i], err[r]) for i, r in enumerate(rows)}
+        out[z] = Simplified(m, z, prob.metric.domain, tuple(int(u) for u in sel), tuple(int(r) for r in rows), tuple(values),
+                            prob.metric.omega[rows], per, tuple(fit), prob.metric, prob.trajectory,
                             {"alpha": err}, prob.search)
     return out
 

@@ -8,7 +8,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import generator  # noqa: E402
 
-ROBOTS = generator.shipped_robots()
+# The Panda (p = 13257 basis functions, against 141 for the PUMA 560) is left out of the
+# every-robot tests: each would take minutes on it, and the suite has ten. tests/test_panda.py
+# runs the whole pipeline on it at the sizes that are its point.
+LARGE_ROBOTS = ["panda"]
+ROBOTS = [r for r in generator.shipped_robots() if r not in LARGE_ROBOTS]
 
 # a revolute-prismatic-revolute arm in all three joint forms (mdh, origin + axis)
 PRISMATIC_ROBOT = """

@@ -17,7 +17,7 @@ def test_models_lists_every_shipped_robot():
     out = zetagen("models")
     assert out.returncode == 0
     names = [line.split()[0] for line in out.stdout.splitlines()]
-    assert names == ROBOTS == ["bartoszewicz3", "planar2", "puma560", "puma560_3", "ur5"]
+    assert names == generator.shipped_robots() == ["bartoszewicz3", "panda", "planar2", "puma560", "puma560_3", "ur5"]
 
 
 def test_inspect_text_shows_n_p_basis_and_counts():
@@ -52,7 +52,7 @@ def test_wheel_carries_templates_and_robots(tmp_path):
     assert out.returncode == 0, out.stderr
     (wheel,) = tmp_path.glob("zetagen-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for robot in ROBOTS:
+    for robot in generator.shipped_robots():
         assert f"generator/robots/{robot}.toml" in names
         assert f"generator/trajectories/{generator.default_trajectory(robot)}.toml" in names
     assert "generator/templates/inspect.txt.j2" in names

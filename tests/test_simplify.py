@@ -250,3 +250,30 @@ def test_zeta_out_of_range_is_an_error():
         simplify(m, 6, traj)
     with pytest.raises(ValueError, match="either a trajectory or workspace"):
         simplify(m, 1, traj, workspace=True)
+
+
+@pytest.mark.parametrize("name, workspace", [("puma560", False), ("ur5", True)])
+def test_the_large_basis_form_selects_the_same(name, workspace, monkeypatch):
+    """The form kept for p > LARGE (a compressed factor along a trajectory, the Gram matrix over the
+    workspace, the selection from Gram rows) run on the small robots, against the p x p form.
+
+    Tolerances: the compressed factor holds every function to 1e-12 of its norm, so the Gram matrix
+    is right to ~1e-12, and the least-squares estimates to that times their conditioning (measured
+    <= 1.7e-11 of max |K|); the Eq. 9 maxima follow the estimates (measured <= 4e-10 relative).
+    """
+    import sys
+
+    metric_module, simplify_module = sys.modules["generator.metric"], sys.modules["generator.simplify"]  # the package exports functions of these names
+
+    m = generator.exact_model(name)
+    traj = None if workspace else generator.load_trajectory(generator.default_trajectory(name))
+    zetas = list(range(1, 9))
+    small = sweep(m, traj, workspace=workspace, zetas=zetas)
+    monkeypatch.setattr(metric_module, "LARGE", 0)
+    monkeypatch.setattr(simplify_module, "LARGE", 0)
+    large = sweep(m, traj, workspace=workspace, zetas=zetas)
+    assert (large[0].metric.gram is not None) == workspace
+    for a, b in zip(small, large):
+        assert a.selected == b.selected and a.simplified == b.simplified
+        assert np.abs(a.K - b.K).max() <= 1e-9 * np.abs(m.K).max()
+        assert np.allclose(a.bounds["alpha"], b.bounds["alpha"], rtol=1e-7, atol=1e-12 * np.abs(m.K).max())
