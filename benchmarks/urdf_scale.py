@@ -5,9 +5,9 @@
 Each measurement runs in a fresh process (cold: no model cache) under a 4 GB address-space
 limit and a time limit, and prints the wall time and the peak resident memory:
 - the exact model and its basis (`exact_model`, uncached): p and the largest term count;
-- the full zeta sweep of the trajectory simplifier (UR5: along its shipped trajectory);
-- for the Panda, the first stage of the basis alone (the transform of D), which gives the
-  size of the basis even where the whole build does not fit.
+- the full zeta sweep of the trajectory simplifier along the arm's shipped trajectory;
+- one simplification at the default zeta (`default_zeta`, the demo's rule), along the
+  trajectory and over the workspace.
 """
 from __future__ import annotations
 
@@ -45,29 +45,27 @@ print(json.dumps({{"seconds": time.perf_counter() - t, "rss_mb": rss(), "p": m.p
 """
 
 SWEEP = _PRELUDE + """
-m = generator.exact_model("ur5")
-traj = generator.load_trajectory("ur5_default")
-t = time.perf_counter()
 from generator.simplify import sweep
+m = generator.exact_model({arm!r})
+traj = generator.load_trajectory(generator.default_trajectory({arm!r}), m.robot)
+t = time.perf_counter()
 out = sweep(m, traj)
-print(json.dumps({{"seconds": time.perf_counter() - t, "rss_mb": rss(), "zetas": len(out)}}))
+print(json.dumps({{"seconds": time.perf_counter() - t, "rss_mb": rss(), "zetas": len(out),
+                  "selection_ends_at": max(len(s.selected) for s in out)}}))
 """
 
-TRANSFORM = _PRELUDE + """
-import casadi as ca
-from generator import basis, dynamics
-f, tip = ARMS["panda"]
-robot = load_robot(str(DATA / f), tip=tip)
-n = robot.n
+ONE = _PRELUDE + """
+from generator.control.factory import default_zeta
+from generator.simplify import simplify
+m = generator.exact_model({arm!r})
+zeta = default_zeta(m)
 t = time.perf_counter()
-sym = dynamics.build_symbolic(robot)
-upper = [(i, j) for i in range(n) for j in range(i, n)]
-d = ca.vertcat(*[sym.D[i, j] for i, j in upper])
-jd = ca.Function("jd", [sym.q], [ca.vec(ca.jacobian(d, sym.theta).T)])
-raw = basis.sample_and_transform(jd, [0] + [2] * (n - 1), np.ones(n, bool), len(upper) * sym.theta.shape[0])
-series = basis.canonical_terms(raw, n)
-print(json.dumps({{"seconds": time.perf_counter() - t, "rss_mb": rss(), "fourier_terms_of_D": len(raw),
-                  "cos_sin_functions_of_D": len(series)}}))
+if {workspace!r}:
+    s = simplify(m, zeta, workspace=True)
+else:
+    s = simplify(m, zeta, generator.load_trajectory(generator.default_trajectory({arm!r}), m.robot))
+print(json.dumps({{"seconds": time.perf_counter() - t, "rss_mb": rss(), "zeta": zeta, "simplified": len(s.simplified),
+                  "functions": len(s.selected), "largest_bound": float(s.bounds["alpha"].max())}}))
 """
 
 
@@ -84,10 +82,13 @@ def run(code: str) -> dict:
 
 def main() -> int:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; limit 4 GB, {TIMEOUT} s")
-    results = {"ur5 model + basis": run(MODEL.format(limit=LIMIT_BYTES, root=str(ROOT), arm="ur5")),
-               "ur5 zeta sweep": run(SWEEP.format(limit=LIMIT_BYTES, root=str(ROOT))),
-               "panda D transform": run(TRANSFORM.format(limit=LIMIT_BYTES, root=str(ROOT))),
-               "panda model + basis": run(MODEL.format(limit=LIMIT_BYTES, root=str(ROOT), arm="panda"))}
+    fmt = {"limit": LIMIT_BYTES, "root": str(ROOT)}
+    results = {}
+    for arm in ("ur5", "panda"):
+        results[f"{arm} model + basis (cold)"] = run(MODEL.format(**fmt, arm=arm))
+        results[f"{arm} zeta sweep along the trajectory"] = run(SWEEP.format(**fmt, arm=arm))
+        for ws in (False, True):
+            results[f"{arm} simplify at the default zeta, {'workspace' if ws else 'trajectory'}"] = run(ONE.format(**fmt, arm=arm, workspace=ws))
     for k, v in results.items():
         print(f"{k}: {json.dumps(v)}")
     return 0

@@ -6,6 +6,8 @@ is float all the way: `sinf`/`cosf`/`fabsf`..., `f`-suffixed literals.
 """
 from __future__ import annotations
 
+import heapq
+
 import numpy as np
 
 from .ir import Instr, Operand, Program
@@ -14,6 +16,12 @@ _CALLS = {"sqrt": "sqrt", "sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp"
           "atan2": "atan2", "atan": "atan", "fabs": "fabs", "fmin": "fmin", "fmax": "fmax"}
 _INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/"}
 _CMP = {"lt": "<", "le": "<=", "eq": "==", "ne": "!="}
+# Statements per C function. gcc's optimisation of one straight-line function grows faster
+# than its length: the Panda's 369329-statement basis-form step did not compile at -O1 in
+# ten minutes, so a longer step is split into parts that pass what crosses them in an array.
+SEGMENT = 4000
+# The step's parameters after the state, in the order of the header's prototype.
+_ARRAYS = ("q", "qd", "qr", "qdr", "qddr")
 
 
 def literal(value: float, scalar: str) -> str:
@@ -45,9 +53,13 @@ class Printer:
             raise ValueError(f"printer: trig = {trig!r}: expected 'libm' or 'lut'")
         self.scalar, self.real, self.names, self.trig, self.prefix = scalar, real, names, trig, prefix
         self.suffix = "f" if scalar == "float" else ""
+        self._slot: dict[int, int] = {}  # temporary -> its place in the parts' array (a split step)
+        self._local: set[int] | None = None  # the temporaries of the part being printed
 
     def operand(self, o: Operand) -> str:
         if o.kind == "t":
+            if o.ref in self._slot and (self._local is None or o.ref not in self._local):
+                return f"w[{self._slot[o.ref]}]"
             return f"t{o.ref}"
         if o.kind == "in":
             return f"{self.names[o.ref]}[{o.index}]"
@@ -82,7 +94,69 @@ class Printer:
         raise NotImplementedError(f"printer: no C form for {op}")
 
     def body(self, program: Program) -> list[str]:
-        return [f"const {self.real} t{ins.out} = {self.expression(ins)};" for ins in program.body]
+        """The step's statements; for a step longer than SEGMENT, the declaration of the
+        parts' array and the calls of the parts (`parts` prints them; call it first)."""
+        if len(program.body) <= SEGMENT:
+            return [f"const {self.real} t{ins.out} = {self.expression(ins)};" for ins in program.body]
+        count = -(-len(program.body) // SEGMENT)
+        args = ", ".join(("s",) + _ARRAYS + ("w",))
+        return [f"{self.real} w[{self._size}];"] + [f"{self.prefix}_part{k}({args});" for k in range(count)]
+
+    def parts(self, program: Program) -> list[str]:
+        """The static functions of a step longer than SEGMENT statements (none for a shorter one).
+
+        Part k computes statements k SEGMENT .. (k + 1) SEGMENT - 1. A temporary used after
+        its own part lives in w[], at a place freed once its last user has run (so w holds
+        what is live across a boundary, not every temporary); the others stay local constants.
+        """
+        self._slot, self._local = {}, None
+        body = program.body
+        if len(body) <= SEGMENT:
+            return []
+        count = -(-len(body) // SEGMENT)
+        home = {ins.out: k // SEGMENT for k, ins in enumerate(body)}
+        last: dict[int, int] = {}
+        for k, ins in enumerate(body):
+            for a in ins.args:
+                if a.kind == "t":
+                    last[a.ref] = k // SEGMENT
+        for _, _, o in program.writes:
+            if o.kind == "t":
+                last[o.ref] = count  # the step itself writes the outputs after the last part
+        free: list[int] = []
+        size = 0
+        ending: dict[int, list[int]] = {}
+        lines: list[str] = []
+        real, P = self.real, self.prefix
+        params = f"const {P}_state *s, " + ", ".join(f"const {real} {a}[]" for a in _ARRAYS) + f", {real} w[]"
+        for part in range(count):
+            for slot in ending.pop(part - 1, []):  # the users of these ran in the part before
+                heapq.heappush(free, slot)
+            chunk = body[part * SEGMENT : (part + 1) * SEGMENT]
+            self._local = {ins.out for ins in chunk}
+            stmts, used = [], set()
+            for ins in chunk:
+                stmts.append(f"const {real} t{ins.out} = {self.expression(ins)};")
+                used.update(str(a.ref) for a in ins.args if a.kind == "in")
+                if last.get(ins.out, part) > part:
+                    slot = heapq.heappop(free) if free else size
+                    size = max(size, slot + 1)
+                    self._slot[ins.out] = slot
+                    ending.setdefault(last[ins.out], []).append(slot)
+                    stmts.append(f"w[{slot}] = t{ins.out};")
+            used_params = {self.names[u].split("->")[0] for u in used}
+            unused = [f"(void){a};" for a in ("s",) + _ARRAYS if a not in used_params]
+            if not any(a.kind == "t" and a.ref in self._slot and a.ref not in self._local for ins in chunk for a in ins.args) \
+                    and not any(last.get(ins.out, part) > part for ins in chunk):
+                unused.append("(void)w;")
+            lines += [f"{P.upper()}_PART {P}_part{part}({params})", "{", *[f"    {x}" for x in unused + stmts], "}", ""]
+        self._local = None
+        self._size = max(size, 1)
+        # gcc and clang would inline a static function called once, and so rebuild the one long function
+        head = ["/* the step in parts of at most " + str(SEGMENT) + " statements, kept apart (see printer.SEGMENT) */",
+                "#if defined(__GNUC__)", f"#define {P.upper()}_PART static __attribute__((noinline)) void", "#else",
+                f"#define {P.upper()}_PART static void", "#endif", ""]
+        return head + lines
 
     def writes(self, program: Program, targets: dict[str, str]) -> list[str]:
         """Assignments of the outputs; `targets` maps each output vector to its C spelling."""

@@ -207,3 +207,31 @@ def test_prismatic_joints_generate_and_match(tmp_path):
             q, qd, qdr, qddr = qr + rng.uniform(-0.1, 0.1, 3), rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
             a, b = c.step(c.initial_state(), q, qd, qr, qdr, qddr), law.step(law.initial_state(), q, qd, qr, qdr, qddr)
             assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+
+
+@pytest.mark.parametrize("name, scalar", [("adaptive", "double"), ("robust", "float")])
+def test_a_long_step_split_into_parts_computes_the_same(arm, name, scalar, tmp_path, monkeypatch):
+    """A step longer than printer.SEGMENT statements is printed as parts passing what crosses them in an
+    array (gcc cannot optimise a 369329-statement function in reasonable time). With SEGMENT = 37 the
+    bartoszewicz3 laws split into many parts: the C still passes the strict compiles and the instrumented
+    count, and gives the unsplit step's torques (and adaptive estimates) to the last bit."""
+    from generator import printer
+
+    m, traj = arm
+    law = make_law(name, m, make_gains(3, dt=0.004), traj, zeta=2)
+    whole = render(law, name, scalar, None, traj, exact_ops(law))
+    write(whole, tmp_path / "whole")
+    monkeypatch.setattr(printer, "SEGMENT", 37)
+    split = render(law, name, scalar, None, traj, exact_ops(law))
+    write(split, tmp_path / "split")
+    src = (tmp_path / "split" / f"{split.prefix}.c").read_text()
+    assert src.count(f"_PART {split.prefix}_part") >= 5 and split.report["ops"] == whole.report["ops"]
+    assert all(c.passed is not False for c in check_compilers(tmp_path / "split", split.prefix, scalar)), "strict compiles"
+    assert check_op_count(tmp_path / "split", split.report).passed
+    a, b = CController(tmp_path / "whole", whole.prefix, scalar), CController(tmp_path / "split", split.prefix, scalar)
+    rng = np.random.default_rng(4)
+    sa, sb = a.initial_state(), b.initial_state()
+    for _ in range(50):
+        q, qd, qr, qdr, qddr = (rng.uniform(-2, 2, 3) for _ in range(5))
+        ta, tb = a.step(sa, q, qd, qr, qdr, qddr), b.step(sb, q, qd, qr, qdr, qddr)
+        assert np.array_equal(ta, tb) and (name != "adaptive" or np.array_equal(a.theta(sa), b.theta(sb)))
