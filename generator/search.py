@@ -6,10 +6,12 @@ column by a local search that only ever accepts improvements. The result is the
 larger of the sampled and the refined values, so it never falls below what the
 dense sampling saw, and the refinement recovers what lies between samples.
 
-Memory and time stay bounded for large bases (a 7-joint arm has p ~ 13000
+Memory and time stay bounded for large bases (the 7-joint Panda has p = 13257
 functions): only the rows of dK with a nonzero and the columns they use are
-evaluated, rows that use similar columns are taken together (`_split`), and the
-basis values are held BLOCK bytes at a time (kept across calls only up to CACHE).
+evaluated, rows that use similar columns are taken together (`_split`), large
+groups of trigonometric terms are evaluated from two small tables of complex
+exponentials (`_Halves`) instead of one sine or cosine per function, and basis
+values are held BLOCK bytes at a time (kept across calls only up to CACHE).
 """
 from __future__ import annotations
 
@@ -21,24 +23,38 @@ from .model import ExactModel
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 BLOCK = 256 * 2**20  # bytes: the largest array of basis values (or derivatives) built at a time
 CACHE = 512 * 2**20  # bytes: the basis values at a search's dense points are kept across calls up to this
-# Costs of a group of rows in `_split`, in multiply-adds per point and row: evaluating
-# one basis function at a dense point (a cosine) costs as much as ~150 of them, and a
-# group's fixed work (Python, the calls into numpy) ~512 per point in a block.
-EVALUATE, FIXED = 150.0, 512.0
-# In a local search every start has its own point, so nothing is shared between the
-# rows of a group; what a group costs there is its calls into numpy, ~16384 products.
-FIXED_LOCAL = 16384.0
-# `_Halves`: a complex product in the outer product of its tables costs ~30 multiply-adds;
-# groups with fewer columns than FACTOR are always evaluated directly.
-OUTER, FACTOR = 30.0, 1024
+# Costs, in multiply-adds of a matrix product (~0.05 ns on two cores): a sine or a
+# cosine in numpy (~18 ns), a complex product in numpy (~3.5 ns), and the work of a
+# group of rows that does not grow with its columns (Python, calls into numpy): per
+# dense point (in blocks of thousands) and per evaluation of a local search's chunk.
+COS, OUTER, FIXED, FIXED_LOCAL = 400.0, 80.0, 512.0, 16384.0
+# `_split` weighs the evaluation of a basis function at a dense point between a direct
+# one (COS) and one through `_Halves` (~20, and ~2.5 multiply-adds per row instead of 1);
+# only the groups with at least FACTOR columns take `_Halves`, smaller bases keep the direct one.
+SHARED, FACTOR = 150.0, 1024
+SMALL = 2**18  # multiply-adds: see `_product`
+
+
+def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """a @ b (K, m) for a (K, u), b (u, m), in slices of rows of at most SMALL multiply-adds, into out if given.
+
+    For the thin and the small products (the phases, the local searches): OpenBLAS
+    runs such a slice on one thread, and on a busy machine waking its other
+    threads costs more than the product (up to ~16 ms a call, against ~1 ms).
+    """
+    out = np.empty((a.shape[0], b.shape[1])) if out is None else out
+    step = max(1, SMALL // max(1, a.shape[1] * b.shape[1]))
+    for s in range(0, a.shape[0], step):
+        np.matmul(a[s : s + step], b, out=out[s : s + step])
+    return out
 
 
 class _Basis:
     """The basis functions as arrays, cosines first: freq (p, n), powers (p, n), is_sin (p,).
 
     order (p,): the position in the model's basis of each function here; a dK (r, p)
-    is taken into this order by `take`. outer (p, n * n): the f_l f_l^T, for Hessians.
-    Cosines before sines let a block of values be computed in place.
+    is taken into this order by `take`. Cosines before sines let a block of values
+    be computed in place.
     """
 
     def __init__(self, terms) -> None:
@@ -49,7 +65,6 @@ class _Basis:
         self.freq = np.array([t.freq for t in self.terms], dtype=float).reshape(p, -1)
         self.powers = np.array([t.powers for t in self.terms], dtype=int).reshape(p, -1)
         self.is_sin = sin[self.order]
-        self.outer = (self.freq[:, :, None] * self.freq[:, None, :]).reshape(p, -1)
         self.n = self.freq.shape[1]
 
     def take(self, dk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,36 +73,19 @@ class _Basis:
         used = np.flatnonzero(np.any(dk != 0, axis=1))
         return dk[used][:, self.order], used
 
-    def values(self, q: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """phi_cols(q) (N, len(cols)) for q (N, n) and ascending cols, as basis.evaluate."""
-        out = q @ self.freq[cols].T
+    def values(self, q: np.ndarray, cols: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """phi_cols(q) (N, len(cols)) for q (N, n) and ascending cols, as basis.evaluate; in out if given."""
+        phi = _product(q, self.freq[cols].T, out)
         k = len(cols) - np.count_nonzero(self.is_sin[cols])  # ascending: the cosines come first
-        np.cos(out[:, :k], out=out[:, :k])
-        np.sin(out[:, k:], out=out[:, k:])
+        np.cos(phi[:, :k], out=phi[:, :k])
+        np.sin(phi[:, k:], out=phi[:, k:])
         powers = self.powers[cols]
         for j in np.flatnonzero(powers.any(axis=0)):  # prismatic coordinates only
-            out *= q[:, j, None] ** powers[:, j]
-        return out
+            phi *= q[:, j, None] ** powers[:, j]
+        return phi
 
     def trig_only(self, cols: np.ndarray) -> bool:
         return not self.powers[cols].any()
-
-    def derivatives(self, q: np.ndarray, cols: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """e_k = sum_l c_kl phi_l(q_k) (K,), its gradient (K, n) and Hessian (K, n, n), for q (K, n), c (K, len(cols)).
-
-        Trigonometric terms T(f.q) need no (K, p, n, n) array: de = (c T') @ F and
-        d2e = -(c T) @ (f f^T) are matrix products. Terms with powers (prismatic
-        coordinates) take the product rule of basis.evaluate_derivatives.
-        """
-        if not self.trig_only(cols):
-            f, df, d2f = evaluate_derivatives(tuple(self.terms[l] for l in cols), q)
-            return np.einsum("kp,kp->k", f, c), np.einsum("kpi,kp->ki", df, c), np.einsum("kpij,kp->kij", d2f, c)
-        arg = q @ self.freq[cols].T
-        cos, sin = np.cos(arg), np.sin(arg)
-        s = self.is_sin[cols]
-        cT = c * np.where(s, sin, cos)
-        cT1 = c * np.where(s, cos, -sin)  # T' (cos' = -sin, sin' = cos)
-        return cT.sum(axis=1), cT1 @ self.freq[cols], -(cT @ self.outer[cols]).reshape(len(q), self.n, self.n)
 
 
 def _split(nz: np.ndarray, evaluate: float, fixed: float) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -121,55 +119,75 @@ def _split(nz: np.ndarray, evaluate: float, fixed: float) -> list[tuple[np.ndarr
 
 
 class _Halves:
-    """exp(i f_l.q) = exp(i fa.q) exp(i fb.q) for the frequencies f_l (u, n) of trigonometric terms.
+    """e = c @ phi(q) for trigonometric terms with frequencies f_l (u, n) and coefficients c (rows, u).
 
-    The joints are split in two; fa (na, n) are the distinct parts of the f_l on
-    the first set (zero on the other), fb (nb, n) on the second. The outer product
-    of the two tables holds every f_l (and a few sums that are not in the basis),
-    at na + nb complex exponentials per point instead of u sines and cosines.
-    index (u,): where f_l is in the outer product (na * nb), row-major.
+    With exp(i f.q) = exp(i fa.q) exp(i fb.q) for a split of the joints in two,
+    fa (na, n) the distinct parts of the f_l on one set (zero on the other) and fb
+    (nb, n) on the other (na <= nb):
+
+        e_m = Re sum_a exp(i fa_a.q) y_ma,  y_ma = sum_b w_bma exp(i fb_b.q),
+
+    w = c_cos - i c_sin at (b, a) of each f_l. That is na + nb complex exponentials
+    per point instead of u sines and cosines, and a complex matrix product
+    (4 rows na nb multiply-adds), without any (points, u) array.
     """
 
-    def __init__(self, freq: np.ndarray, joints: np.ndarray) -> None:
+    def __init__(self, freq: np.ndarray, sin: np.ndarray, c: np.ndarray, joints: np.ndarray) -> None:
         mask = np.zeros(freq.shape[1], dtype=bool)
         mask[joints] = True
         fa, ia = np.unique(np.where(mask, freq, 0.0), axis=0, return_inverse=True)
         fb, ib = np.unique(np.where(mask, 0.0, freq), axis=0, return_inverse=True)
-        self.fa, self.fb = fa, fb
-        self.index = ia.ravel() * len(fb) + ib.ravel()
+        if len(fa) > len(fb):  # the second sum runs over the smaller table
+            fa, ia, fb, ib = fb, ib, fa, ia
+        ia, ib = ia.ravel(), ib.ravel()
+        self.fa, self.fb, self.rows = fa, fb, len(c)
+        w = np.zeros((len(fb), len(c), len(fa)), dtype=complex)
+        # a cosine and a sine of one frequency share the entry (b, a): Re(z w) = Re z c_cos + Im z c_sin
+        w.real[ib[~sin], :, ia[~sin]] = c[:, ~sin].T
+        w.imag[ib[sin], :, ia[sin]] = -c[:, sin].T
+        self.w = w.reshape(len(fb), -1)
 
     @staticmethod
     def best(freq: np.ndarray, rows: int) -> tuple[float, np.ndarray | None]:
-        """The cost per point of the cheapest split (see `_Group`) for `rows` rows, and its first set of joints."""
+        """The cost per point of the cheapest split for `rows` rows, and one of its sets of joints.
+
+        The cost: 2 COS (na + nb) for the exponentials, 4 rows na nb for the
+        product, OUTER rows na for the last sum.
+        """
         active = np.flatnonzero(np.any(freq != 0, axis=0))
-        span = int(np.abs(freq).max()) if freq.size else 0
+        if len(active) < 2:
+            return np.inf, None
+        span = int(np.abs(freq).max())
         codes = (freq[:, active] + span).astype(np.int64)  # digits base 2 span + 1, one per active joint
         weight = (2 * span + 1) ** np.arange(len(active), dtype=np.int64)
         best, joints = np.inf, None
-        for bits in range(2 ** (len(active) - 1) - 1):  # the proper subsets with the last joint (the other half is B)
+        for bits in range(2 ** (len(active) - 1) - 1):  # the proper subsets with the last joint (the rest is the other set)
             first = np.array([(bits >> k) & 1 for k in range(len(active) - 1)] + [1], dtype=bool)
             na = len(np.unique(codes[:, first] @ weight[first]))
             nb = len(np.unique(codes[:, ~first] @ weight[~first]))
-            cost = 2 * EVALUATE * (na + nb) + (OUTER + 2 * rows) * na * nb
+            cost = 2 * COS * (na + nb) + 4 * rows * na * nb + OUTER * rows * min(na, nb)
             if cost < best:
                 best, joints = cost, active[first]
         return best, joints
 
     def width(self) -> int:
-        return 2 * len(self.fa) * len(self.fb)
+        """Floats held per point: the tables and y."""
+        return 2 * (len(self.fa) + len(self.fb) + self.rows * len(self.fa))
 
-    def values(self, q: np.ndarray) -> np.ndarray:
-        """Re and Im of exp(i f.q) over the outer product (N, 2 na nb), interleaved, for q (N, n)."""
-        ea, eb = np.exp(1j * (q @ self.fa.T)), np.exp(1j * (q @ self.fb.T))
-        return (ea[:, :, None] * eb[:, None, :]).reshape(len(q), -1).view(float)
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """e (N, rows) at q (N, n)."""
+        ea, eb = np.exp(1j * _product(q, self.fa.T)), np.exp(1j * _product(q, self.fb.T))
+        y = (eb @ self.w).view(float).reshape(len(q), self.rows, 2 * len(self.fa))  # Re, Im interleaved
+        # Re(y ea) = Re y Re ea - Im y Im ea, as one product per point
+        conj = np.stack([ea.real, -ea.imag], axis=-1).reshape(len(q), -1, 1)
+        return (y @ conj)[..., 0]
 
 
 class _Group:
     """dk[rows] @ phi(q) for a group of rows of dk (in the basis order) over the columns they use.
 
-    Large trigonometric groups are evaluated through `_Halves` when that is cheaper:
-    per point and row, a direct evaluation costs (EVALUATE + rows) * cols, the
-    split 2 EVALUATE (na + nb) + (OUTER + 2 rows) na nb. Small bases keep the direct
+    Large trigonometric groups are evaluated through `_Halves` when that is cheaper
+    than directly, at (COS + rows) * cols per point. Small bases keep the direct
     evaluation: it is cheap there, and it is the reference the other rounds against.
     """
 
@@ -179,23 +197,24 @@ class _Group:
         self.halves = None
         if len(cols) >= FACTOR and basis.trig_only(cols):
             cost, joints = _Halves.best(basis.freq[cols], len(rows))
-            if cost < (EVALUATE + len(rows)) * len(cols):
-                self.halves = _Halves(basis.freq[cols], joints)
-                # Re holds the cosines, Im the sines
-                self.w = np.zeros((self.halves.width(), len(rows)))
-                self.w[2 * self.halves.index + basis.is_sin[cols]] = self.c.T
+            if cost < (COS + len(rows)) * len(cols):
+                self.halves = _Halves(basis.freq[cols], basis.is_sin[cols], self.c, joints)
 
     def width(self) -> int:
-        """Values per point."""
+        """Floats held per point."""
         return len(self.cols) if self.halves is None else self.halves.width()
 
-    def __call__(self, q: np.ndarray, cached: np.ndarray | None = None) -> np.ndarray:
-        """dk[rows] @ phi(q) (N, rows) at q (N, n), from the basis values (N, p) if cached."""
+    def __call__(self, q: np.ndarray, cached: np.ndarray | None = None, scratch: np.ndarray | None = None) -> np.ndarray:
+        """dk[rows] @ phi(q) (N, rows) at q (N, n), from the basis values (N, p) if cached.
+
+        scratch: at least N * len(cols) floats to hold the values of a direct evaluation in.
+        """
         if cached is not None:
             return cached[:, self.cols] @ self.c.T
         if self.halves is not None:
-            return self.halves.values(q) @ self.w
-        return self.basis.values(q, self.cols) @ self.c.T
+            return self.halves(q)
+        buf = None if scratch is None else scratch[: len(q) * len(self.cols)].reshape(len(q), len(self.cols))
+        return self.basis.values(q, self.cols, buf) @ self.c.T
 
 
 class _Samples:
@@ -214,55 +233,107 @@ class _Samples:
 
     def plan(self, dk: np.ndarray) -> list[_Group]:
         """The groups of the rows of dk (r, p), in the basis order and all with a nonzero."""
-        return [_Group(self.basis, dk, rows, cols) for rows, cols in _split(dk != 0, EVALUATE, FIXED)]
+        return [_Group(self.basis, dk, rows, cols) for rows, cols in _split(dk != 0, SHARED, FIXED)]
 
-    def errors(self, plan: list[_Group], start: int, stop: int) -> np.ndarray:
-        """|phi(q) @ dk.T| (stop - start, r) at the points start..stop, for the plan of a dk (r, p)."""
-        out = np.empty((stop - start, sum(len(g.rows) for g in plan)))
-        width = len(self.basis.terms) if self.values is not None else max(g.width() for g in plan)
+    def step(self, plan: list[_Group]) -> tuple[int, int]:
+        """Points per block and the floats of a scratch buffer for them."""
+        width = max(g.width() for g in plan)
         step = max(1, BLOCK // (8 * width))
+        direct = [len(g.cols) for g in plan if g.halves is None]
+        return step, 0 if self.values is not None or not direct else step * max(direct)
+
+    def errors(self, plan: list[_Group], start: int, stop: int, scratch: np.ndarray | None = None) -> np.ndarray:
+        """|phi(q) @ dk.T| (stop - start, r) at the points start..stop, for the plan of a dk (r, p).
+
+        scratch: a buffer of self.step(plan)[1] floats, kept by the caller across calls.
+        """
+        out = np.empty((stop - start, sum(len(g.rows) for g in plan)))
+        step, floats = self.step(plan)
+        if scratch is None and floats:
+            scratch = np.empty(floats)
         for s in range(start, stop, step):
             e = min(stop, s + step)
             cached = None if self.values is None else self.values[s:e]
             for g in plan:
-                out[s - start : e - start, g.rows] = g(self.q[s:e], cached)
+                out[s - start : e - start, g.rows] = g(self.q[s:e], cached, scratch)
         return np.abs(out, out=out)
+
+
+class _Chunk:
+    """Starts k (K,) with the coefficients c (K, cols) of their rows on the columns cols (ascending).
+
+    For trigonometric columns, the cosine and the sine of a frequency share their
+    phase: e = sum_f a_f cos(f.q) + b_f sin(f.q) over the distinct frequencies
+    freq (F, n), and the derivatives need no (K, p, n, n) array: de = (b cos - a sin) @ freq
+    and d2e = -(a cos + b sin) @ (f f^T) are matrix products. Columns with powers
+    (prismatic coordinates) take the product rule of basis.evaluate_derivatives.
+    """
+
+    def __init__(self, basis: _Basis, k: np.ndarray, cols: np.ndarray, c: np.ndarray) -> None:
+        self.basis, self.k, self.cols, self.c = basis, k, cols, c
+        self.trig = basis.trig_only(cols)
+        if self.trig:
+            self.freq, pair = np.unique(basis.freq[cols], axis=0, return_inverse=True)
+            pair, sin = pair.ravel(), basis.is_sin[cols]
+            self.a, self.b = np.zeros((len(k), len(self.freq))), np.zeros((len(k), len(self.freq)))
+            self.a[:, pair[~sin]], self.b[:, pair[sin]] = c[:, ~sin], c[:, sin]
+            self.outer = (self.freq[:, :, None] * self.freq[:, None, :]).reshape(len(self.freq), -1)
+
+    @staticmethod
+    def bytes(basis: _Basis, cols: np.ndarray) -> int:
+        """Bytes per start of the arrays of derivatives(): ~ten (K, F), or ~eight (K, cols, n, n) by the product rule."""
+        if basis.trig_only(cols):
+            return 80 * len(np.unique(basis.freq[cols], axis=0))
+        return 64 * len(cols) * basis.n**2
+
+    def value(self, q: np.ndarray) -> np.ndarray:
+        """e_k(q_k) (K,) for q (K, n)."""
+        return np.einsum("kp,kp->k", self.basis.values(q, self.cols), self.c)
+
+    def derivatives(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """e_k(q_k) (K,), its gradient (K, n) and Hessian (K, n, n), for q (K, n)."""
+        if not self.trig:
+            f, df, d2f = evaluate_derivatives(tuple(self.basis.terms[l] for l in self.cols), q)
+            c = self.c
+            return np.einsum("kp,kp->k", f, c), np.einsum("kpi,kp->ki", df, c), np.einsum("kpij,kp->kij", d2f, c)
+        ph = _product(q, self.freq.T)
+        cos, sin = np.cos(ph), np.sin(ph)
+        t = self.a * cos + self.b * sin
+        n = self.basis.n
+        return t.sum(axis=1), _product(self.b * cos - self.a * sin, self.freq), -_product(t, self.outer).reshape(len(q), n, n)
 
 
 class _Starts:
     """e_k(q) = sum_l dk[row_k, l] phi_l(q) at K points, each with its own row of dk (the local searches).
 
     The starts are taken by groups of their rows (`_split`), so that each touches
-    only the columns its group uses, and in chunks of at most BLOCK bytes of values.
+    only the columns its group uses, and in chunks (`_Chunk`) of at most BLOCK bytes.
     """
 
     def __init__(self, basis: _Basis, dk: np.ndarray, rows: np.ndarray) -> None:
-        self.basis, self.K = basis, len(rows)
+        self.n, self.K = basis.n, len(rows)
         used = np.unique(rows)
         per_row = len(rows) / len(used)  # the products of a group grow with its starts, its fixed work does not
-        self.parts = []
+        self.chunks = []
         for group, cols in _split(dk[used] != 0, 0.0, FIXED_LOCAL / per_row):
             ks = np.flatnonzero(np.isin(rows, used[group]))
-            # about eight arrays (K, cols) in derivatives(), or six (K, cols, n, n) by the product rule
-            each = 8 * len(cols) * (8 if basis.trig_only(cols) else 6 * basis.n**2)
-            step = max(1, BLOCK // each)
+            step = max(1, BLOCK // _Chunk.bytes(basis, cols))
             for s in range(0, len(ks), step):
                 k = ks[s : s + step]
-                self.parts.append((k, cols, dk[np.ix_(rows[k], cols)]))
+                self.chunks.append(_Chunk(basis, k, cols, dk[np.ix_(rows[k], cols)]))
 
     def value(self, q: np.ndarray) -> np.ndarray:
         """e_k(q_k) (K,) for q (K, n)."""
         out = np.empty(self.K)
-        for k, cols, c in self.parts:
-            out[k] = np.einsum("kp,kp->k", self.basis.values(q[k], cols), c)
+        for ch in self.chunks:
+            out[ch.k] = ch.value(q[ch.k])
         return out
 
     def derivatives(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """e_k(q_k) (K,), its gradient (K, n) and Hessian (K, n, n) in q, for q (K, n)."""
-        n = self.basis.n
-        e, de, d2e = np.empty(self.K), np.empty((self.K, n)), np.empty((self.K, n, n))
-        for k, cols, c in self.parts:
-            e[k], de[k], d2e[k] = self.basis.derivatives(q[k], cols, c)
+        e, de, d2e = np.empty(self.K), np.empty((self.K, self.n)), np.empty((self.K, self.n, self.n))
+        for ch in self.chunks:
+            e[ch.k], de[ch.k], d2e[ch.k] = ch.derivatives(q[ch.k])
         return e, de, d2e
 
 
@@ -270,9 +341,9 @@ class TrajectoryMax:
     """max over t in [0, tf] of |e_m(q_r(t))| for error coefficients dK (r, p).
 
     The dense samples (`samples` equispaced times) are computed once, so one
-    instance serves many dK (the zeta sweep); their basis values are kept if they
-    fit in CACHE. Between samples, golden-section
-    search around every sampled local maximum that could beat the column's
+    instance serves many dK (the zeta sweep); their basis values are kept if
+    they fit in CACHE. Between samples, golden-section search around every
+    sampled local maximum that could beat the column's
     sampled maximum: near a peak a smooth function rises above its sampled value
     by about an eighth of its second difference there, so a peak is refined
     when its value plus its whole second difference reaches the maximum (at most
@@ -424,8 +495,10 @@ def _max_over_points(samples: _Samples, dk: np.ndarray, pts: np.ndarray, to_q, d
     # the best `refine` points per column, kept across blocks
     keep_v = np.full((refine, r), -1.0)
     keep_i = np.zeros((refine, r), dtype=int)
-    for s in range(0, len(pts), 8192):
-        v = samples.errors(plan, s, min(len(pts), s + 8192))
+    floats = samples.step(plan)[1]
+    scratch = np.empty(floats) if floats else None  # one buffer for every block
+    for s in range(0, len(pts), 8192):  # merged 8192 points at a time, as ever: ties fall the same way
+        v = samples.errors(plan, s, min(len(pts), s + 8192), scratch)
         allv = np.vstack([keep_v, v])
         alli = np.vstack([keep_i, np.arange(s, s + len(v))[:, None].repeat(r, axis=1)])
         order = np.argsort(-allv, axis=0)[:refine]
@@ -487,6 +560,7 @@ def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times
         norm = np.linalg.norm(u, axis=1, keepdims=True)
         return np.hstack([np.clip(x[:, :1], 0.0, tf), np.where(norm > 1.0, u / np.where(norm > 0, norm, 1.0), u)])
 
-    # the points' joint positions, in blocks as the points' basis values will be
+    # the joint positions of all the points (small next to their basis values, which
+    # serve one dK here and are not kept)
     q = np.vstack([to_q(pts[s : s + 8192]) for s in range(0, len(pts), 8192)])
     return _max_over_points(_Samples(_Basis(m.decomposition.terms), q, keep=False), dk, pts, to_q, derivs, project, refine)

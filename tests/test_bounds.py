@@ -137,3 +137,24 @@ def test_workspace_has_no_tube():
     s = simplify(m, 1, workspace=True)
     with pytest.raises(ValueError, match="Eq. 10 needs the trajectory"):
         bounds.tracking_bounds(s, bounds.error_set(m, np.zeros(2), 0.1))
+
+
+def test_the_split_evaluation_of_large_bases_is_the_direct_one(monkeypatch):
+    """search._Halves (exp(i f.q) from two half tables, for large bases) forced on ur5: the same errors and tube maxima."""
+    from generator import search
+
+    m = generator.exact_model("ur5")
+    traj = generator.load_trajectory("ur5_default")
+    basis = search._Basis(m.decomposition.terms)
+    dk, _ = basis.take(m.K)
+    q = np.random.default_rng(3).uniform(-3.0, 3.0, (500, m.n))
+    samples = search._Samples(basis, q, keep=False)
+    direct = samples.errors(samples.plan(dk), 0, len(q))
+    tube = search.tube_max(m, traj, m.K, 0.05 * np.eye(m.n), times=51)
+    monkeypatch.setattr(search, "FACTOR", 0)
+    monkeypatch.setattr(search, "COS", 1e6)  # the split always wins
+    plan = samples.plan(dk)
+    assert all(g.halves is not None for g in plan)
+    scale = np.abs(dk).sum(axis=1).max()
+    assert np.allclose(samples.errors(plan, 0, len(q)), direct, rtol=0.0, atol=1e-14 * scale)
+    assert np.allclose(search.tube_max(m, traj, m.K, 0.05 * np.eye(m.n), times=51), tube, rtol=1e-12, atol=0.0)
