@@ -406,6 +406,96 @@ class TrajectoryMax:
         return best
 
 
+class SubspaceTrajectoryMax:
+    """TrajectoryMax for a large basis, in the few dimensions the functions span along the trajectory.
+
+    R (k, p) is the trajectory metric's compressed factor (`metric.compressed_factor`):
+    along q_r(t) every phi_l is, to 1e-12 of its norm, a combination of k functions
+    (k = 128 for the Panda's 13257). With V (p, k) an orthonormal basis of R's row
+    space, e(t) = phi(q_r(t)) . dk = psi(t) . (V^T dk) + phi(q_r(t)) (I - V V^T) dk, where
+    psi = phi V is kept at the samples with its time derivative: a search costs
+    samples x k per row instead of samples x p basis values. The second term is
+    bounded at each sample by rho(t) |dk|_2 with rho(t) = |phi(q_r(t)) (I - V V^T)|_2,
+    measured once, and added. Between samples the maximum of the cubic Hermite
+    interpolant of e (values and derivatives at both ends) is taken: its error is
+    below dt^4 / 384 max |d^4 e / dt^4| (~1e-11 of |e| at 20001 samples of a few seconds).
+    """
+
+    def __init__(self, m: ExactModel, trajectory, R: np.ndarray, samples: int = 20001) -> None:
+        self.m = m
+        self.t = np.linspace(0.0, float(trajectory.tf), samples)
+        V, _ = np.linalg.qr(R.T)  # (p, k)
+        self.V = V
+        q, qd, _ = trajectory.sample(self.t)
+        k = V.shape[1]
+        self.psi = np.empty((samples, k))
+        self.rate = np.empty((samples, k))
+        rho = np.empty(samples)
+        terms = m.decomposition.terms
+        block = max(1, BLOCK // (16 * max(1, m.p)))
+        for s0 in range(0, samples, block):
+            sl = slice(s0, min(samples, s0 + block))
+            phi, dphi = _values_and_rates(terms, q[sl], qd[sl])
+            self.psi[sl] = _product(phi, V)
+            self.rate[sl] = _product(dphi, V)
+            rho[sl] = np.linalg.norm(phi - _product(self.psi[sl], V.T), axis=1)
+        self.rho = float(rho.max())
+
+    def __call__(self, dk: np.ndarray) -> np.ndarray:
+        dk = np.atleast_2d(dk)
+        c = _product(self.V.T, dk.T)  # (k, rows)
+        e, de = _product(self.psi, c), _product(self.rate, c) * (self.t[1] - self.t[0])
+        best = np.abs(e).max(axis=0)
+        # the cubic Hermite on each interval: h(x) = y0 H00 + m0 H10 + y1 H01 + m1 H11, x in [0, 1]
+        y0, y1, m0, m1 = e[:-1], e[1:], de[:-1], de[1:]
+        a = 6 * y0 + 3 * m0 - 6 * y1 + 3 * m1
+        b = -6 * y0 - 4 * m0 + 6 * y1 - 2 * m1
+        for x in _quadratic_roots(a, b, m0):
+            inside = (x > 0.0) & (x < 1.0)
+            x = np.where(inside, x, 0.0)
+            h = ((2 * x - 3) * x * x + 1) * y0 + ((x - 2) * x + 1) * x * m0 + (3 - 2 * x) * x * x * y1 + (x - 1) * x * x * m1
+            best = np.maximum(best, np.where(inside, np.abs(h), 0.0).max(axis=0))
+        return best + self.rho * np.linalg.norm(dk, axis=1)
+
+
+def _quadratic_roots(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The real roots of a x^2 + b x + c (elementwise; nan where there is none), stably."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = b * b - 4 * a * c
+        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        qq = -0.5 * (b + np.copysign(sq, b))
+        lin = np.abs(a) <= 1e-12 * (np.abs(b) + np.abs(c))
+        r1 = np.where(lin, -c / b, qq / a)
+        r2 = np.where(lin, np.nan, c / qq)
+    return r1, r2
+
+
+def _values_and_rates(terms, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """phi (N, p) at q (N, n) and its time derivative along qd (N, n): phi = M T(f . q), so
+    d phi / dt = (dM/dt) T + M T' (f . qd) with dM/dt = sum_j P_j q_j^(P_j - 1) qd_j prod_(i != j) q_i^P_i."""
+    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
+    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
+    is_sin = np.array([t.trig == "sin" for t in terms])
+    arg = q @ freq.T
+    c, s = np.cos(arg), np.sin(arg)
+    T = np.where(is_sin, s, c)
+    dT = np.where(is_sin, c, -s) * (qd @ freq.T)
+    if not powers.any():
+        return T, dT
+    M = np.ones_like(T)
+    dM = np.zeros_like(T)
+    poly = np.flatnonzero(powers.any(axis=0))
+    for j in poly:
+        pj = powers[:, j]
+        others = np.ones_like(T)
+        for i in poly:
+            if i != j:
+                others *= q[:, i, None] ** powers[:, i]
+        dM += np.where(pj > 0, pj * q[:, j, None] ** np.maximum(pj - 1, 0), 0.0) * qd[:, j, None] * others
+        M *= q[:, j, None] ** pj
+    return M * T, dM * T + M * dT
+
+
 def halton(count: int, dim: int) -> np.ndarray:
     """The first `count` points (count, dim) of the Halton sequence in [0, 1)^dim (skipping 0)."""
     primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53][:dim]

@@ -17,7 +17,7 @@ import numpy as np
 
 from .metric import LARGE, Metric, trajectory_metric, workspace_metric
 from .model import ExactModel, assemble
-from .search import BoxMax, TrajectoryMax
+from .search import BoxMax, SubspaceTrajectoryMax, TrajectoryMax
 
 # A function whose remaining part has a squared norm below this fraction of its
 # original one is (numerically) a combination of those already selected.
@@ -208,7 +208,10 @@ class _Problem:
         else:
             self.coords = self.metric.R @ m.K.T  # (p, r): alpha_m in the metric's orthonormal coordinates
         self.counts = np.count_nonzero(m.K, axis=1)
-        self.search = BoxMax(m) if workspace else TrajectoryMax(m, trajectory)
+        if workspace:
+            self.search = BoxMax(m)
+        else:
+            self.search = SubspaceTrajectoryMax(m, trajectory, self.metric.R) if self.large else TrajectoryMax(m, trajectory)
 
     def rows(self, zeta: int) -> np.ndarray:
         """The set a: coefficients with more than zeta terms (step 1)."""

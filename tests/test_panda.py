@@ -49,3 +49,17 @@ def test_trajectory_simplification_bounds_hold(panda):
     err = np.abs(m.alpha(q) - s.alpha(q)).max(axis=0)
     # the search's own sampling: a maximum between samples rises above it by rounding only (see search.py)
     assert np.all(err <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12 * np.abs(m.K).max())
+
+
+def test_workspace_simplification_bounds_hold(panda):
+    """Over the joint-limit box (the Gram form: p x p, no factor) at zeta = 500: Eq. 9 over the box holds
+    at 20000 fresh random points. (The demo's zeta takes 3064 Gram-row steps: benchmarks/urdf_scale.py.)"""
+    m, _ = panda
+    s = simplify(m, 500, workspace=True)
+    assert s.metric.gram is not None and s.metric.R is None and len(s.selected) == 500
+    lim = m.robot.position_limits
+    q = np.random.default_rng(9).uniform(lim[:, 0], lim[:, 1], (20_000, m.n))
+    err = np.abs(m.alpha(q) - s.alpha(q)).max(axis=0)
+    # the box search is a sampled search with local ascent, not a proof; at fresh points it holds (as on the
+    # other robots, tests/test_bounds.py), with the rounding of the sums on top
+    assert np.all(err <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12 * np.abs(m.K).max())
