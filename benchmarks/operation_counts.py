@@ -30,10 +30,14 @@ from firmware_sim.opsweep import ops_sweep  # noqa: E402
 from generator.control import make_gains  # noqa: E402
 from generator.ir import KINDS  # noqa: E402
 
-ROBOTS = ("bartoszewicz3", "puma560", "ur5")
-# the UR5's light wrist needs gains scaled to its inertia and the Delta C_1 form below Eq. 40 (docs/examples)
-GAINS_FILE = {"ur5": ROOT / "docs" / "examples" / "ur5_gains.toml"}
-DC1 = {"ur5": "alternative"}
+ROBOTS = ("bartoszewicz3", "puma560", "ur5", "panda")
+# the imported arms' light wrists need gains scaled to their inertia and the Delta C_1 form below Eq. 40 (docs/examples)
+GAINS_FILE = {"ur5": ROOT / "docs" / "examples" / "ur5_gains.toml", "panda": ROOT / "docs" / "examples" / "panda_gains.toml"}
+DC1 = {"ur5": "alternative", "panda": "alternative"}
+# The Panda's laws are counted at a few zetas (each of the largest takes a minute to lower): along its
+# trajectory the selection has taken every independent function by zeta ~ 30, and the default zeta
+# (half the largest term count, the demo's rule) is added below.
+ZETAS = {"panda": [1, 2, 4, 8, 16, 32, 64]}
 
 
 def gains_for(name: str, n: int):
@@ -210,7 +214,13 @@ def main() -> int:
     for name in ROBOTS:
         m = generator.exact_model(name)
         traj = generator.load_trajectory(generator.default_trajectory(name))
-        results[name] = ops_sweep(m, traj, gains_for(name, m.n), say=lambda s: print(name, s, flush=True), dc1=DC1.get(name, "k"))
+        zetas = ZETAS.get(name)
+        if zetas is not None:
+            from generator.control.factory import default_zeta
+
+            zetas = sorted(set(zetas) | {default_zeta(m)})
+        results[name] = ops_sweep(m, traj, gains_for(name, m.n), zetas=zetas, say=lambda s: print(name, s, flush=True),
+                                  dc1=DC1.get(name, "k"))
     fig, ax = plt.subplots(figsize=(7, 4))
     regrouped = {}
     for name, res in results.items():
@@ -235,9 +245,12 @@ def main() -> int:
            "(direct cos/sin of each joint combination, or angle-sum recurrences on the single joints).", "",
            f"Law: Eq. 34 on the simplified model with the Eq. 9 bounds of the trajectory simplification, the paper's gains "
            f"(W = 40I, P_qq = 4I, Ω = I), T_s = {DT * 1e3:g} ms, from 0.2 rad initial error, nominal payload, along the robot's "
-           "default trajectory (the UR5, imported from its URDF: the gains of `docs/examples/ur5_gains.toml`, the paper's "
-           "scaled by its inertia matrix, and the Delta C_1 form below Eq. 40, since its light wrist makes the paper's "
-           "gains and k I unstable at any T_s >= 1 ms). Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
+           "default trajectory (the UR5 and the Panda, imported from their URDFs: the gains of `docs/examples/ur5_gains.toml` "
+           "and `docs/examples/panda_gains.toml`, the paper's scaled by the inertia matrix, and the Delta C_1 form below "
+           "Eq. 40, since their light wrists make the paper's gains and k I unstable at any T_s >= 1 ms). The Panda at a few "
+           "ζ only: its basis has 13257 functions and d11 alone 6129 terms, so the basis form costs hundreds of thousands of "
+           "operations at the default ζ, against about two thousand for the exact law's recursion. "
+           "Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
            "![operations against ζ](operation-counts.png)", ""]
     from generator.controller import cheapest_exact
 

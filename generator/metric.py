@@ -64,6 +64,30 @@ class Metric:
         """(r, p) <alpha_m, phi_l> for the coefficients alpha = K phi (K (r, p))."""
         return K @ self.gram if self.gram is not None else (self.R @ K.T).T @ self.R
 
+    def fits(self, cols, K: np.ndarray, counts) -> dict[int, np.ndarray]:
+        """{j: (r, j)} the least-squares coefficients of the rows of K (r, p) on the functions cols[:j],
+        for each j in counts (Eq. 8's estimates), from one factorisation of the columns cols.
+
+        The fit on the first j columns of a QR (or Cholesky) factorisation is the leading
+        j x j part of the one on all of them, so every j costs two triangular solves.
+        Householder QR on the factor's columns (Cholesky of the Gram block in the Gram
+        form): stable where the selected functions are nearly dependent, as late in a
+        selection along a trajectory, where the Gram-row recurrences are not.
+        """
+        cols = list(cols)
+        if self.gram is not None:
+            G = self.gram[np.ix_(cols, cols)]
+            C = np.linalg.cholesky(G)  # G = C C^T
+            rhs = self.gram[cols] @ K.T  # (len(cols), r)
+            out = {}
+            for j in counts:
+                y = np.linalg.solve(C[:j, :j], rhs[:j])
+                out[j] = np.linalg.solve(C[:j, :j].T, y).T
+            return out
+        Q, U = np.linalg.qr(self.R[:, cols])
+        rhs = Q.T @ (self.R @ K.T)  # (len(cols), r)
+        return {j: np.linalg.solve(U[:j, :j], rhs[:j]).T for j in counts}
+
     def fit(self, cols, k: np.ndarray) -> np.ndarray:
         """(len(cols),) least-squares coefficients, in this inner product, of k . phi on the functions cols."""
         cols = list(cols)

@@ -418,10 +418,13 @@ class SubspaceTrajectoryMax:
     bounded at each sample by rho(t) |dk|_2 with rho(t) = |phi(q_r(t)) (I - V V^T)|_2,
     measured once, and added. Between samples the maximum of the cubic Hermite
     interpolant of e (values and derivatives at both ends) is taken: its error is
-    below dt^4 / 384 max |d^4 e / dt^4| (~1e-11 of |e| at 20001 samples of a few seconds).
+    below dt^4 / 384 max |d^4 e / dt^4|, about (Omega dt)^4 / 384 of |e| with Omega the
+    fastest phase rate sum_j |f_j| |qd_j| (14 rad/s on the Panda's trajectory: 1e-10 at
+    5001 samples of 5 s, where the plain sampling of TrajectoryMax needs 20001 and a
+    golden-section search).
     """
 
-    def __init__(self, m: ExactModel, trajectory, R: np.ndarray, samples: int = 20001) -> None:
+    def __init__(self, m: ExactModel, trajectory, R: np.ndarray, samples: int = 5001) -> None:
         self.m = m
         self.t = np.linspace(0.0, float(trajectory.tf), samples)
         V, _ = np.linalg.qr(R.T)  # (p, k)
@@ -436,25 +439,33 @@ class SubspaceTrajectoryMax:
         for s0 in range(0, samples, block):
             sl = slice(s0, min(samples, s0 + block))
             phi, dphi = _values_and_rates(terms, q[sl], qd[sl])
-            self.psi[sl] = _product(phi, V)
-            self.rate[sl] = _product(dphi, V)
-            rho[sl] = np.linalg.norm(phi - _product(self.psi[sl], V.T), axis=1)
+            # large products: plain BLAS (`_product` slices the thin ones)
+            self.psi[sl] = phi @ V
+            self.rate[sl] = dphi @ V
+            phi -= self.psi[sl] @ V.T
+            rho[sl] = np.sqrt(np.einsum("kl,kl->k", phi, phi))
         self.rho = float(rho.max())
 
     def __call__(self, dk: np.ndarray) -> np.ndarray:
         dk = np.atleast_2d(dk)
-        c = _product(self.V.T, dk.T)  # (k, rows)
-        e, de = _product(self.psi, c), _product(self.rate, c) * (self.t[1] - self.t[0])
-        best = np.abs(e).max(axis=0)
-        # the cubic Hermite on each interval: h(x) = y0 H00 + m0 H10 + y1 H01 + m1 H11, x in [0, 1]
-        y0, y1, m0, m1 = e[:-1], e[1:], de[:-1], de[1:]
-        a = 6 * y0 + 3 * m0 - 6 * y1 + 3 * m1
-        b = -6 * y0 - 4 * m0 + 6 * y1 - 2 * m1
-        for x in _quadratic_roots(a, b, m0):
-            inside = (x > 0.0) & (x < 1.0)
-            x = np.where(inside, x, 0.0)
-            h = ((2 * x - 3) * x * x + 1) * y0 + ((x - 2) * x + 1) * x * m0 + (3 - 2 * x) * x * x * y1 + (x - 1) * x * x * m1
-            best = np.maximum(best, np.where(inside, np.abs(h), 0.0).max(axis=0))
+        c = self.V.T @ dk.T  # (k, rows)
+        e, de = self.psi @ c, (self.rate @ c) * (self.t[1] - self.t[0])
+        v = np.abs(e)
+        best = v.max(axis=0)
+        # The cubic Hermite on each interval, h(x) = y0 H00 + m0 H10 + y1 H01 + m1 H11 on [0, 1], is at
+        # most max(|y0|, |y1|) + 4/27 (|m0| + |m1|) (max |H10| = max |H11| = 4/27): only the intervals
+        # where that reaches the sampled maximum can hold a larger value, and only they are solved.
+        dm = np.abs(de)
+        k, col = np.nonzero(np.maximum(v[:-1], v[1:]) + (4.0 / 27.0) * (dm[:-1] + dm[1:]) > best)
+        if len(k):
+            y0, y1, m0, m1 = e[k, col], e[k + 1, col], de[k, col], de[k + 1, col]
+            a = 6 * y0 + 3 * m0 - 6 * y1 + 3 * m1
+            b = -6 * y0 - 4 * m0 + 6 * y1 - 2 * m1
+            for x in _quadratic_roots(a, b, m0):
+                inside = (x > 0.0) & (x < 1.0)
+                x = np.where(inside, x, 0.0)
+                h = ((2 * x - 3) * x * x + 1) * y0 + ((x - 2) * x + 1) * x * m0 + (3 - 2 * x) * x * x * y1 + (x - 1) * x * x * m1
+                np.maximum.at(best, col, np.where(inside, np.abs(h), 0.0))
         return best + self.rho * np.linalg.norm(dk, axis=1)
 
 

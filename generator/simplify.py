@@ -141,11 +141,15 @@ def select(f: np.ndarray, a: np.ndarray, omega: np.ndarray, steps: int) -> tuple
 
 
 # In the Gram form the remaining norms come from a subtraction, accurate to rounding of
-# the original norm, so dependence is judged at this fraction instead of DEPENDENT.
-GRAM_DEPENDENT = 1e-13
+# the original norm, so dependence is judged at this fraction of a function's energy
+# instead of DEPENDENT (a residual of 1e-5 of its norm: past it the recurrences' rounding,
+# amplified by 1 / residual, would decide the selection).
+GRAM_DEPENDENT = 1e-10
+# Steps between recomputations of the Gram form's Eq. 5 numerators from their definition.
+REFRESH = 16
 
 
-def select_gram(metric: Metric, inner: np.ndarray, omega: np.ndarray, steps: int, keep) -> tuple[list[int], dict[int, np.ndarray]]:
+def select_gram(metric: Metric, inner: np.ndarray, omega: np.ndarray, steps: int, keep, K: np.ndarray) -> tuple[list[int], dict[int, np.ndarray]]:
     """The selection of `select`, for large p: from rows of the Gram matrix, never all of it.
 
     inner (r, p) = <alpha_m, phi_l> for the coefficients to simplify. Each step is one
@@ -153,45 +157,51 @@ def select_gram(metric: Metric, inner: np.ndarray, omega: np.ndarray, steps: int
     selected function, L_j[l] = <q_j, phi_l> = (M[u_j, l] - sum_{i<j} L_i[u_j] L_i[l]) / sqrt(d_j),
     and then <phi_l^(j), phi_l^(j)> = <phi_l, phi_l> - sum_{i<=j} L_i[l]^2 and
     <alpha_m^(j), phi_l^(j)> = <alpha_m, phi_l> - sum_{i<=j} <alpha_m, q_i> L_i[l] (Eqs. 6-7
-    in this form). A step costs (j + r) p, not r p^2. Returns the selected indices and,
-    for each step count j in `keep`, the estimates (r, j) with the first j functions, on them (Eq. 8).
+    in this form). Eq. 5's numerator sum_m omega_m <alpha_m^(j), phi_l^(j)>^2 is updated by
+    the same expansion, so a step reads `inner` once (one matrix-vector product) and
+    costs (j + r) p; every REFRESH steps it is recomputed from its definition, so that
+    what the subtractions round off does not build up. Returns the selected indices and,
+    for each step count j in `keep`, the estimates (r, j) of the coefficients K (r, p) with the
+    first j functions, on them (Eq. 8), from `Metric.fits` (the recurrences' own estimates lose
+    accuracy as the selected functions become nearly dependent).
     """
-    p = inner.shape[1]
+    r, p = inner.shape
+    steps = min(steps, p)
     keep = set(int(j) for j in keep)
     norm0 = metric.norms()
     norms = norm0.copy()
-    proj = np.array(inner, dtype=float)
-    L = np.zeros((min(steps, p), p))
-    A = np.zeros((inner.shape[0], min(steps, p)))  # <alpha_m, q_j>
-    T = np.zeros((min(steps, p), min(steps, p)))  # q_j = sum_i T[j, i] phi_{selected[i]}
+    inner = np.asarray(inner, dtype=float)
+    L = np.zeros((steps, p))
+    A = np.zeros((r, steps))  # <alpha_m, q_j>
     free = np.ones(p, dtype=bool)
     selected: list[int] = []
-    out: dict[int, np.ndarray] = {}
-    for j in range(min(steps, p)):
+    num = None
+    for j in range(steps):
         free &= norms > GRAM_DEPENDENT * np.maximum(norm0, 1e-300)
         if not free.any():
             break
+        if j % REFRESH == 0:
+            proj = inner - A[:, :j] @ L[:j]
+            num = omega @ (proj * proj)
         with np.errstate(divide="ignore", invalid="ignore"):
-            R = omega @ np.where(free, proj**2 / norms, 0.0)  # Eqs. 3, 5
+            R = num / norms  # Eqs. 3, 5
         R[~free] = -np.inf
         best = R.max()
         u = int(np.flatnonzero(R >= best - TIE * abs(best))[0])
         d = np.sqrt(norms[u])
         L[j] = (metric.rows(u)[0] - L[:j, u] @ L[:j]) / d
-        A[:, j] = proj[:, u] / d  # Eq. 4
-        T[j, j] = 1.0 / d
-        T[j, :j] = -(L[:j, u] @ T[:j, :j]) / d
+        A[:, j] = (inner[:, u] - A[:, :j] @ L[:j, u]) / d  # Eq. 4
         selected.append(u)
         free[u] = False
         norms -= L[j] ** 2
-        proj -= np.outer(A[:, j], L[j])  # Eq. 7
+        # sum_m w_m (P_ml - A_mj L_jl)^2 with P = inner - A[:, :j] L[:j]  (Eq. 7)
+        wa = omega * A[:, j]
+        cross = wa @ inner - (wa @ A[:, :j]) @ L[:j]
+        num = num - 2.0 * L[j] * cross + (wa @ A[:, j]) * L[j] ** 2
     keep.add(len(selected))  # a run that stopped early serves the larger zetas with all it found
-    for k in sorted(keep):
-        if k <= len(selected):
-            out[k] = A[:, :k] @ T[:k, :k]  # Eq. 8, in the original basis: on the functions selected[:k]
+    counts = sorted(j for j in keep if 0 < j <= len(selected))
+    out = metric.fits(selected, K, counts) if counts else {}  # Eq. 8, in the original basis: on selected[:j]
     return selected, out
-
-
 
 
 class _Problem:
@@ -222,14 +232,15 @@ class _Problem:
         (selected, at(j) -> (len(rows), j) the estimates with the first j functions, on them)."""
         steps = max(zetas)
         if self.large:
-            sel, kept = select_gram(self.metric, self.inner[rows], omega, steps, zetas)
+            sel, kept = select_gram(self.metric, self.inner[rows], omega, steps, zetas, self.m.K[rows])
             return sel, kept.__getitem__
         sel, hist = select(self.metric.R, self.coords[:, rows], omega, steps)
         return sel, lambda j: hist[j - 1][:, sel[:j]]
 
     def estimates(self, zetas: list[int], per_coefficient: bool) -> dict[int, tuple]:
-        """The paper's estimates: zeta -> (rows, selected, values, per-row selections or None), with
-        values[i] row i's coefficients on its functions (per[i], or selected when shared).
+        """The paper's estimates: zeta -> (rows, selected, values, per-row selections or None, token), with
+        values[i] row i's coefficients on its functions (per[i], or selected when shared); zetas with
+        equal tokens have the same estimates (a run that ended before them).
 
         The set a only changes where zeta crosses a coefficient's term count, and
         for a fixed a the greedy selection for zeta is the first zeta steps of the
@@ -251,7 +262,7 @@ class _Problem:
                     per.append(tuple(sel[:j]))
                     values.append(at(j)[0] if j else np.zeros(0))
                 order = list(dict.fromkeys(u for sel in per for u in sel))  # first use, row by row
-                out[z] = (rows, order, values, tuple(per))
+                out[z] = (rows, order, values, tuple(per), (tuple(rows), tuple(per)))
             return out
         groups: dict[tuple[int, ...], list[int]] = {}
         for z in zetas:
@@ -260,12 +271,12 @@ class _Problem:
             rows = np.array(rows_t, dtype=int)
             if not len(rows):
                 for z in zs:
-                    out[z] = (rows, [], [], None)
+                    out[z] = (rows, [], [], None, ())
                 continue
             sel, at = self._select(rows, self.metric.omega[rows], zs)
             for z in zs:
                 j = min(z, len(sel))
-                out[z] = (rows, sel[:j], list(at(j)) if j else [np.zeros(0)] * len(rows), None)
+                out[z] = (rows, sel[:j], list(at(j)) if j else [np.zeros(0)] * len(rows), None, (rows_t, j))
         return out
 
 
@@ -295,22 +306,26 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
     found: dict = {}  # the Eq. 9 errors of estimates already searched (zetas past a run's end share them)
     prev: dict[int, tuple] = {}  # row -> (fit, estimate, error) at zeta - 1
     for z in chain:
-        rows, sel, values, per = est[z]
-        fit = [per[i] if per is not None else tuple(int(u) for u in sel) for i in range(len(rows))]
+        rows, sel, values, per, token = est[z]
+        shared = tuple(int(u) for u in sel) if per is None else None
+        fit = list(per) if per is not None else [shared] * len(rows)
         values = list(values)
         err = np.zeros(len(m.coefficients))
         if len(rows):
-            key = (tuple(rows), tuple(fit), b"".join(v.tobytes() for v in values))
-            if key not in found:
-                found[key] = prob.search(m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values))  # Eq. 9
-            err[rows] = found[key]
+            if token not in found:
+                found[token] = prob.search(m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values))  # Eq. 9
+            err[rows] = found[token]
         if monotone:
             # An estimate of zeta - 1 that uses only functions still selected is a
             # valid estimate for zeta; keep it where its certified bound is smaller.
+            allowed_shared = set(shared) if per is None else None
             for i, r in enumerate(rows):
-                allowed = set(per[i]) if per is not None else set(sel)
-                if r in prev and prev[r][2] < err[r] and {c for c, v in zip(*prev[r][:2]) if v} <= allowed:
-                    fit[i], values[i], err[r] = prev[r]
+                last = prev.get(int(r))
+                if last is None or not last[2] < err[r]:
+                    continue
+                allowed = set(per[i]) if per is not None else allowed_shared
+                if {c for c, v in zip(last[0], last[1]) if v} <= allowed:
+                    fit[i], values[i], err[r] = last
             prev = {int(r): (fit[i], values[i], err[r]) for i, r in enumerate(rows)}
         out[z] = Simplified(m, z, prob.metric.domain, tuple(int(u) for u in sel), tuple(int(r) for r in rows), tuple(values),
                             prob.metric.omega[rows], per, tuple(fit), prob.metric, prob.trajectory,
@@ -319,7 +334,7 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
 
 
 def simplify(m: ExactModel, zeta: int, trajectory=None, *, workspace: bool = False, per_coefficient: bool = False,
-             monotone: bool = True, nodes: int = 4000, friction_uncertainty=0.0, errors=None,
+             monotone: bool | None = None, nodes: int = 4000, friction_uncertainty=0.0, errors=None,
              payload: tuple[float, float] | None = None) -> Simplified:
     """The paper's simplification with zeta functions, along a trajectory or over the workspace.
 
@@ -334,7 +349,10 @@ def simplify(m: ExactModel, zeta: int, trajectory=None, *, workspace: bool = Fal
     a coefficient keeps the estimate it had at zeta - 1 when that one uses only
     functions still selected and has a smaller maximum error: a least-squares fit
     on more functions has a smaller mean-square error but can have a larger
-    maximum, and the maximum is what the controller's bounds use.
+    maximum, and the maximum is what the controller's bounds use. monotone=None (the
+    default) is True up to metric.LARGE basis functions and False above: the chain costs
+    one maximum search per zeta below this one (over the Panda's workspace, 3064 box
+    searches of 13257 functions for the default zeta).
 
     bounds (see `generator.bounds`):
       "alpha" (r,)   delta alpha_max of Eq. 9 for every coefficient (0 for the exact
@@ -349,6 +367,7 @@ def simplify(m: ExactModel, zeta: int, trajectory=None, *, workspace: bool = Fal
     from . import bounds as eqs  # the bounds build on Simplified
 
     zeta = _check_zeta(m, zeta)
+    monotone = m.p <= LARGE if monotone is None else monotone
     s = _run(_Problem(m, trajectory, workspace, nodes), [zeta], per_coefficient, monotone)[zeta]
     widest, source = s.bounds["alpha"], "Eq. 9"
     if errors is not None:
@@ -374,7 +393,13 @@ def sweep(m: ExactModel, trajectory=None, *, workspace: bool = False, per_coeffi
 
     zetas = list(range(1, m.p + 1)) if zetas is None else [_check_zeta(m, z) for z in zetas]
     out = _run(_Problem(m, trajectory, workspace, nodes), zetas, per_coefficient, monotone)
+    shared: dict[bytes, dict] = {}  # zetas with the same Eq. 9 errors share their (read-only) matrices
     for s in out.values():
-        s.bounds.update(eqs.model_bounds(s))
+        key = s.bounds["alpha"].tobytes()
+        if key not in shared:
+            shared[key] = eqs.model_bounds(s)
+            for v in shared[key].values():
+                v.flags.writeable = False
+        s.bounds.update(shared[key])
         s.bounds["source"] = "Eq. 9"
     return [out[z] for z in zetas]

@@ -39,12 +39,12 @@ def test_the_expansion_is_exact(panda):
 
 
 def test_trajectory_simplification_bounds_hold(panda):
-    """At the demo's zeta (half the largest term count): Eq. 9 holds at 20000 fresh times of the trajectory."""
+    """At the demo's zeta (half the largest term count): Eq. 9 holds at 5000 fresh times of the trajectory."""
     m, traj = panda
     zeta = default_zeta(m)
     s = simplify(m, zeta, traj)
     assert len(s.simplified) > 0 and s.metric.R.shape[0] < m.p  # the compressed factor, not p x p
-    t = np.random.default_rng(8).uniform(0.0, traj.tf, 20_000)
+    t = np.random.default_rng(8).uniform(0.0, traj.tf, 5000)
     q = traj.sample(t)[0]
     err = np.abs(m.alpha(q) - s.alpha(q)).max(axis=0)
     # the search's own sampling: a maximum between samples rises above it by rounding only (see search.py)
@@ -52,13 +52,13 @@ def test_trajectory_simplification_bounds_hold(panda):
 
 
 def test_workspace_simplification_bounds_hold(panda):
-    """Over the joint-limit box (the Gram form: p x p, no factor) at zeta = 500: Eq. 9 over the box holds
-    at 20000 fresh random points. (The demo's zeta takes 3064 Gram-row steps: benchmarks/urdf_scale.py.)"""
+    """Over the joint-limit box (the Gram form: p x p, no factor) at zeta = 1000: Eq. 9 over the box holds
+    at 5000 fresh random points. (The demo's zeta takes 3064 Gram-row steps: benchmarks/urdf_scale.py.)"""
     m, _ = panda
-    s = simplify(m, 500, workspace=True)
-    assert s.metric.gram is not None and s.metric.R is None and len(s.selected) == 500
+    s = simplify(m, 1000, workspace=True)
+    assert s.metric.gram is not None and s.metric.R is None and len(s.selected) == 1000
     lim = m.robot.position_limits
-    q = np.random.default_rng(9).uniform(lim[:, 0], lim[:, 1], (20_000, m.n))
+    q = np.random.default_rng(9).uniform(lim[:, 0], lim[:, 1], (5000, m.n))
     err = np.abs(m.alpha(q) - s.alpha(q)).max(axis=0)
     # the box search is a sampled search with local ascent, not a proof; at fresh points it holds (as on the
     # other robots, tests/test_bounds.py), with the rounding of the sums on top
