@@ -256,18 +256,47 @@ def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term
     return out, scale
 
 
+def _arrays(terms: tuple[Term, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The terms' frequencies (p, n) as floats, powers (p, n) and which are sines (p,)."""
+    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
+    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
+    return freq, powers, np.array([t.trig == "sin" for t in terms])
+
+
 def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:
     """phi(q): (p,) for q (n,), or (N, p) for q (N, n)."""
     q = np.asarray(q, dtype=float)
-    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
-    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
-    is_sin = np.array([t.trig == "sin" for t in terms])
+    freq, powers, is_sin = _arrays(terms)
     out = np.empty(q.shape[:-1] + (len(terms),))
     out[..., ~is_sin] = np.cos(q @ freq[~is_sin].T)
     out[..., is_sin] = np.sin(q @ freq[is_sin].T)
     for j in np.flatnonzero(powers.any(axis=0)):  # prismatic coordinates only
         out *= q[..., j, None] ** powers[:, j]
     return out
+
+
+def evaluate_rates(terms: tuple[Term, ...], q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """phi (N, p) at q (N, n) and its time derivative along qd (N, n): phi = M T(f . q), so
+    d phi / dt = (dM/dt) T + M T' (f . qd) with dM/dt = sum_j P_j q_j^(P_j - 1) qd_j prod_(i != j) q_i^P_i."""
+    freq, powers, is_sin = _arrays(terms)
+    arg = q @ freq.T
+    c, s = np.cos(arg), np.sin(arg)
+    T = np.where(is_sin, s, c)
+    dT = np.where(is_sin, c, -s) * (qd @ freq.T)
+    if not powers.any():
+        return T, dT
+    M = np.ones_like(T)
+    dM = np.zeros_like(T)
+    poly = np.flatnonzero(powers.any(axis=0))
+    for j in poly:
+        pj = powers[:, j]
+        others = np.ones_like(T)
+        for i in poly:
+            if i != j:
+                others *= q[:, i, None] ** powers[:, i]
+        dM += np.where(pj > 0, pj * q[:, j, None] ** np.maximum(pj - 1, 0), 0.0) * qd[:, j, None] * others
+        M *= q[:, j, None] ** pj
+    return M * T, dM * T + M * dT
 
 
 def evaluate_derivatives(terms: tuple[Term, ...], q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -277,9 +306,7 @@ def evaluate_derivatives(terms: tuple[Term, ...], q: np.ndarray) -> tuple[np.nda
     the product rule with dT = T'(f.q) f, d2T = T''(f.q) f f^T.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
-    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
-    is_sin = np.array([t.trig == "sin" for t in terms])
+    freq, powers, is_sin = _arrays(terms)
     arg = q @ freq.T
     c, s = np.cos(arg), np.sin(arg)
     T = np.where(is_sin, s, c)

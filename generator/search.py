@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .basis import evaluate_derivatives
+from .basis import evaluate_derivatives, evaluate_rates
 from .model import ExactModel
 
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
@@ -438,7 +438,7 @@ class SubspaceTrajectoryMax:
         block = max(1, BLOCK // (16 * max(1, m.p)))
         for s0 in range(0, samples, block):
             sl = slice(s0, min(samples, s0 + block))
-            phi, dphi = _values_and_rates(terms, q[sl], qd[sl])
+            phi, dphi = evaluate_rates(terms, q[sl], qd[sl])
             # large products: plain BLAS (`_product` slices the thin ones)
             self.psi[sl] = phi @ V
             self.rate[sl] = dphi @ V
@@ -479,32 +479,6 @@ def _quadratic_roots(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.nd
         r1 = np.where(lin, -c / b, qq / a)
         r2 = np.where(lin, np.nan, c / qq)
     return r1, r2
-
-
-def _values_and_rates(terms, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """phi (N, p) at q (N, n) and its time derivative along qd (N, n): phi = M T(f . q), so
-    d phi / dt = (dM/dt) T + M T' (f . qd) with dM/dt = sum_j P_j q_j^(P_j - 1) qd_j prod_(i != j) q_i^P_i."""
-    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
-    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
-    is_sin = np.array([t.trig == "sin" for t in terms])
-    arg = q @ freq.T
-    c, s = np.cos(arg), np.sin(arg)
-    T = np.where(is_sin, s, c)
-    dT = np.where(is_sin, c, -s) * (qd @ freq.T)
-    if not powers.any():
-        return T, dT
-    M = np.ones_like(T)
-    dM = np.zeros_like(T)
-    poly = np.flatnonzero(powers.any(axis=0))
-    for j in poly:
-        pj = powers[:, j]
-        others = np.ones_like(T)
-        for i in poly:
-            if i != j:
-                others *= q[:, i, None] ** powers[:, i]
-        dM += np.where(pj > 0, pj * q[:, j, None] ** np.maximum(pj - 1, 0), 0.0) * qd[:, j, None] * others
-        M *= q[:, j, None] ** pj
-    return M * T, dM * T + M * dT
 
 
 def halton(count: int, dim: int) -> np.ndarray:
