@@ -249,7 +249,11 @@ def main() -> int:
            "and `docs/examples/panda_gains.toml`, the paper's scaled by the inertia matrix, and the Delta C_1 form below "
            "Eq. 40, since their light wrists make the paper's gains and k I unstable at any T_s >= 1 ms). The Panda at a few "
            "ζ only: its basis has 13257 functions and d11 alone 6129 terms, so the basis form costs hundreds of thousands of "
-           "operations at the default ζ, against about two thousand for the exact law's recursion. "
+           "operations at the default ζ, against about two thousand for the exact law's recursion. Along its trajectory the "
+           "Panda's simplified laws diverge from ζ = 16 on (RMS inf): fitted on a 5 s curve through a 7-dimensional box, the "
+           "estimates combine functions that are nearly dependent along it (at the default ζ, coefficients up to 66 against 1.1 in the exact "
+           "model), exact on the curve and wrong off it, where the loop starts 0.2 rad away; the workspace simplification "
+           "does not do this (docs/simplify.md, large bases). "
            "Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
            "![operations against ζ](operation-counts.png)", ""]
     from generator.controller import cheapest_exact
