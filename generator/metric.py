@@ -202,17 +202,21 @@ def workspace_gram(m: ExactModel) -> np.ndarray:
         code = (powers * width + freq) @ stride  # (p,) one index per term; sums of two stay in range
         minus = (powers * width - freq) @ stride
         off = int(fmax * stride.sum())
+        # The mean of x^P exp(-i F x) is the conjugate of that of x^P exp(i F x), so of the four sign
+        # pairs two are the conjugates of the others: with E+ = E(f_a + f_b), E- = E(f_a - f_b),
+        # cos cos = Re(E+ + E-) / 2, sin sin = Re(E- - E+) / 2, sin cos = Im(E+ + E-) / 2, cos sin = Im(E+ - E-) / 2
+        # (a constant is the cosine of frequency 0).
         gram = np.zeros((p, p))
         block = max(1, (1 << 22) // p)
+        sb = is_sin[None, :]
         for a0 in range(0, p, block):
             a = slice(a0, min(p, a0 + block))
-            part = np.zeros((a.stop - a0, p), dtype=complex)
-            for sa, ca_ in ((1, 0), (-1, 1)):
-                ia = code[a] if sa > 0 else minus[a]
-                for sb, cb in ((1, 0), (-1, 1)):
-                    ib = code if sb > 0 else minus
-                    part += c[a, ca_][:, None] * c[:, cb][None, :] * full[ia[:, None] + ib[None, :] + off]
-            gram[a] = part.real
+            plus = full[code[a, None] + code[None, :] + off]
+            diff = full[code[a, None] + minus[None, :] + off]
+            sa = is_sin[a, None]
+            both_cos, both_sin = plus.real + diff.real, diff.real - plus.real
+            sin_cos, cos_sin = plus.imag + diff.imag, plus.imag - diff.imag
+            gram[a] = 0.5 * np.where(sa, np.where(sb, both_sin, sin_cos), np.where(sb, cos_sin, both_cos))
         return _symmetrised(gram)
     gram = np.zeros((p, p))
     block = max(1, (1 << 22) // max(1, p * n))
