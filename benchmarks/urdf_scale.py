@@ -64,7 +64,7 @@ if {workspace!r}:
     s = simplify(m, zeta, workspace=True)
 else:
     s = simplify(m, zeta, generator.load_trajectory(generator.default_trajectory({arm!r}), m.robot))
-print(json.dumps({{"seconds": time.perf_counter() - t, "rss_mb": rss(), "zeta": zeta, "simplified": len(s.simplified),
+print(json.dumps({{"seconds": time.perf_counter() - t, "rss_mb": rss(), "zeta": int(zeta), "simplified": len(s.simplified),
                   "functions": len(s.selected), "largest_bound": float(s.bounds["alpha"].max())}}))
 """
 
