@@ -190,13 +190,13 @@ def workspace_gram(m: ExactModel) -> np.ndarray:
     n = freq.shape[1]
     p = len(terms)
     # Every product's mean is prod_j table[j, P_j, F_j]. Where the whole tensor of those
-    # products fits, it is formed once (in the same order of factors) and each pair is one
-    # look-up; otherwise the factors are gathered pair by pair, in blocks of rows.
+    # products fits, it is formed once and each pair is two look-ups; otherwise the
+    # factors are gathered pair by pair, in blocks of rows (the two agree to 1e-16).
     width = 2 * fmax + 1
     sizes = [(2 * int(powers[:, j].max(initial=0)) + 1) * width for j in range(n)]
     if np.prod(sizes, dtype=float) <= TENSOR:
         full = np.ones(1, dtype=complex)
-        for j in range(n):  # joint 1's factor first, as in the pairwise product below
+        for j in range(n):
             full = np.multiply.outer(full, table[j, : sizes[j] // width].reshape(-1)).reshape(-1)
         stride = np.array([int(np.prod(sizes[j + 1 :])) for j in range(n)], dtype=np.int64)  # C order
         code = (powers * width + freq) @ stride  # (p,) one index per term; sums of two stay in range

@@ -114,7 +114,6 @@ class Printer:
         if len(body) <= SEGMENT:
             return []
         count = -(-len(body) // SEGMENT)
-        home = {ins.out: k // SEGMENT for k, ins in enumerate(body)}
         last: dict[int, int] = {}
         for k, ins in enumerate(body):
             for a in ins.args:
@@ -134,11 +133,13 @@ class Printer:
                 heapq.heappush(free, slot)
             chunk = body[part * SEGMENT : (part + 1) * SEGMENT]
             self._local = {ins.out for ins in chunk}
-            stmts, used = [], set()
+            stmts, used, touches_w = [], set(), False
             for ins in chunk:
                 stmts.append(f"const {real} t{ins.out} = {self.expression(ins)};")
                 used.update(str(a.ref) for a in ins.args if a.kind == "in")
+                touches_w |= any(a.kind == "t" and a.ref not in self._local for a in ins.args)
                 if last.get(ins.out, part) > part:
+                    touches_w = True
                     slot = heapq.heappop(free) if free else size
                     size = max(size, slot + 1)
                     self._slot[ins.out] = slot
@@ -146,8 +147,7 @@ class Printer:
                     stmts.append(f"w[{slot}] = t{ins.out};")
             used_params = {self.names[u].split("->")[0] for u in used}
             unused = [f"(void){a};" for a in ("s",) + _ARRAYS if a not in used_params]
-            if not any(a.kind == "t" and a.ref in self._slot and a.ref not in self._local for ins in chunk for a in ins.args) \
-                    and not any(last.get(ins.out, part) > part for ins in chunk):
+            if not touches_w:
                 unused.append("(void)w;")
             lines += [f"{P.upper()}_PART {P}_part{part}({params})", "{", *[f"    {x}" for x in unused + stmts], "}", ""]
         self._local = None

@@ -34,8 +34,8 @@ def test_the_expansion_is_exact(panda):
     q = np.random.default_rng(7).uniform(-2 * np.pi, 2 * np.pi, (300, m.n))
     exact = _coefficients(m, q)
     scale = np.maximum(1.0, np.abs(exact).max(axis=0))
-    # 2 ROUNDING: what the 1e-11 noise cut drops, summed (as for the other robots, tests/test_model.py)
-    assert np.all(np.abs(m.alpha(q) - exact) <= 2 * ROUNDING * np.abs(m.K).sum(axis=1) + 1e-12 * scale)
+    # 2 ROUNDING of the scale, as for the other robots (tests/test_model.py; measured here: 7.4e-15)
+    assert (np.abs(m.alpha(q) - exact) / scale).max() < 2 * ROUNDING
 
 
 def test_trajectory_simplification_bounds_hold(panda):
