@@ -285,7 +285,7 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     law, m, traj = rebuild(report)
     checks = []
     gen = render(law, report["law"], scalar, prefix, traj, report["ops_exact"], selection=report.get("selection"),
-                 trig=report.get("trig", "libm"))
+                 trig=report.get("trig", "libm"), tables=report.get("tables", "auto"))
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix, scalar)

@@ -218,6 +218,12 @@ def _generate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--trig", "libm", "lut with --scalar q (fixed point has no libm)")
     if args.scalar == "q" and args.workspace:
         raise InputError("command line", "--scalar", "q", "a trajectory with fixed point (its range analysis runs on it)")
+    from .controller import TABLES
+
+    if args.tables not in TABLES:
+        raise InputError("command line", "--tables", args.tables, " or ".join(TABLES))
+    if args.scalar == "q" and args.tables == "always":
+        raise InputError("command line", "--tables", "always", "auto or never with --scalar q (fixed point is straight-line)")
     prefix = check_prefix(args.prefix) if args.prefix else default_prefix(m.robot.name)
     traj = None if args.workspace else _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
@@ -235,7 +241,7 @@ def _generate(args: argparse.Namespace) -> None:
     if args.law == "exact":
         from .controller import cheapest_exact
 
-        law, built = cheapest_exact(m, g)
+        law, built = cheapest_exact(m, g, "never" if args.scalar == "q" else args.tables)
     elif args.budget is not None or args.max_ops is not None:
         law, selection = _pick(args, m, g, traj)
     else:
@@ -249,8 +255,9 @@ def _generate(args: argparse.Namespace) -> None:
             raise InputError("command line", "--dt", g.dt, f"a sampling period the loop is stable at (spectral radius "
                              f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
     # the exact law is already the cheapest form: its own counts are ops_exact
-    gen = (render(law, args.law, args.scalar, prefix, traj, built=built, trig=args.trig) if args.law == "exact"
-           else render(law, args.law, args.scalar, prefix, traj, exact_ops(law), selection=selection, trig=args.trig))
+    gen = (render(law, args.law, args.scalar, prefix, traj, built=built, trig=args.trig, tables=args.tables) if args.law == "exact"
+           else render(law, args.law, args.scalar, prefix, traj, exact_ops(law), selection=selection, trig=args.trig,
+                       tables=args.tables))
     paths = write(gen, args.out)
     ops = gen.report["ops"]
     print(f"wrote {', '.join(str(p) for p in paths)}")
@@ -456,6 +463,8 @@ def parser() -> argparse.ArgumentParser:
                    "k > sum Delta C_ij) or alternative (-SG(s) Delta C |s|, below Eq. 40: no extra linear gain)")
     s.add_argument("--trig", help="libm (default for double and float) or lut: sin and cos from a 1025-entry table, "
                    "linearly interpolated (always for q)")
+    s.add_argument("--tables", default="auto", help="the basis form as loops over constant tables: auto (default: above "
+                   "20000 nonzero coefficients, where unrolled C takes gcc minutes), always, or never")
     s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")
     s.add_argument("--payload-range", type=float, nargs=2, metavar=("LO", "HI"), help="last-link mass scales for Eq. 44")
     s.add_argument("--gains", help="a gains TOML file")

@@ -8,7 +8,9 @@ simplified one. Candidates:
   Christoffel symbols by automatic differentiation of them: the same C), or from
   the basis expansion (alpha = K phi, then Eq. 1's multipliers);
 - the basis functions by direct cos/sin of each joint combination, or from sin/cos
-  of the single joints by angle-sum recurrences (cos(A + B) = cA cB - sA sB, ...).
+  of the single joints by angle-sum recurrences (cos(A + B) = cA cB - sA sB, ...);
+- above TABLE nonzero coefficients, the basis form as table stages instead (`ir.Basis`,
+  `ir.Product`): the recurrences and alpha = K phi as loops over constant tables.
 Each candidate is lowered and counted; the cheapest in estimated cycles (`ir.CYCLES`) is emitted.
 """
 from __future__ import annotations
@@ -22,6 +24,13 @@ from . import ir
 from .control import ExactAdaptiveLaw, ExactLaw, SimplifiedAdaptiveLaw, SimplifiedLaw
 from .control.exact import model_terms
 from .recursive import christoffel_terms, slotine_li_terms
+
+# Nonzero coefficients of K over the used functions above which the basis form is built as table
+# stages: unrolled, each is a statement of C, and a step of 10^5 statements takes gcc minutes
+# (the Panda's 360762-statement step at the demo's zeta: 4.5 min at -O2, > 15 min under the
+# sanitizers), while the tables compile in seconds. Below it the straight line is cheaper: CSE.
+TABLE = 20000
+TABLES = ("auto", "always", "never")
 
 
 @dataclass
@@ -95,6 +104,77 @@ def _tracking(g, q, qd, qr, qdr, qddr):
     return qe, qde, qde + P12 @ qe, qddr - P12 @ qde, qdr - P12 @ qe
 
 
+def _forms(K: np.ndarray, used: list[int], tables: str) -> tuple[str, ...]:
+    """The basis-form candidates for the coefficients K over the used functions (see TABLE)."""
+    if tables not in TABLES:
+        raise ValueError(f"build: tables = {tables!r}: expected one of {', '.join(TABLES)}")
+    big = int(np.count_nonzero(K[:, used])) > TABLE
+    return ("table",) if tables == "always" or (tables == "auto" and big) else ("direct", "recurrence")
+
+
+def _table_stages(m, K: np.ndarray, used: list[int]) -> tuple[tuple[ir.Basis, ir.Product], list[ca.SX], ca.SX]:
+    """The table stages of alpha = K phi over the used functions, the coefficients as SX (the product's
+    array, or 0 for a row without a used function) and that array's symbol."""
+    n = m.n
+    terms = [m.decomposition.terms[l] for l in used]
+    joints = sorted({j for t in terms for j, f in enumerate(t.freq) if f})
+    where = {j: i for i, j in enumerate(joints)}
+    node: dict[tuple[int, ...], int] = {tuple([0] * n): 0}
+    parent, step = [0], [0]
+
+    def index(freq: tuple[int, ...]) -> int:  # as _trig: peel one unit of the last joint
+        if freq not in node:
+            j = max(i for i, f in enumerate(freq) if f)
+            unit = 1 if freq[j] > 0 else -1
+            rest = list(freq)
+            rest[j] -= unit
+            p = index(tuple(rest))
+            node[freq] = len(parent)
+            parent.append(p)
+            step.append(where[j] + (0 if unit > 0 else len(joints)))
+        return node[freq]
+
+    trig = [2 * index(tuple(t.freq)) + (t.trig == "sin") for t in terms]
+    entry, monomials = {}, []
+    for l, t, e in zip(used, terms, trig):
+        if any(t.powers):
+            entry[l] = 2 * len(parent) + len(monomials)
+            monomials.append((e, tuple(int(p) for p in t.powers)))
+        else:
+            entry[l] = e
+    start, col, value, rows = [0], [], [], []
+    for r in range(K.shape[0]):
+        nz = sorted((entry[l], float(K[r, l])) for l in used if K[r, l] != 0.0)
+        if nz:
+            rows.append(r)
+            col += [c for c, _ in nz]
+            value += [v for _, v in nz]
+            start.append(len(col))
+    basis = ir.Basis("phi", "q", tuple(joints), tuple(parent), tuple(step), tuple(monomials))
+    product = ir.Product("alpha", "phi", tuple(start), tuple(col), tuple(value))
+    sym = ca.SX.sym("alpha", len(rows))
+    alpha = [ca.SX(0)] * K.shape[0]
+    for k, r in enumerate(rows):
+        alpha[r] = sym[k]
+    return (basis, product), alpha, sym
+
+
+def _basis_candidates(name: str, m, K: np.ndarray, used: list[int], ins, e, rest: ca.SX, tables: str) -> dict:
+    """The basis-form candidates of D a + C v + B qd + G + rest (rest: the law's other terms), lowered."""
+    q, qd = ins[0][1], ins[1][1]
+    a, v = e[3], e[4]
+    out = {}
+    for form in _forms(K, used, tables):
+        if form == "table":
+            stages, alpha, sym = _table_stages(m, K, used)
+            tau = _multiplied(m.indices, m.n, alpha, qd, v, a) + ca.DM(m.B) @ qd + rest
+            out["basis-table"] = (ir.lower(name, ins + [("alpha", sym)], [("tau", tau)], stages), 0, np.zeros(0))
+        else:
+            tau = _basis_model(m, K, used, q, qd, a, v, form == "recurrence") + rest
+            out["basis-" + form] = (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))
+    return out
+
+
 def _basis_model(m, K: np.ndarray, used: list[int], q, qd, a, v, recurrence: bool) -> ca.SX:
     terms = [m.decomposition.terms[l] for l in used]
     phi_used = _trig(terms, q, recurrence)
@@ -126,8 +206,11 @@ def _best(cands: dict[str, tuple[ir.Program, int, np.ndarray]]) -> Built:
     return Built(prog, form, counted, size, init)
 
 
-def build(law, name: str = "step") -> Built:
-    """Lower a law object of generator.control to the cheapest of its candidate forms."""
+def build(law, name: str = "step", tables: str = "auto") -> Built:
+    """Lower a law object of generator.control to the cheapest of its candidate forms.
+
+    tables: "auto" builds the basis form as table stages above TABLE nonzero coefficients,
+    "always" or "never" regardless (the adaptive laws' regressors are always straight-line)."""
     g = law.gains
     n = law.n
     q, qd, qr, qdr, qddr = _symbols(n)
@@ -146,10 +229,7 @@ def build(law, name: str = "step") -> Built:
         cands["lagrange"] = (ir.lower(name, ins, [("tau", lag + feedback)]), 0, np.zeros(0))
         rnea = christoffel_terms(m.robot, m.B, q, qd, a, v)
         cands["recursive"] = (ir.lower(name, ins, [("tau", rnea + feedback)]), 0, np.zeros(0))
-        used = list(range(m.p))
-        for rec in (False, True):
-            tau = _basis_model(m, m.K, used, q, qd, a, v, rec) + feedback
-            cands["basis-" + ("recurrence" if rec else "direct")] = (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))
+        cands.update(_basis_candidates(name, m, m.K, list(range(m.p)), ins, e, feedback, tables))
         return _best(cands)
     if isinstance(law, ExactAdaptiveLaw):
         m = law.model
@@ -177,20 +257,17 @@ def build(law, name: str = "step") -> Built:
     if isinstance(law, SimplifiedLaw):
         sm = law.simplified
         m = sm.model
-        used = sm.used_functions()
-        for rec in (False, True):
-            tau = _basis_model(m, sm.K, used, q, qd, a, v, rec) - ca.DM(law._gain) @ s + ca.DM(g.Pqq) @ qe + _robust(law, e, qd, qddr)
-            cands["basis-" + ("recurrence" if rec else "direct")] = (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))
-        return _best(cands)
+        rest = -ca.DM(law._gain) @ s + ca.DM(g.Pqq) @ qe + _robust(law, e, qd, qddr)
+        return _best(_basis_candidates(name, m, sm.K, sm.used_functions(), ins, e, rest, tables))
     raise TypeError(f"build: {type(law).__name__} is not a control law")
 
 
-def cheapest_exact(m, gains) -> tuple[ExactLaw, Built]:
+def cheapest_exact(m, gains, tables: str = "auto") -> tuple[ExactLaw, Built]:
     """The exact law (Eq. 16) in whichever C factorisation lowers to fewer estimated cycles."""
     best = None
     for coriolis in ("christoffel", "slotine-li"):
         law = ExactLaw(m, gains, coriolis)
-        b = build(law)
+        b = build(law, tables=tables)
         key = (b.candidates[b.form]["cycles"], b.candidates[b.form]["total"])
         if best is None or key < best[0]:
             best = (key, law, b)

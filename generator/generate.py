@@ -17,7 +17,7 @@ import numpy as np
 
 from . import __version__
 from .control import SimplifiedLaw
-from .controller import Built, build
+from .controller import TABLES, Built, build
 from .errors import InputError
 from .fixed import FixedPrinter, analyse, envelope, lut_error, quantise
 from .ir import KINDS
@@ -56,7 +56,7 @@ def _ops_line(ops: dict) -> str:
 
 def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None,
            exact_ops: dict | None = None, built: Built | None = None, selection: dict | None = None,
-           trig: str = "libm", envelope_q: dict | None = None) -> Generated:
+           trig: str = "libm", envelope_q: dict | None = None, tables: str = "auto") -> Generated:
     """Lower the law, print it, and prepare every file and the report (nothing is written).
 
     trajectory: the one the law was designed along (recorded for `verify`; None over the
@@ -64,11 +64,17 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     built: the law already lowered (`controller.build`), if the caller has it;
     selection: how a pruned controller was picked (`zetagen generate --budget`), for the report;
     trig: "libm" or "lut" (a sine table; fixed point always uses one); envelope_q: the fixed-point
-    operating envelope {input: (lo (n,), hi (n,))} (default: `fixed.envelope` of the trajectory).
+    operating envelope {input: (lo (n,), hi (n,))} (default: `fixed.envelope` of the trajectory);
+    tables: the basis form as table stages, "auto" (above `controller.TABLE` nonzeros), "always" or
+    "never" (fixed point is always straight-line: its range analysis is per statement).
     """
     m = law.model if hasattr(law, "model") else law.simplified.model
     prefix = check_prefix(prefix or default_prefix(m.robot.name))
-    built = built if built is not None else build(law, prefix + "_step")
+    if tables not in TABLES:
+        raise InputError("command line", "--tables", tables, " or ".join(TABLES))
+    if scalar == "q":
+        tables = "never"
+    built = built if built is not None else build(law, prefix + "_step", tables)
     prog = built.program
     g = law.gains
     real = f"{prefix}_real"
@@ -108,7 +114,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
               "dt": g.dt, "W": g.W, "Pqq": g.Pqq, "Omega": g.Omega, "Ptheta": np.asarray(g.ptheta_spec, dtype=float),
               "boundary_layer": getattr(law, "boundary_layer", None), "payload_range": g.payload_range, "trajectory": traj_id,
               "domain": getattr(simplified, "domain", None), "pruning": pruning, "trig": trig,
-              "dc1": getattr(law, "dc1", None)}
+              "dc1": getattr(law, "dc1", None), "tables": tables}
     digest = _digest(inputs)
     ntheta = built.state_size
     if fixed is not None:
@@ -148,6 +154,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
         "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
         "fixed": None if fixed is None else _fixed_report(fixed), "trig": trig, "dc1": getattr(law, "dc1", None),
+        "tables": tables,
     }
     files["report.json"] = json.dumps(report, indent=2, sort_keys=True) + "\n"
     return Generated(prefix, files, report, built)

@@ -5,6 +5,13 @@ common-subexpression elimination (`casadi.cse`) it is lowered to a typed,
 straight-line list of single assignments: every instruction computes one new
 temporary from operands that are earlier temporaries, input elements or
 constants. The printers and the operation counter read only this.
+
+A step over a large basis also has table stages, run before the straight-line
+body: `Basis` (the basis functions by angle-sum recurrences over a table of
+joint combinations) and `Product` (a constant sparse matrix times a vector:
+alpha = K phi). Each fills a named array that later stages and the body read
+as an input; printed as loops over constant tables, they keep the C (and its
+compile time) proportional to the tables, not to an unrolled statement each.
 """
 from __future__ import annotations
 
@@ -48,16 +55,65 @@ class Instr:
 
 
 @dataclass(frozen=True)
+class Basis:
+    """A table stage: cos and sin of integer joint combinations by angle sums, then the basis functions.
+
+    Node 0 is the zero combination (cos 1, sin 0); node k > 0 is node parent[k] plus one unit of a
+    joint: step[k] indexes the joints' (cos, sin) pairs, the first len(joints) for +1 unit and the
+    next len(joints) (the sine negated) for -1. The array `name` holds cos, sin of node k at 2k, 2k + 1,
+    then one entry per monomial (trig entry, powers of the joints): that entry times prod q_j^power_j.
+    """
+
+    name: str
+    angles: str  # the input vector of joint angles
+    joints: tuple[int, ...]  # the joints whose cos and sin the nodes use
+    parent: tuple[int, ...]  # per node; parent[0] = 0 is unused
+    step: tuple[int, ...]
+    monomials: tuple[tuple[int, tuple[int, ...]], ...] = ()
+
+    @property
+    def size(self) -> int:
+        return 2 * len(self.parent) + len(self.monomials)
+
+    def ops(self) -> dict[str, int]:
+        J, N = len(self.joints), len(self.parent) - 1
+        return {"cos": J, "sin": J, "add": J + 2 * N,  # the negated sines, then c = cp cj - sp sj, s = sp cj + cp sj
+                "mul": 4 * N + sum(sum(p) for _, p in self.monomials)}
+
+
+@dataclass(frozen=True)
+class Product:
+    """A table stage: out[r] = sum of value[i] source[col[i]] over start[r] <= i < start[r + 1] (no empty row)."""
+
+    name: str
+    source: str
+    start: tuple[int, ...]
+    col: tuple[int, ...]
+    value: tuple[float, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.start) - 1
+
+    def ops(self) -> dict[str, int]:
+        return {"mul": len(self.value), "add": len(self.value) - self.size}
+
+
+@dataclass(frozen=True)
 class Program:
     name: str
-    inputs: tuple[tuple[str, int], ...]  # (name, size)
+    inputs: tuple[tuple[str, int], ...]  # (name, size): the step's arguments
     outputs: tuple[tuple[str, int], ...]
     body: tuple[Instr, ...]
     writes: tuple[tuple[str, int, Operand], ...]  # output name, index, value
+    stages: tuple[Basis | Product, ...] = ()  # run before the body, which reads their arrays as inputs
 
     def ops(self) -> dict[str, int]:
         """Operations per evaluation by kind (KINDS) and their total."""
         out = dict.fromkeys(KINDS, 0)
+        for stage in self.stages:
+            for k, v in stage.ops().items():
+                out[k] += v
         for ins in self.body:
             out[_KIND[ins.op]] += _COUNT.get(ins.op, 1)
         out["total"] = sum(out[k] for k in KINDS)
@@ -72,8 +128,11 @@ class Program:
 _KIND = {op: kind for op, kind in _OPS.values()}
 
 
-def lower(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]]) -> Program:
-    """CSE the outputs and lower the SX function to a Program (dense vectors; structural zeros become 0)."""
+def lower(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]],
+          stages: tuple[Basis | Product, ...] = ()) -> Program:
+    """CSE the outputs and lower the SX function to a Program (dense vectors; structural zeros become 0).
+
+    An input named like a stage is that stage's array, not an argument of the step."""
     outs = [ca.cse(ca.densify(e)) for _, e in outputs]
     f = ca.Function(name, [e for _, e in inputs], outs)
     in_names = [n for n, _ in inputs]
@@ -103,7 +162,41 @@ def lower(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, c
     for n, size in sizes_out:
         for i in range(size):
             full.append((n, i, writes.get((n, i), Operand("const", 0.0))))
-    return Program(name, tuple((n, int(e.numel())) for n, e in inputs), sizes_out, tuple(body), tuple(full))
+    local = {st.name for st in stages}
+    args = tuple((n, int(e.numel())) for n, e in inputs if n not in local)
+    return Program(name, args, sizes_out, tuple(body), tuple(full), tuple(stages))
+
+
+def run_stage(stage: Basis | Product, values: dict) -> list[float]:
+    """One table stage in Python (double), in the order of operations of its C loop."""
+    import math
+
+    if isinstance(stage, Product):
+        src = values[stage.source]
+        out = []
+        for r in range(stage.size):
+            lo, hi = stage.start[r], stage.start[r + 1]
+            acc = stage.value[lo] * src[stage.col[lo]]
+            for i in range(lo + 1, hi):
+                acc = acc + stage.value[i] * src[stage.col[i]]
+            out.append(acc)
+        return out
+    q = values[stage.angles]
+    jc = [math.cos(float(q[j])) for j in stage.joints]
+    js = [math.sin(float(q[j])) for j in stage.joints]
+    jc, js = jc + jc, js + [-v for v in js]
+    phi = [1.0, 0.0]
+    for k in range(1, len(stage.parent)):
+        cp, sp = phi[2 * stage.parent[k]], phi[2 * stage.parent[k] + 1]
+        cj, sj = jc[stage.step[k]], js[stage.step[k]]
+        phi += [cp * cj - sp * sj, sp * cj + cp * sj]
+    for entry, powers in stage.monomials:
+        v = phi[entry]
+        for j, pw in enumerate(powers):
+            for _ in range(pw):
+                v = v * float(q[j])
+        phi.append(v)
+    return phi
 
 
 def evaluate(program: Program, values: dict[str, list[float]], temps: bool = False):
@@ -113,6 +206,9 @@ def evaluate(program: Program, values: dict[str, list[float]], temps: bool = Fal
     import math
 
     t: list[float] = []
+    values = dict(values)
+    for stage in program.stages:
+        values[stage.name] = run_stage(stage, values)
 
     def val(o: Operand) -> float:
         if o.kind == "t":

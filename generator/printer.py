@@ -10,7 +10,7 @@ import heapq
 
 import numpy as np
 
-from .ir import Instr, Operand, Program
+from .ir import Basis, Instr, Operand, Product, Program
 
 _CALLS = {"sqrt": "sqrt", "sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "pow": "pow",
           "atan2": "atan2", "atan": "atan", "fabs": "fabs", "fmin": "fmin", "fmax": "fmax"}
@@ -62,7 +62,7 @@ class Printer:
                 return f"w[{self._slot[o.ref]}]"
             return f"t{o.ref}"
         if o.kind == "in":
-            return f"{self.names[o.ref]}[{o.index}]"
+            return f"{self.names.get(o.ref, o.ref)}[{o.index}]"  # not named: a stage's local array
         return literal(o.ref, self.scalar)
 
     def expression(self, ins: Instr) -> str:
@@ -94,13 +94,23 @@ class Printer:
         raise NotImplementedError(f"printer: no C form for {op}")
 
     def body(self, program: Program) -> list[str]:
-        """The step's statements; for a step longer than SEGMENT, the declaration of the
-        parts' array and the calls of the parts (`parts` prints them; call it first)."""
+        """The step's statements, after the calls of its table stages (`helpers` prints them); for a
+        step longer than SEGMENT, the declaration of the parts' array and the calls of the parts
+        (`parts` prints them; call it first)."""
+        head = [f"{self.real} {st.name}[{st.size}];" for st in program.stages]
+        for st in program.stages:
+            src = st.angles if isinstance(st, Basis) else st.source
+            head.append(f"{self.prefix}_{st.name}({self.names.get(src, src)}, {st.name});")
         if len(program.body) <= SEGMENT:
-            return [f"const {self.real} t{ins.out} = {self.expression(ins)};" for ins in program.body]
+            return head + [f"const {self.real} t{ins.out} = {self.expression(ins)};" for ins in program.body]
         count = -(-len(program.body) // SEGMENT)
-        args = ", ".join(("s",) + _ARRAYS + ("w",))
-        return [f"{self.real} w[{self._size}];"] + [f"{self.prefix}_part{k}({args});" for k in range(count)]
+        args = ", ".join(("s",) + self._arrays(program) + ("w",))
+        return head + [f"{self.real} w[{self._size}];"] + [f"{self.prefix}_part{k}({args});" for k in range(count)]
+
+    @staticmethod
+    def _arrays(program: Program) -> tuple[str, ...]:
+        """The arrays a part of a split step receives: the step's, then the table stages'."""
+        return _ARRAYS + tuple(st.name for st in program.stages)
 
     def parts(self, program: Program) -> list[str]:
         """The static functions of a step longer than SEGMENT statements (none for a shorter one).
@@ -127,7 +137,8 @@ class Printer:
         ending: dict[int, list[int]] = {}
         lines: list[str] = []
         real, P = self.real, self.prefix
-        params = f"const {P}_state *s, " + ", ".join(f"const {real} {a}[]" for a in _ARRAYS) + f", {real} w[]"
+        arrays = self._arrays(program)
+        params = f"const {P}_state *s, " + ", ".join(f"const {real} {a}[]" for a in arrays) + f", {real} w[]"
         for part in range(count):
             for slot in ending.pop(part - 1, []):  # the users of these ran in the part before
                 heapq.heappush(free, slot)
@@ -145,8 +156,8 @@ class Printer:
                     self._slot[ins.out] = slot
                     ending.setdefault(last[ins.out], []).append(slot)
                     stmts.append(f"w[{slot}] = t{ins.out};")
-            used_params = {self.names[u].split("->")[0] for u in used}
-            unused = [f"(void){a};" for a in ("s",) + _ARRAYS if a not in used_params]
+            used_params = {self.names.get(u, u).split("->")[0] for u in used}
+            unused = [f"(void){a};" for a in ("s",) + arrays if a not in used_params]
             if not touches_w:
                 unused.append("(void)w;")
             lines += [f"{P.upper()}_PART {P}_part{part}({params})", "{", *[f"    {x}" for x in unused + stmts], "}", ""]
@@ -165,13 +176,77 @@ class Printer:
     def includes(self, program: Program) -> list[str]:
         """The headers the printed step needs: math.h unless the sine table leaves no libm call."""
         lut = ("sin", "cos") if self.trig == "lut" else ()
-        if self.trig == "lut" and not any(i.op in _CALLS and i.op not in lut for i in program.body):
+        calls = [i.op for i in program.body] + ["cos" for st in program.stages if isinstance(st, Basis) and st.joints]
+        if not any(op in _CALLS and op not in lut for op in calls):
             return []
         return ["math.h"]
 
     def helpers(self, program: Program) -> list[str]:
-        """The sine table and its interpolation, when trig = "lut" and the step has sin or cos."""
-        if self.trig != "lut" or not any(i.op in ("sin", "cos") for i in program.body):
+        """The sine table and its interpolation (when trig = "lut" and the step has sin or cos), then the
+        table stages' tables and functions."""
+        return self._lut(program) + [line for st in program.stages for line in self._stage(st)]
+
+    def _table(self, name: str, ctype: str, items: list[str], per_row: int = 8) -> list[str]:
+        rows = [", ".join(items[i:i + per_row]) + "," for i in range(0, len(items), per_row)]
+        return [f"static const {ctype} {self.prefix}_{name}[{len(items)}] = {{", *[f"    {r}" for r in rows], "};"]
+
+    def _index(self, name: str, values) -> list[str]:
+        """A table of indices in the narrowest unsigned type that holds them (C99's minimum ranges)."""
+        top = max(values, default=0)
+        ctype = "unsigned char" if top <= 255 else "unsigned short" if top <= 65535 else "unsigned long"
+        return self._table(name, ctype, [f"{v}u" for v in values], 16)
+
+    def _stage(self, st: Basis | Product) -> list[str]:
+        """A table stage: its constant tables, then a static function that fills its array in loops."""
+        P, real, S = self.prefix, self.real, self.scalar
+        if isinstance(st, Product):
+            R = st.size
+            lines = [f"/* {st.name} = a constant sparse matrix ({R} rows, {len(st.value)} nonzeros) times {st.source} */",
+                     *self._index(f"{st.name}_start", st.start), *self._index(f"{st.name}_col", st.col),
+                     *self._table(f"{st.name}_value", S, [literal(v, S) for v in st.value], 4), "",
+                     f"static void {P}_{st.name}(const {real} {st.source}[], {real} {st.name}[])", "{",
+                     "    unsigned long r, i;", f"    for (r = 0u; r < {R}u; ++r) {{",
+                     f"        {real} acc = {P}_{st.name}_value[{P}_{st.name}_start[r]] * {st.source}[{P}_{st.name}_col[{P}_{st.name}_start[r]]];",
+                     f"        for (i = {P}_{st.name}_start[r] + 1u; i < {P}_{st.name}_start[r + 1u]; ++i) {{",
+                     f"            acc = acc + {P}_{st.name}_value[i] * {st.source}[{P}_{st.name}_col[i]];", "        }",
+                     f"        {st.name}[r] = acc;", "    }", "}", ""]
+            return lines
+        J, N, x, y = len(st.joints), len(st.parent), st.name, st.angles
+        lines = [f"/* {x}[2k], {x}[2k + 1]: cos and sin of joint combination k ({N}), each by one angle sum from an",
+                 "   earlier one (parent, and the joint's cos and sin: +1 unit, or -1 with the sine negated) */",
+                 *self._index(f"{x}_parent", st.parent), *self._index(f"{x}_step", st.step)]
+        if st.monomials:
+            lines += [*self._index(f"{x}_entry", [e for e, _ in st.monomials]),
+                      *self._index(f"{x}_power", [p for _, pw in st.monomials for p in pw])]
+        one, zero = literal(1.0, S), literal(0.0, S)
+        lines += ["", f"static void {P}_{x}(const {real} {y}[], {real} {x}[])", "{"]
+        if J:
+            lines.append(f"    {real} jc[{2 * J}], js[{2 * J}];")
+        elif not st.monomials:
+            lines.append(f"    (void){y};")
+        lines.append("    unsigned long k;" if not st.monomials else "    unsigned long k, j, e;")
+        for i, j in enumerate(st.joints):
+            c = self.expression(Instr(-1, "cos", (Operand("in", y, j),)))
+            sn = self.expression(Instr(-1, "sin", (Operand("in", y, j),)))
+            lines += [f"    jc[{i}] = {c};", f"    js[{i}] = {sn};"]
+        for i in range(J):
+            lines += [f"    jc[{J + i}] = jc[{i}];", f"    js[{J + i}] = -js[{i}];"]
+        lines += [f"    {x}[0] = {one};", f"    {x}[1] = {zero};", f"    for (k = 1u; k < {N}u; ++k) {{",
+                  f"        const {real} cp = {x}[2u * {P}_{x}_parent[k]];",
+                  f"        const {real} sp = {x}[2u * {P}_{x}_parent[k] + 1u];",
+                  f"        const {real} cj = jc[{P}_{x}_step[k]];", f"        const {real} sj = js[{P}_{x}_step[k]];",
+                  f"        {x}[2u * k] = cp * cj - sp * sj;", f"        {x}[2u * k + 1u] = sp * cj + cp * sj;", "    }"]
+        if st.monomials:
+            n = len(st.monomials[0][1])
+            lines += [f"    for (k = 0u; k < {len(st.monomials)}u; ++k) {{", f"        {real} v = {x}[{P}_{x}_entry[k]];",
+                      f"        for (j = 0u; j < {n}u; ++j) {{",
+                      f"            for (e = 0u; e < {P}_{x}_power[{n}u * k + j]; ++e) {{", f"                v = v * {y}[j];",
+                      "            }", "        }", f"        {x}[{2 * N}u + k] = v;", "    }"]
+        return lines + ["}", ""]
+
+    def _lut(self, program: Program) -> list[str]:
+        trig = any(i.op in ("sin", "cos") for i in program.body) or any(isinstance(st, Basis) and st.joints for st in program.stages)
+        if self.trig != "lut" or not trig:
             return []
         from .fixed import LUT_BITS, lut_error
 
