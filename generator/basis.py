@@ -263,16 +263,30 @@ def _arrays(terms: tuple[Term, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return freq, powers, np.array([t.trig == "sin" for t in terms])
 
 
+class Functions:
+    """Basis functions with their frequency arrays built once: a control law evaluates them every step
+    (building the arrays of the Panda's 3064 functions took longer than evaluating them)."""
+
+    def __init__(self, terms: tuple[Term, ...]) -> None:
+        freq, self.powers, self.is_sin = _arrays(tuple(terms))
+        self.size = len(self.is_sin)
+        self._cos_freq, self._sin_freq = freq[~self.is_sin].T.copy(), freq[self.is_sin].T.copy()
+        self._poly = np.flatnonzero(self.powers.any(axis=0))  # prismatic coordinates only
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """phi(q): (p,) for q (n,), or (N, p) for q (N, n)."""
+        q = np.asarray(q, dtype=float)
+        out = np.empty(q.shape[:-1] + (self.size,))
+        out[..., ~self.is_sin] = np.cos(q @ self._cos_freq)
+        out[..., self.is_sin] = np.sin(q @ self._sin_freq)
+        for j in self._poly:
+            out *= q[..., j, None] ** self.powers[:, j]
+        return out
+
+
 def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:
     """phi(q): (p,) for q (n,), or (N, p) for q (N, n)."""
-    q = np.asarray(q, dtype=float)
-    freq, powers, is_sin = _arrays(terms)
-    out = np.empty(q.shape[:-1] + (len(terms),))
-    out[..., ~is_sin] = np.cos(q @ freq[~is_sin].T)
-    out[..., is_sin] = np.sin(q @ freq[is_sin].T)
-    for j in np.flatnonzero(powers.any(axis=0)):  # prismatic coordinates only
-        out *= q[..., j, None] ** powers[:, j]
-    return out
+    return Functions(terms)(q)
 
 
 def evaluate_rates(terms: tuple[Term, ...], q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

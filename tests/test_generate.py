@@ -3,16 +3,17 @@ import json
 import shutil
 import subprocess
 
+import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROBOTS, ROOT
 
 import generator
 from firmware_sim.cbuild import CController
 from firmware_sim.verify import check_compilers, check_op_count, verify
 from generator import ir
 from generator.control import make_gains
-from generator.control.factory import make_law
+from generator.control.factory import default_zeta, make_law
 from generator.controller import build
 from generator.generate import exact_ops, render, write
 from generator.printer import literal
@@ -235,3 +236,127 @@ def test_a_long_step_split_into_parts_computes_the_same(arm, name, scalar, tmp_p
         q, qd, qr, qdr, qddr = (rng.uniform(-2, 2, 3) for _ in range(5))
         ta, tb = a.step(sa, q, qd, qr, qdr, qddr), b.step(sb, q, qd, qr, qdr, qddr)
         assert np.array_equal(ta, tb) and (name != "adaptive" or np.array_equal(a.theta(sa), b.theta(sb)))
+
+
+
+def _arm_and_trajectory(robot, tmp_path):
+    """A small shipped robot with its trajectory, or "rp": the prismatic arm (monomials in its basis)."""
+    if robot != "rp":
+        m = generator.exact_model(robot)
+        return m, generator.load_trajectory(generator.default_trajectory(robot), m.robot)
+    from conftest import PRISMATIC_ROBOT
+
+    (tmp_path / "rp.toml").write_text(PRISMATIC_ROBOT)
+    m = generator.exact_model(str(tmp_path / "rp.toml"), use_cache=False)
+    (tmp_path / "t.toml").write_text('kind = "quintic"\nwaypoints = [[0.0, 0.1, 0.0], [0.8, 0.35, -1.0]]\ndurations = [2.0]\n')
+    return m, generator.load_trajectory(tmp_path / "t.toml", m.robot)
+
+
+@pytest.mark.parametrize("robot", ROBOTS + ["rp"])
+def test_table_stages_compute_what_the_straight_line_does(robot, tmp_path):
+    """The table form (ir.Basis, ir.Product) and the unrolled basis form are the same law: on every small
+    shipped robot and the prismatic arm (monomials), ir.evaluate of both agrees to rounding (1e-12 of the
+    torque scale: the straight line's CSE reorders the sums) at 20 random states, for the robust law at the
+    demo's zeta and for the exact law's basis candidate; the counts are the stages' plus the body's."""
+    from generator import controller
+
+    m, traj = _arm_and_trajectory(robot, tmp_path)
+    law = make_law("robust", m, make_gains(m.n, dt=0.002), traj, zeta=default_zeta(m))
+    pairs = [(build(law, tables="always").program, build(law, tables="never").program)]
+    exact = make_law("exact", m, make_gains(m.n, dt=0.002), traj)
+    ins = [(k, ca.SX.sym(k, m.n)) for k in ("q", "qd", "qr", "qdr", "qddr")]
+    e = controller._tracking(exact.gains, *(x for _, x in ins))
+    forms = {}
+    for tables in ("always", "never"):
+        forms.update(controller._basis_candidates("x", m, m.K, list(range(m.p)), ins, e, ca.SX.zeros(m.n), tables))
+    pairs.append((forms["basis-table"][0], forms["basis-recurrence"][0]))
+    rng = np.random.default_rng(5)
+    lim = m.robot.position_limits
+    for table, line in pairs:
+        assert [type(s).__name__ for s in table.stages] == ["Basis", "Product"] and not line.stages
+        counts = ir.Program("body", (), (), table.body, ()).ops()
+        for st in table.stages:
+            for k, v in st.ops().items():
+                counts[k] += v
+                counts["total"] += v
+        assert table.ops() == counts and {n for n, _ in table.inputs} == {"q", "qd", "qr", "qdr", "qddr"}
+        for _ in range(20):
+            q = rng.uniform(lim[:, 0], lim[:, 1])
+            vals = {"q": q, "qd": rng.normal(size=m.n), "qr": q + rng.uniform(-0.1, 0.1, m.n), "qdr": rng.normal(size=m.n),
+                    "qddr": rng.normal(size=m.n)}
+            a, b = np.array(ir.evaluate(table, vals)["tau"]), np.array(ir.evaluate(line, vals)["tau"])
+            assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max())
+
+
+@pytest.mark.parametrize("robot, scalar", [("bartoszewicz3", "double"), ("puma560", "float"), ("rp", "double")])
+def test_a_table_form_controller_verifies(robot, scalar, tmp_path):
+    """The table form through C: strict compiles, the Cortex-M4 build, the instrumented count (the loops
+    execute exactly the stages' counts), the torques against the Python law, the closed loop and the
+    sanitizers; its C is loops over constant tables (no cos of a joint combination)."""
+    m, traj = _arm_and_trajectory(robot, tmp_path)
+    law = make_law("robust", m, make_gains(m.n, dt=0.002), traj, zeta=default_zeta(m))
+    gen = render(law, "robust", scalar, None, traj, exact_ops(law), tables="always")
+    out = tmp_path / "ctl"
+    write(gen, out)
+    src = (out / f"{gen.prefix}.c").read_text()
+    assert gen.report["form"] == "basis-table" and gen.report["tables"] == "always"
+    assert f"static const {scalar} {gen.prefix}_alpha_value[" in src and f"{gen.prefix}_phi(q, phi);" in src
+    assert not any(f"cos{'f' if scalar == 'float' else ''}(t" in line for line in src.splitlines())  # no combination's cos
+    if robot == "rp":  # no shipped trajectory to close the loop on: the C against the law, and the strict compiles
+        assert all(c.passed is not False for c in check_compilers(out, gen.prefix)) and check_op_count(out, gen.report).passed
+        c = CController(out, gen.prefix)
+        rng = np.random.default_rng(6)
+        for _ in range(100):
+            qr = rng.uniform(m.robot.position_limits[:, 0], m.robot.position_limits[:, 1])
+            q, qd, qdr, qddr = qr + rng.uniform(-0.1, 0.1, 3), rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+            a, b = c.step(c.initial_state(), q, qd, qr, qdr, qddr), law.step(law.initial_state(), q, qd, qr, qdr, qddr)
+            assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+        return
+    checks = {c.name: c for c in verify(out)}
+    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    assert checks["operation count"].passed and checks["closed loop"].passed and checks["regenerate"].passed
+
+
+def test_tables_auto_takes_the_table_form_above_TABLE(arm, monkeypatch):
+    """--tables auto: the straight line up to controller.TABLE nonzero coefficients, the tables above."""
+    from generator import controller
+
+    m, traj = arm
+    law = make_law("robust", m, make_gains(3, dt=0.004), traj, zeta=2)
+    nnz = int(np.count_nonzero(law.simplified.K[:, law.simplified.used_functions()]))
+    monkeypatch.setattr(controller, "TABLE", nnz)
+    assert build(law).form in ("basis-direct", "basis-recurrence")
+    monkeypatch.setattr(controller, "TABLE", nnz - 1)
+    assert build(law).form == "basis-table" and build(law, tables="never").form != "basis-table"
+
+
+@pytest.mark.parametrize("args, field", [(["--tables", "sometimes"], "--tables"),
+                                         (["--tables", "always", "--scalar", "q"], "--tables")])
+def test_cli_tables_errors(tmp_path, args, field):
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "generator", "generate", "bartoszewicz3", "--law", "robust", "--zeta", "2",
+                        "--dt", "0.004", *args, "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr and not (tmp_path / "o").exists()
+
+
+def test_a_split_table_form_step_computes_the_same(arm, tmp_path, monkeypatch):
+    """A table-form step whose body is split into parts passes the stages' arrays to them: the same torques."""
+    from generator import printer
+
+    m, traj = arm
+    law = make_law("robust", m, make_gains(3, dt=0.004), traj, zeta=2)
+    whole = render(law, "robust", "double", None, traj, exact_ops(law), tables="always")
+    write(whole, tmp_path / "whole")
+    monkeypatch.setattr(printer, "SEGMENT", 37)
+    split = render(law, "robust", "double", None, traj, exact_ops(law), tables="always")
+    write(split, tmp_path / "split")
+    src = (tmp_path / "split" / f"{split.prefix}.c").read_text()
+    assert src.count(f"_PART {split.prefix}_part") >= 3 and f"const {split.prefix}_real alpha[]" in src
+    assert all(c.passed is not False for c in check_compilers(tmp_path / "split", split.prefix)), "strict compiles"
+    assert check_op_count(tmp_path / "split", split.report).passed
+    a, b = CController(tmp_path / "whole", whole.prefix), CController(tmp_path / "split", split.prefix)
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        q, qd, qr, qdr, qddr = (rng.uniform(-2, 2, 3) for _ in range(5))
+        assert np.array_equal(a.step(a.initial_state(), q, qd, qr, qdr, qddr), b.step(b.initial_state(), q, qd, qr, qdr, qddr))

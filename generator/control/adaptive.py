@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..basis import evaluate
+from ..basis import Functions
 from ..simplify import Simplified
 from .common import check_inputs, tracking
 from .gains import Gains
@@ -41,7 +41,7 @@ class SimplifiedAdaptiveLaw(SimplifiedLaw):
         self.pattern = parameter_pattern(s)
         used = sorted({l for _, l in self.pattern})
         self._used = used
-        self._terms_a = tuple(m.decomposition.terms[l] for l in used)
+        self._phi = Functions(tuple(m.decomposition.terms[l] for l in used))
         pos = {l: i for i, l in enumerate(used)}
         self._rows = np.array([r for r, _ in self.pattern], dtype=int)
         self._cols = np.array([pos[l] for _, l in self.pattern], dtype=int)
@@ -59,7 +59,7 @@ class SimplifiedAdaptiveLaw(SimplifiedLaw):
     def regressor(self, q, qd, a, v) -> np.ndarray:
         """Psi_ (n, dim theta_): D_ a + C_ v + B qd + G_ = Psi_ theta_."""
         U = self._U(qd, v, a)
-        phi = evaluate(self._terms_a, q)
+        phi = self._phi(q)
         psi_model = U[:, self._rows] * phi[self._cols]
         psi_b = np.zeros((self.n, len(self.friction)))
         for c, (i, j) in enumerate(self.friction):

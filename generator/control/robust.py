@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..basis import evaluate
+from ..basis import Functions
 from ..simplify import Simplified
 from .common import Multipliers, check_inputs, switch, tracking
 from .gains import Gains
@@ -49,7 +49,7 @@ class SimplifiedLaw:
         self.k = DC1_MARGIN * float(self.dC.sum())
         self.boundary_layer = gains.boundary_layer if boundary_layer is None else boundary_layer
         used = s.used_functions()
-        self._terms = tuple(m.decomposition.terms[l] for l in used)
+        self._phi = Functions(tuple(m.decomposition.terms[l] for l in used))
         self._K = s.K[:, used]
         self._U = Multipliers(m.indices, m.n)
         self._B = m.B
@@ -60,7 +60,7 @@ class SimplifiedLaw:
 
     def model_terms(self, q, qd, a, v) -> np.ndarray:
         """D_(q) a + C_(q, qd) v + B qd + G_(q) of the simplified model."""
-        alpha = self._K @ evaluate(self._terms, q)
+        alpha = self._K @ self._phi(q)
         return self._U(qd, v, a) @ alpha + self._B @ qd
 
     def robust_terms(self, e, qd, qddr) -> np.ndarray:
