@@ -135,20 +135,22 @@ def _table_stages(m, K: np.ndarray, used: list[int]) -> tuple[tuple[ir.Basis, ir
         return node[freq]
 
     trig = [2 * index(tuple(t.freq)) + (t.trig == "sin") for t in terms]
-    entry, monomials = {}, []
-    for l, t, e in zip(used, terms, trig):
+    entry, monomials = np.empty(len(used), dtype=int), []  # each used function's place in the array
+    for i, (t, e) in enumerate(zip(terms, trig)):
         if any(t.powers):
-            entry[l] = 2 * len(parent) + len(monomials)
+            entry[i] = 2 * len(parent) + len(monomials)
             monomials.append((e, tuple(int(p) for p in t.powers)))
         else:
-            entry[l] = e
+            entry[i] = e
+    Ku = K[:, used]
     start, col, value, rows = [0], [], [], []
     for r in range(K.shape[0]):
-        nz = sorted((entry[l], float(K[r, l])) for l in used if K[r, l] != 0.0)
-        if nz:
+        nz = np.flatnonzero(Ku[r])
+        if nz.size:
+            order = nz[np.argsort(entry[nz], kind="stable")]  # in the array's order: the loads run forward
             rows.append(r)
-            col += [c for c, _ in nz]
-            value += [v for _, v in nz]
+            col += entry[order].tolist()
+            value += Ku[r, order].tolist()
             start.append(len(col))
     basis = ir.Basis("phi", "q", tuple(joints), tuple(parent), tuple(step), tuple(monomials))
     product = ir.Product("alpha", "phi", tuple(start), tuple(col), tuple(value))

@@ -2,8 +2,9 @@
 
 The every-robot tests leave the Panda out (conftest.LARGE_ROBOTS): its basis is ~100 times the PUMA 560's.
 Here: the exact expansion, the simplifier along its trajectory (the compressed-factor form) and over
-the workspace (the Gram form), with their certified bounds checked at fresh points, and a controller
-generated and verified host-in-the-loop.
+the workspace (the Gram form), with their certified bounds checked at fresh points, and a table-form
+controller compiled, counted and checked against the law (the whole `zetagen verify` at the demo's
+zeta, with the closed loop and the sanitizers, takes minutes: benchmarks/panda_controller.py).
 """
 import numpy as np
 import pytest
@@ -51,11 +52,17 @@ def test_trajectory_simplification_bounds_hold(panda):
     assert np.all(err <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12 * np.abs(m.K).max())
 
 
-def test_workspace_simplification_bounds_hold(panda):
+@pytest.fixture(scope="module")
+def workspace(panda):
+    """The workspace simplification at zeta = 1000 (the demo's 3064 takes 100 s: benchmarks/panda_controller.py)."""
+    return simplify(panda[0], 1000, workspace=True)
+
+
+def test_workspace_simplification_bounds_hold(panda, workspace):
     """Over the joint-limit box (the Gram form: p x p, no factor) at zeta = 1000: Eq. 9 over the box holds
-    at 5000 fresh random points. (The demo's zeta takes 3064 Gram-row steps: benchmarks/urdf_scale.py.)"""
+    at 5000 fresh random points."""
     m, _ = panda
-    s = simplify(m, 1000, workspace=True)
+    s = workspace
     assert s.metric.gram is not None and s.metric.R is None and len(s.selected) == 1000
     lim = m.robot.position_limits
     q = np.random.default_rng(9).uniform(lim[:, 0], lim[:, 1], (5000, m.n))
@@ -63,3 +70,30 @@ def test_workspace_simplification_bounds_hold(panda):
     # the box search is a sampled search with local ascent, not a proof; at fresh points it holds (as on the
     # other robots, tests/test_bounds.py), with the rounding of the sums on top
     assert np.all(err <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12 * np.abs(m.K).max())
+
+
+def test_a_table_form_controller_compiles_counts_and_computes_the_law(panda, workspace, tmp_path):
+    """The robust law on the workspace simplification at zeta = 1000 (ONE step of some 10^5 multiply-adds):
+    `--tables auto` takes the table form; the C passes the strict gcc and clang compiles, the instrumented
+    build executes exactly report.json's counts, and the compiled step gives the Python law's torques to
+    1e-10 relative at the trajectory's states and random ones (verify's torque check). The whole
+    `zetagen verify` at the demo's zeta, closed loop and sanitizers included: benchmarks/panda_controller.py."""
+    from firmware_sim.cbuild import CController
+    from firmware_sim.verify import check_compilers, check_op_count, check_torques
+    from generator.control import load_gains, make_gains
+    from generator.control.factory import law_bounds, simplified_law
+    from generator.generate import render, write
+
+    m, traj = panda
+    g0 = load_gains(str(ROOT / "docs" / "examples" / "panda_gains.toml"), m.n)
+    g = make_gains(m.n, g0.W, g0.Pqq, g0.Omega, g0.ptheta_spec, 0.001, g0.boundary_layer, g0.payload_range, g0.source)
+    law = simplified_law("robust", workspace, g, law_bounds("robust", workspace, g, None), None, None, "alternative")
+    gen = render(law, "robust", "double", None, None)
+    assert gen.report["form"] == "basis-table" and gen.report["ops"]["total"] > 50_000
+    write(gen, tmp_path)
+    checks = {c.name: c for c in check_compilers(tmp_path, gen.prefix)}
+    assert checks["gcc strict"].passed and all(c.passed is not False for c in checks.values()), checks
+    count = check_op_count(tmp_path, gen.report)
+    assert count.passed, count.detail
+    torques = check_torques(CController(tmp_path, gen.prefix), law, traj, m, "double", np.random.default_rng(10))
+    assert torques.passed, torques.detail
