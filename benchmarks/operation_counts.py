@@ -28,6 +28,7 @@ import generator  # noqa: E402
 import numpy as np  # noqa: E402
 from firmware_sim.opsweep import ops_sweep  # noqa: E402
 from generator.control import make_gains  # noqa: E402
+from generator.controller import TABLE  # noqa: E402
 from generator.ir import KINDS  # noqa: E402
 
 ROBOTS = ("bartoszewicz3", "puma560", "ur5", "panda")
@@ -242,14 +243,18 @@ def main() -> int:
            "these): `add` additions and subtractions (and negations), `mul`, `div`, `sqrt`, `sin`, `cos`, `call` other libm "
            "calls, `cmp` comparisons, sign (2 each) and abs. \"est. cycles\" weighs them for a Cortex-M4F (`generator.ir.CYCLES`: "
            "add/mul 1, div/sqrt 14, sin/cos 40, other calls 60, cmp 2) and is what picks between the candidate forms "
-           "(direct cos/sin of each joint combination, or angle-sum recurrences on the single joints).", "",
+           "(direct cos/sin of each joint combination, or angle-sum recurrences on the single joints; above "
+           f"{TABLE} nonzero "
+           "coefficients, the same recurrences and alpha = K phi as loops over constant tables, `basis-table`: "
+           "docs/c-api.md).", "",
            f"Law: Eq. 34 on the simplified model with the Eq. 9 bounds of the trajectory simplification, the paper's gains "
            f"(W = 40I, P_qq = 4I, Ω = I), T_s = {DT * 1e3:g} ms, from 0.2 rad initial error, nominal payload, along the robot's "
            "default trajectory (the UR5 and the Panda, imported from their URDFs: the gains of `docs/examples/ur5_gains.toml` "
            "and `docs/examples/panda_gains.toml`, the paper's scaled by the inertia matrix, and the Delta C_1 form below "
            "Eq. 40, since their light wrists make the paper's gains and k I unstable at any T_s >= 1 ms). The Panda at a few "
            "ζ only: its basis has 13257 functions and d11 alone 6129 terms, so the basis form costs hundreds of thousands of "
-           "operations at the default ζ, against about two thousand for the exact law's recursion. Along its trajectory the "
+           "operations at the default ζ, against about two thousand for the exact law's recursion (its robust controller at "
+           "that ζ over the workspace, generated and verified: docs/panda.md). Along its trajectory the "
            "Panda's simplified laws diverge from ζ = 16 on (RMS inf): fitted on a 5 s curve through a 7-dimensional box, the "
            "estimates combine functions that are nearly dependent along it (at the default ζ, coefficients up to 66 against 1.1 in the exact "
            "model), exact on the curve and wrong off it, where the loop starts 0.2 rad away; the workspace simplification "

@@ -117,8 +117,12 @@ def check_compilers(d: Path, prefix: str, scalar: str = "double") -> list[Check]
     return out
 
 
-def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Generator) -> Check:
-    """C against Python at trajectory points (with errors added) and 1000 random states."""
+def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Generator, program=None) -> Check:
+    """C against Python at trajectory points (with errors added) and 1000 random states.
+
+    program: for a step printed with the sine table (trig = "lut"), its IR, evaluated with the table's
+    Python twin (`printer.table_trig`) as the reference: the law itself uses libm's sine, which the
+    table approximates to `fixed.lut_error`; how far the table moves the torques is reported."""
     lim = m.robot.position_limits
     states = []
     if traj is not None:
@@ -130,16 +134,27 @@ def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Gene
         qdr = rng.uniform(-1, 1, m.n) * m.robot.velocity_limits
         qddr = rng.uniform(-1, 1, m.n) * m.robot.acceleration_limits
         states.append((qr + rng.uniform(-0.2, 0.2, m.n), qdr + rng.uniform(-0.5, 0.5, m.n), qr, qdr, qddr))
-    worst = 0.0
+    if program is not None:
+        from generator import ir
+        from generator.printer import table_trig
+
+        sin, cos = table_trig()
+    worst = moved = 0.0
     for q, qd, qr, qdr, qddr in states:
         cs, ps = c.initial_state(), law.initial_state()
         a = c.step(cs, q, qd, qr, qdr, qddr)
         b = law.step(ps, q, qd, qr, qdr, qddr)
+        if program is not None:
+            vals = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
+            out = ir.evaluate(program, vals, sin=sin, cos=cos)
+            moved = max(moved, float(np.abs(np.array(out["tau"]) - b).max() / max(1.0, np.abs(b).max())))
+            b, ps = np.array(out["tau"]), np.array(out.get("theta_next", ps))
         worst = max(worst, float(np.abs(a - b).max() / max(1.0, np.abs(b).max())))
         if ps.size:
             worst = max(worst, float(np.abs(c.theta(cs) - ps).max() / max(1.0, np.abs(ps).max())))
     tol = TOLERANCE[scalar]
-    return Check("torques", worst <= tol, f"{len(states)} states, worst relative difference {worst:.2e} (limit {tol:g})")
+    against = "" if program is None else f" against the IR with the sine table (which moves them {moved:.2e} from the libm law's)"
+    return Check("torques", worst <= tol, f"{len(states)} states, worst relative difference {worst:.2e}{against} (limit {tol:g})")
 
 
 def _loop_trajectory(m, traj):
@@ -163,7 +178,7 @@ def check_sampled(law, traj, m) -> Check:
                  f"slow mode {v.slow:.3g} 1/s, fast mode {v.fast:.3g} 1/s")
 
 
-def check_closed_loop(c: CController, law, traj, m, scalar: str) -> Check:
+def check_closed_loop(c: CController, law, traj, m, scalar: str, trig: str = "libm") -> Check:
     traj = _loop_trajectory(m, traj)
     if traj is None:
         return Check("closed loop", None, "a workspace model of a robot without a shipped trajectory")
@@ -178,7 +193,9 @@ def check_closed_loop(c: CController, law, traj, m, scalar: str) -> Check:
         return Check("closed loop", False, f"{both} (see the sampled-data check)")
     dq = float(np.abs(a.q - b.q).max())
     rms_a, rms_b = float(np.sqrt(np.mean(a.qe**2))), float(np.sqrt(np.mean(b.qe**2)))
-    tol = 1e-6 if scalar == "double" else 1e-2
+    # the sine table moves the torques ~1e-5 of their scale (fixed.lut_error 4.7e-6 per sine), which the
+    # loop turns into ~1e-6 rad (2.5e-6 measured on the PUMA 560): 1e-3 still catches a wrong sine
+    tol = 1e-2 if scalar == "float" else 1e-3 if trig == "lut" else 1e-6
     return Check("closed loop", dq <= tol, f"max |q_C - q_Python| {dq:.2e} rad (limit {tol:g}); RMS q_e {rms_a:.4g} vs {rms_b:.4g} rad")
 
 
@@ -301,9 +318,10 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
         checks.append(check_fixed_loop(c, law, traj, m, doubles))
         checks.append(check_fixed_ranges(law, gen.built.program, doubles, report))
         return checks
-    checks.append(check_torques(c, law, traj, m, scalar, rng))
+    trig = report.get("trig", "libm")
+    checks.append(check_torques(c, law, traj, m, scalar, rng, gen.built.program if trig == "lut" else None))
     checks.append(check_sampled(law, traj, m))
-    checks.append(check_closed_loop(c, law, traj, m, scalar))
+    checks.append(check_closed_loop(c, law, traj, m, scalar, trig))
     return checks
 
 

@@ -167,9 +167,11 @@ def lower(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, c
     return Program(name, args, sizes_out, tuple(body), tuple(full), tuple(stages))
 
 
-def run_stage(stage: Basis | Product, values: dict) -> list[float]:
-    """One table stage in Python (double), in the order of operations of its C loop."""
+def run_stage(stage: Basis | Product, values: dict, sin=None, cos=None) -> list[float]:
+    """One table stage in Python (double), in the order of operations of its C loop (sin, cos: as `evaluate`)."""
     import math
+
+    sin, cos = sin or math.sin, cos or math.cos
 
     if isinstance(stage, Product):
         src = values[stage.source]
@@ -182,8 +184,8 @@ def run_stage(stage: Basis | Product, values: dict) -> list[float]:
             out.append(acc)
         return out
     q = values[stage.angles]
-    jc = [math.cos(float(q[j])) for j in stage.joints]
-    js = [math.sin(float(q[j])) for j in stage.joints]
+    jc = [cos(float(q[j])) for j in stage.joints]
+    js = [sin(float(q[j])) for j in stage.joints]
     jc, js = jc + jc, js + [-v for v in js]
     phi = [1.0, 0.0]
     for k in range(1, len(stage.parent)):
@@ -199,16 +201,18 @@ def run_stage(stage: Basis | Product, values: dict) -> list[float]:
     return phi
 
 
-def evaluate(program: Program, values: dict[str, list[float]], temps: bool = False):
+def evaluate(program: Program, values: dict[str, list[float]], temps: bool = False, sin=None, cos=None):
     """Run a Program in Python (double), for checking the printers against the IR.
 
+    sin, cos: what computes them (default math's; `printer.table_trig` for a step printed with the sine table).
     Returns the outputs {name: list}, and with temps=True also every temporary's value (a list)."""
     import math
 
+    sin, cos = sin or math.sin, cos or math.cos
     t: list[float] = []
     values = dict(values)
     for stage in program.stages:
-        values[stage.name] = run_stage(stage, values)
+        values[stage.name] = run_stage(stage, values, sin, cos)
 
     def val(o: Operand) -> float:
         if o.kind == "t":
@@ -220,7 +224,7 @@ def evaluate(program: Program, values: dict[str, list[float]], temps: bool = Fal
     fns = {
         "add": lambda a, b: a + b, "sub": lambda a, b: a - b, "neg": lambda a: -a, "twice": lambda a: a + a,
         "mul": lambda a, b: a * b, "sq": lambda a: a * a, "div": lambda a, b: a / b, "inv": lambda a: 1.0 / a,
-        "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "tan": math.tan, "exp": math.exp, "log": math.log,
+        "sqrt": math.sqrt, "sin": sin, "cos": cos, "tan": math.tan, "exp": math.exp, "log": math.log,
         "pow": math.pow, "atan2": math.atan2, "atan": math.atan, "fabs": abs,
         "sign": lambda a: (a > 0) - (a < 0), "fmin": min, "fmax": max, "lt": lambda a, b: float(a < b),
         "le": lambda a, b: float(a <= b), "eq": lambda a, b: float(a == b), "ne": lambda a, b: float(a != b),

@@ -39,6 +39,27 @@ def literal(value: float, scalar: str) -> str:
     return f"({text})" if text.startswith("-") else text
 
 
+def table_trig(bits: int | None = None):
+    """(sin, cos) as the double step printed with trig = "lut" computes them: the same table, the same
+    interpolation in the same order of operations (the Python twin `verify` checks that C against)."""
+    from .fixed import LUT_BITS
+
+    B = LUT_BITS if bits is None else bits
+    table = np.sin(2 * np.pi * np.arange(2**B + 1) / 2**B).tolist()  # printed with round-trip digits
+    per_turn = float(literal(1 / (2 * np.pi), "double"))
+
+    def lut(x: float, quarter: float) -> float:
+        turns = x * per_turn + quarter
+        frac = turns - float(int(turns))  # C's (long) cast truncates toward zero, as int()
+        if frac < 0.0:
+            frac += 1.0
+        pos = frac * float(2**B)
+        i = min(int(pos), 2**B - 1)
+        return table[i] + (table[i + 1] - table[i]) * (pos - float(i))
+
+    return (lambda x: lut(x, 0.0)), (lambda x: lut(x, 0.25))
+
+
 class Printer:
     """Prints one Program; `names` maps each input (and output) vector to its C spelling.
 

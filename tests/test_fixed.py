@@ -150,6 +150,40 @@ def test_float_sine_table_verifies_and_meets_its_error(tmp_path):
     assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
 
 
+@needs_gcc
+@pytest.mark.parametrize("tables", ["never", "always"])
+def test_double_sine_table_verifies_against_the_same_table(tmp_path, tables):
+    """A double controller with --trig lut (straight-line and table form) is checked against its IR with the
+    table's Python twin (printer.table_trig): bit for bit, where libm's law differs by ~1e-5 of the torques
+    (more than the double check's 1e-10); a wrong interpolation fails the check."""
+    from firmware_sim.verify import check_torques
+
+    d = tmp_path / "d"
+    r = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--trig", "lut", "--tables", tables,
+                "--dt", "0.004", "--out", str(d))
+    assert r.returncode == 0, r.stderr
+    checks = {c.name: c for c in verify(d)}
+    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    assert "difference 0.00e+00 against the IR with the sine table" in checks["torques"].detail
+    moved = float(checks["torques"].detail.split("moves them ")[1].split()[0])
+    assert 1e-10 < moved <= 1e-3  # the table does move the torques, by about its own error
+    from firmware_sim.verify import rebuild
+    from generator.generate import render
+
+    report = json.loads((d / "report.json").read_text())
+    law, m, traj = rebuild(report)
+    prog = render(law, "robust", "double", None, traj, trig="lut", tables=tables).built.program
+    src = (d / "bartoszewicz3.c").read_text()
+    bad = d.parent / "bad"
+    bad.mkdir()
+    for f in d.iterdir():
+        (bad / f.name).write_text(f.read_text())
+    (bad / "bartoszewicz3.c").write_text(src.replace(" + quarter;", " - quarter;", 1))  # cos turns into -cos
+    assert (bad / "bartoszewicz3.c").read_text() != src
+    wrong = check_torques(CController(bad, "bartoszewicz3"), law, traj, m, "double", np.random.default_rng(0), prog)
+    assert not wrong.passed, wrong.detail
+
+
 @pytest.mark.parametrize("extra, field", [
     (["--law", "robust", "--zeta", "2", "--scalar", "q", "--workspace"], "--scalar"),
     (["--law", "exact", "--scalar", "q", "--trig", "libm"], "--trig"),
