@@ -185,29 +185,26 @@ def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
     assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
 
 
+def _c_equals_law(c: CController, law, m, seed: int) -> None:
+    """The compiled step gives the law's torques to 1e-10 relative at 100 random states near the limits' box."""
+    rng = np.random.default_rng(seed)
+    for _ in range(100):
+        qr = rng.uniform(m.robot.position_limits[:, 0], m.robot.position_limits[:, 1])
+        q, qd, qdr, qddr = qr + rng.uniform(-0.1, 0.1, m.n), rng.normal(size=m.n), rng.normal(size=m.n), rng.normal(size=m.n)
+        a, b = c.step(c.initial_state(), q, qd, qr, qdr, qddr), law.step(law.initial_state(), q, qd, qr, qdr, qddr)
+        assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+
+
 def test_prismatic_joints_generate_and_match(tmp_path):
     """Monomials of a prismatic coordinate print as products; the C equals the Python law."""
-    from conftest import PRISMATIC_ROBOT
-
-    p = tmp_path / "rp.toml"
-    p.write_text(PRISMATIC_ROBOT)
-    m = generator.exact_model(str(p), use_cache=False)
-    traj_file = tmp_path / "t.toml"
-    traj_file.write_text('kind = "quintic"\nwaypoints = [[0.0, 0.1, 0.0], [0.8, 0.35, -1.0]]\ndurations = [2.0]\n')
-    traj = generator.load_trajectory(traj_file, m.robot)
+    m, traj = _arm_and_trajectory("rp", tmp_path)
     for name in ("exact", "robust"):
         law = make_law(name, m, make_gains(3, dt=0.002), traj, zeta=3)
         gen = render(law, name, "double", "rp", traj, exact_ops(law))
         out = tmp_path / name
         write(gen, out)
         assert check_compilers(out, "rp")[0].passed
-        c = CController(out, "rp")
-        rng = np.random.default_rng(2)
-        for _ in range(100):
-            qr = rng.uniform(m.robot.position_limits[:, 0], m.robot.position_limits[:, 1])
-            q, qd, qdr, qddr = qr + rng.uniform(-0.1, 0.1, 3), rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
-            a, b = c.step(c.initial_state(), q, qd, qr, qdr, qddr), law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-            assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+        _c_equals_law(CController(out, "rp"), law, m, 2)
 
 
 @pytest.mark.parametrize("name, scalar", [("adaptive", "double"), ("robust", "float")])
@@ -304,13 +301,7 @@ def test_a_table_form_controller_verifies(robot, scalar, tmp_path):
     assert not any(f"cos{'f' if scalar == 'float' else ''}(t" in line for line in src.splitlines())  # no combination's cos
     if robot == "rp":  # no shipped trajectory to close the loop on: the C against the law, and the strict compiles
         assert all(c.passed is not False for c in check_compilers(out, gen.prefix)) and check_op_count(out, gen.report).passed
-        c = CController(out, gen.prefix)
-        rng = np.random.default_rng(6)
-        for _ in range(100):
-            qr = rng.uniform(m.robot.position_limits[:, 0], m.robot.position_limits[:, 1])
-            q, qd, qdr, qddr = qr + rng.uniform(-0.1, 0.1, 3), rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
-            a, b = c.step(c.initial_state(), q, qd, qr, qdr, qddr), law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-            assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+        _c_equals_law(CController(out, gen.prefix), law, m, 6)
         return
     checks = {c.name: c for c in verify(out)}
     assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
