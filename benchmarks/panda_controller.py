@@ -100,11 +100,10 @@ def main() -> None:
         f"  {nnz} nonzero coefficients; `{report['prefix']}.c` {size[report['prefix'] + '.c'] / 1e6:.1f} MB,"
         f" `{report['prefix']}.h` {size[report['prefix'] + '.h'] / 1e3:.0f} kB (its comment lists the {zeta} functions).",
         f"- Operations per step: **{ops['total']}** (add {ops['add']}, mul {ops['mul']}, sin {ops['sin']}, cos {ops['cos']},"
-        f" cmp {ops['cmp']}), against {report['ops_exact']['total']} for the exact law's recursion: over a basis this large",
-        "  the basis form is not where the savings are; it is the form whose error the robust law bounds.",
-        f"- `zetagen verify`: {took_verify:.0f} s wall (it simplifies again to regenerate), peak {rss_all:.0f} MB over both:", "",
-        "```", verify_table, "```", "",
-        "The Cortex-M4 object's text is the tables in double; `--scalar float` halves the values' share.", ""]
+        f" cmp {ops['cmp']}), against {report['ops_exact']['total']} for the exact law's recursion: on this arm the",
+        "  simplified model buys a certified error bound for the robust law, not speed.",
+        f"- `zetagen verify`: {took_verify:.0f} s wall (it simplifies again to regenerate), peak {rss_all:.0f} MB:", "",
+        "```", verify_table, "```", ""]
     (ROOT / "docs" / "panda.md").write_text("\n".join(lines))
     print(f"wrote docs/panda.md: generate {took_gen:.0f} s, verify {took_verify:.0f} s, {ops['total']} operations")
     if r2.returncode != 0:
