@@ -155,6 +155,8 @@ def _mul_iv(a, b):
 
 def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut_bits: int = LUT_BITS) -> Plan:
     """Ranges, formats and error bounds of every temporary, for inputs in `env`."""
+    if program.stages:
+        raise ValueError("fixed point: the analysis is per statement; build the step with tables='never'")
     for name, size in program.inputs:
         if name not in env:
             raise ValueError(f"fixed point: no envelope for the input {name!r} (the adaptive laws' estimates are not supported)")
