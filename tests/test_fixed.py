@@ -13,6 +13,9 @@ from firmware_sim.cbuild import CController
 from firmware_sim.verify import verify
 from generator.fixed import LUT_BITS, lut_error
 
+# one worker runs this file: its module fixtures are built once (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("fixed")
+
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 

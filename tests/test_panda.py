@@ -15,6 +15,9 @@ from generator.basis import ROUNDING
 from generator.control.factory import default_zeta
 from generator.simplify import simplify
 
+# one worker runs this file: its module fixtures are built once (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("panda")
+
 
 @pytest.fixture(scope="module")
 def panda():

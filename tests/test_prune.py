@@ -18,6 +18,9 @@ from generator.control import make_gains
 from generator.control.factory import make_law
 from generator.controller import build
 
+# one worker runs this file: its module fixtures are built once (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("prune")
+
 
 @pytest.fixture(scope="module", params=["bartoszewicz3", "puma560"])
 def case(request):
