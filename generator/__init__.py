@@ -5,6 +5,7 @@ Dynamic Model", Purdue TR-EE 92-21 (1992).
 """
 __version__ = "0.1.0"
 
+from . import memory  # noqa: E402,F401  (first: numpy's huge-page advice, see generator.memory)
 from .errors import InputError  # noqa: E402
 from .model import ExactModel, exact_model  # noqa: E402
 from .robot import Robot, load_robot, shipped_robots  # noqa: E402

@@ -3,7 +3,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import PRISMATIC_ROBOT, random_states
+from conftest import PRISMATIC_ROBOT, ROOT, random_states
 
 import generator
 from firmware_sim import rk4_step
@@ -274,3 +274,26 @@ def test_cache_warm_start_and_corrupt_file(tmp_path, monkeypatch):
     text = (generator.robot.resources.files("generator.robots") / "bartoszewicz3.toml").read_text().replace("mass = 3.5", "mass = 3.6")
     other = generator.robot.parse_robot(text.encode(), "other.toml")
     assert cache.key(other) != cache.key(robot)
+
+
+def test_numpys_huge_page_advice_is_off_where_it_stalls(tmp_path):
+    """generator.memory: the kernel's defrag setting read right, and numpy's advice turned off on import
+    where faults would compact synchronously, unless the user set NUMPY_MADVISE_HUGEPAGE."""
+    import os
+    import subprocess
+    import sys
+
+    from generator.memory import compacts_synchronously
+
+    for text, stalls in (("always defer defer+madvise [madvise] never\n", True), ("always defer [defer+madvise] madvise never\n", True),
+                         ("[always] defer defer+madvise madvise never\n", False), ("always [defer] defer+madvise madvise never\n", False)):
+        (tmp_path / "defrag").write_text(text)
+        assert compacts_synchronously(str(tmp_path / "defrag")) is stalls
+    assert compacts_synchronously(str(tmp_path / "missing")) is False
+    code = "import generator, numpy, os; print(numpy._core.multiarray._get_madvise_hugepage(), os.environ.get('NUMPY_MADVISE_HUGEPAGE'))"
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    for user, expect in ((None, "False 0" if compacts_synchronously() else "True None"), ("1", "True 1")):
+        if user is not None:
+            env["NUMPY_MADVISE_HUGEPAGE"] = user
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env).stdout.strip()
+        assert out == expect
