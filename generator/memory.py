@@ -5,7 +5,7 @@ Where the kernel answers such a request by compacting memory synchronously when 
 free (/sys/kernel/mm/transparent_hugepage/defrag set to `madvise` or `defer+madvise`, a common
 default), a page fault can stall for milliseconds (numpy/numpy#31590). The Panda's simplifier
 allocates gigabytes of temporaries: on the 2-core machine of docs/performance.md, 1 GB of fresh
-array took 11 s to fill with the advice and 0.5 s without, and the full zeta sweep took 43 s with it
+array took 11 s to fill with the advice and 0.5 s without, and the full zeta sweep took 40 s with it
 and 26 s without. So there, unless the user has chosen (NUMPY_MADVISE_HUGEPAGE set), zetagen turns
 the advice off, for this process and the ones it starts (verify's sanitized loop, the benchmarks).
 """
