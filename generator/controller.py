@@ -64,25 +64,39 @@ def _trig(terms, q: ca.SX, recurrence: bool) -> list[ca.SX]:
         return out
     c1 = [ca.cos(q[j]) for j in range(n)]
     s1 = [ca.sin(q[j]) for j in range(n)]
-    memo: dict[tuple[int, ...], tuple[ca.SX, ca.SX]] = {tuple([0] * n): (ca.SX(1), ca.SX(0))}
+    index, parent, joint, unit = _combinations([t.freq for t in terms], n)
+    cs = [(ca.SX(1), ca.SX(0))]
+    for k in range(1, len(parent)):
+        c, s = cs[parent[k]]
+        cj, sj = c1[joint[k]], unit[k] * s1[joint[k]]
+        cs.append((c * cj - s * sj, s * cj + c * sj))
+    return [_monomial(t, q) * cs[k][t.trig == "sin"] for t, k in zip(terms, index)]
 
-    def cs(freq: tuple[int, ...]) -> tuple[ca.SX, ca.SX]:
-        if freq in memo:
-            return memo[freq]
-        j = max(i for i, f in enumerate(freq) if f)  # peel one unit of the last joint
-        step = 1 if freq[j] > 0 else -1
-        rest = list(freq)
-        rest[j] -= step
-        c, s = cs(tuple(rest))
-        cj, sj = c1[j], step * s1[j]
-        memo[freq] = (c * cj - s * sj, s * cj + c * sj)
-        return memo[freq]
 
-    out = []
-    for t in terms:
-        c, s = cs(tuple(t.freq))
-        out.append(_monomial(t, q) * (s if t.trig == "sin" else c))
-    return out
+def _combinations(freqs, n: int) -> tuple[list[int], list[int], list[int], list[int]]:
+    """The tree of joint combinations that angle-sum recurrences walk to reach the frequencies freqs.
+
+    Node 0 is the zero combination; node k > 0 is node parent[k] plus unit[k] (+1 or -1) of
+    joint[k], the last joint with a nonzero entry (one unit is peeled from it). Parents come
+    before their children. Returns each frequency's node, and parent, joint and unit per node.
+    """
+    node: dict[tuple[int, ...], int] = {tuple([0] * n): 0}
+    parent, joint, unit = [0], [0], [0]
+
+    def index(freq: tuple[int, ...]) -> int:
+        if freq not in node:
+            j = max(i for i, f in enumerate(freq) if f)
+            u = 1 if freq[j] > 0 else -1
+            rest = list(freq)
+            rest[j] -= u
+            p = index(tuple(rest))
+            node[freq] = len(parent)
+            parent.append(p)
+            joint.append(j)
+            unit.append(u)
+        return node[freq]
+
+    return [index(tuple(int(f) for f in freq)) for freq in freqs], parent, joint, unit
 
 
 def _multiplied(indices, n: int, alpha: list[ca.SX], qd: ca.SX, v: ca.SX, a: ca.SX) -> ca.SX:
@@ -115,26 +129,12 @@ def _forms(K: np.ndarray, used: list[int], tables: str) -> tuple[str, ...]:
 def _table_stages(m, K: np.ndarray, used: list[int]) -> tuple[tuple[ir.Basis, ir.Product], list[ca.SX], ca.SX]:
     """The table stages of alpha = K phi over the used functions, the coefficients as SX (the product's
     array, or 0 for a row without a used function) and that array's symbol."""
-    n = m.n
     terms = [m.decomposition.terms[l] for l in used]
-    joints = sorted({j for t in terms for j, f in enumerate(t.freq) if f})
+    node, parent, joint, unit = _combinations([t.freq for t in terms], m.n)
+    joints = sorted(set(joint[1:]))
     where = {j: i for i, j in enumerate(joints)}
-    node: dict[tuple[int, ...], int] = {tuple([0] * n): 0}
-    parent, step = [0], [0]
-
-    def index(freq: tuple[int, ...]) -> int:  # as _trig: peel one unit of the last joint
-        if freq not in node:
-            j = max(i for i, f in enumerate(freq) if f)
-            unit = 1 if freq[j] > 0 else -1
-            rest = list(freq)
-            rest[j] -= unit
-            p = index(tuple(rest))
-            node[freq] = len(parent)
-            parent.append(p)
-            step.append(where[j] + (0 if unit > 0 else len(joints)))
-        return node[freq]
-
-    trig = [2 * index(tuple(t.freq)) + (t.trig == "sin") for t in terms]
+    step = [0] + [where[j] + (0 if u > 0 else len(joints)) for j, u in zip(joint[1:], unit[1:])]
+    trig = [2 * k + (t.trig == "sin") for t, k in zip(terms, node)]
     entry, monomials = np.empty(len(used), dtype=int), []  # each used function's place in the array
     for i, (t, e) in enumerate(zip(terms, trig)):
         if any(t.powers):

@@ -39,13 +39,24 @@ def literal(value: float, scalar: str) -> str:
     return f"({text})" if text.startswith("-") else text
 
 
-def table_trig(bits: int | None = None):
-    """(sin, cos) as the double step printed with trig = "lut" computes them: the same table, the same
-    interpolation in the same order of operations (the Python twin `verify` checks that C against)."""
+def _sine_table() -> tuple[int, np.ndarray]:
+    """The sine table of trig = "lut": LUT_BITS and sin over one turn at its 2^LUT_BITS + 1 points."""
     from .fixed import LUT_BITS
 
-    B = LUT_BITS if bits is None else bits
-    table = np.sin(2 * np.pi * np.arange(2**B + 1) / 2**B).tolist()  # printed with round-trip digits
+    return LUT_BITS, np.sin(2 * np.pi * np.arange(2**LUT_BITS + 1) / 2**LUT_BITS)
+
+
+def _trig_calls(program: Program) -> list[str]:
+    """The operations of the step that call libm, or the sine table: the body's and the Basis stages' (sin, cos)."""
+    return [i.op for i in program.body] + [op for st in program.stages if isinstance(st, Basis) and st.joints
+                                           for op in ("sin", "cos")]
+
+
+def table_trig():
+    """(sin, cos) as the double step printed with trig = "lut" computes them: the same table, the same
+    interpolation in the same order of operations (the Python twin `verify` checks that C against)."""
+    B, values = _sine_table()
+    table = values.tolist()  # printed with round-trip digits
     per_turn = float(literal(1 / (2 * np.pi), "double"))
 
     def lut(x: float, quarter: float) -> float:
@@ -197,8 +208,7 @@ class Printer:
     def includes(self, program: Program) -> list[str]:
         """The headers the printed step needs: math.h unless the sine table leaves no libm call."""
         lut = ("sin", "cos") if self.trig == "lut" else ()
-        calls = [i.op for i in program.body] + ["cos" for st in program.stages if isinstance(st, Basis) and st.joints]
-        if not any(op in _CALLS and op not in lut for op in calls):
+        if not any(op in _CALLS and op not in lut for op in _trig_calls(program)):
             return []
         return ["math.h"]
 
@@ -266,13 +276,13 @@ class Printer:
         return lines + ["}", ""]
 
     def _lut(self, program: Program) -> list[str]:
-        trig = any(i.op in ("sin", "cos") for i in program.body) or any(isinstance(st, Basis) and st.joints for st in program.stages)
-        if self.trig != "lut" or not trig:
+        if self.trig != "lut" or not any(op in ("sin", "cos") for op in _trig_calls(program)):
             return []
-        from .fixed import LUT_BITS, lut_error
+        from .fixed import lut_error
 
-        P, S, B = self.prefix, self.scalar, LUT_BITS
-        table = [literal(float(v), S) for v in np.sin(2 * np.pi * np.arange(2**B + 1) / 2**B)]
+        B, values = _sine_table()
+        P, S = self.prefix, self.scalar
+        table = [literal(float(v), S) for v in values]
         rows = [", ".join(table[i:i + 6]) + "," for i in range(0, len(table), 6)]
         one, zero = literal(1.0, S), literal(0.0, S)
         bound = lut_error(B) + (1e-6 if S == "float" else 1e-12)
