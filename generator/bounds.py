@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .model import assemble
-from .search import BoxMax, TrajectoryMax, tube_max
+from .search import BoxMax, Maxima, TrajectoryMax, TubeMax
 
 if TYPE_CHECKING:
     from .simplify import Simplified
@@ -103,18 +103,24 @@ def _search(s: Simplified, errors: ErrorSet | None):
     if s.trajectory is None:
         raise ValueError("bounds: Eq. 10 needs the trajectory; a workspace simplification already bounds the whole box")
     # the trajectory lies in the tube, and its own search samples it twenty times more densely
-    # than the tube's: its maximum is a floor the tube's must reach
+    # than the tube's: what it finds is a floor for the tube's
     along = s.search if isinstance(s.search, TrajectoryMax) else TrajectoryMax(s.model, s.trajectory)
-    return lambda dk: np.maximum(tube_max(s.model, s.trajectory, dk, errors.shape), along(dk))
+    return TubeMax(s.model, s.trajectory, errors.shape, along=along)
+
+
+def tracking_maxima(s: Simplified, errors: ErrorSet) -> Maxima:
+    """Delta alpha_max of Eq. 10 (r,): the error over [0, tf] x E_q (0 for the exact coefficients), found and proved."""
+    found, bound = np.zeros(len(s.model.coefficients)), np.zeros(len(s.model.coefficients))
+    rows = list(s.simplified)
+    if rows:
+        mx = _search(s, errors).both((s.model.K - s.K)[rows])
+        found[rows], bound[rows] = mx.found, mx.bound
+    return Maxima(found, bound)
 
 
 def tracking_bounds(s: Simplified, errors: ErrorSet) -> np.ndarray:
-    """Delta alpha_max of Eq. 10 (r,): the error over [0, tf] x E_q (0 for the exact coefficients)."""
-    out = np.zeros(len(s.model.coefficients))
-    rows = list(s.simplified)
-    if rows:
-        out[rows] = _search(s, errors)((s.model.K - s.K)[rows])
-    return out
+    """The proved bound of `tracking_maxima` (r,)."""
+    return tracking_maxima(s, errors).bound
 
 
 def model_bounds(s: Simplified, alpha: np.ndarray | None = None, friction_uncertainty=0.0) -> dict[str, np.ndarray]:
@@ -134,15 +140,17 @@ def model_bounds(s: Simplified, alpha: np.ndarray | None = None, friction_uncert
 
 
 def rho_bound(b: dict, P12: np.ndarray, velocity_limits: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray) -> np.ndarray:
-    """(n,) a constant above the braces of Eq. 34 along the motion: max_t of
-    (dB + dC) v + dG + dD (|qdd_r| + P12 (v + |qd_r|)), with v the velocity limits.
+    """(n,) a constant above the braces of Eq. 34 along the motion: max over the rows of
+    (dB + dC) v + dG + dD (|qdd_r| + |P12| (v + |qd_r|)), with v the velocity limits.
 
     The premise of Eq. 30 is |qd| <= v, and then |qd_e| <= v + |qd_r|: wherever it
     holds this is at least the state-dependent value. b holds "D", "C", "G", "B";
-    qd_r, qdd_r (N, n) the reference at dense samples (with the peaks of the motion).
+    qd_r, qdd_r (N, n) bounds of |qd_r| and |qdd_r|: the expression grows with both, so
+    with the proved bounds on every interval of the motion (`prune.Motion.qd_hi`,
+    `qdd_hi`) it is a bound over the whole motion, and with samples only at them.
     """
     v = np.asarray(velocity_limits, dtype=float)
-    P12 = np.asarray(P12, dtype=float)
+    P12 = np.abs(np.asarray(P12, dtype=float))  # |P12 x| <= |P12| |x| for any sign of the entries
     a = np.abs(qdd_r) + (v[None, :] + np.abs(qd_r)) @ P12.T
     rho = (b["B"] + b["C"]) @ v + b["G"] + a @ np.asarray(b["D"]).T
     return rho.max(axis=0)
@@ -169,6 +177,11 @@ def _check_payload(low: float, high: float) -> None:
 
 
 def payload_search(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None) -> np.ndarray:
+    """The proved bound of `payload_maxima` (r,)."""
+    return payload_maxima(s, low, high, refit, errors).bound
+
+
+def payload_maxima(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None) -> Maxima:
     """Eq. 44 by the maximum search (r,): max over the motion and the mass scales in [low, high].
 
     refit=False: the simplified model keeps its nominal estimates (the robust law);
@@ -185,7 +198,8 @@ def payload_search(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bo
     for c in (low, high):
         K = payload_scaled_K(s, float(c))
         dks.append(K - (_refit(s, K) if refit else s.K))
-    return _search(s, errors)(np.vstack(dks)).reshape(2, r).max(axis=0)
+    mx = _search(s, errors).both(np.vstack(dks))
+    return Maxima(mx.found.reshape(2, r).max(axis=0), mx.bound.reshape(2, r).max(axis=0))
 
 
 def payload_shortcut(s: Simplified, low: float = 0.8, high: float = 1.2, refit: bool = False, errors: ErrorSet | None = None) -> np.ndarray:

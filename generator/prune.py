@@ -35,14 +35,25 @@ class Motion:
     qd: np.ndarray  # (N, n)
     qdd: np.ndarray  # (N, n)
     peak: np.ndarray  # (n,) max_t |tau_i| of the exact model (N m, N for prismatic joints)
+    qd_hi: np.ndarray  # (N - 1, n) proved bounds of |qd_r| on each interval between samples
+    qdd_hi: np.ndarray  # (N - 1, n) proved bounds of |qdd_r| on each interval between samples
+
+
+def _between(x: np.ndarray, rate: np.ndarray, h: float) -> np.ndarray:
+    """(N - 1, n) bounds of |x| on each interval h long from its values x (N, n) at the ends and a
+    bound `rate` (n,) of |dx/dt|: no point is farther than h/2 from an end."""
+    return np.maximum(np.abs(x[:-1]), np.abs(x[1:])) + 0.5 * h * rate
 
 
 def motion(m: ExactModel, trajectory, samples: int = 2001) -> Motion:
-    """The trajectory at `samples` equispaced instants and each joint's peak exact torque on it."""
+    """The trajectory at `samples` equispaced instants, each joint's peak exact torque on it, and
+    the proved bounds of |qd_r| and |qdd_r| between the instants (from `Trajectory.sup`)."""
     t = np.linspace(0.0, float(trajectory.tf), samples)
     q, qd, qdd = trajectory.sample(t)
     peak = np.abs(m.tau(q, qd, qdd)).max(axis=0)
-    return Motion(t, q, qd, qdd, np.maximum(peak, np.finfo(float).tiny))
+    h = t[1] - t[0]
+    return Motion(t, q, qd, qdd, np.maximum(peak, np.finfo(float).tiny),
+                  _between(qd, trajectory.sup(2), h), _between(qdd, trajectory.sup(3), h))
 
 
 def multipliers(m: ExactModel, mo: Motion) -> np.ndarray:
@@ -133,20 +144,20 @@ def prune(base: Simplified, threshold: float, sig: np.ndarray, errors: eqs.Error
     keys = {c: dk[c].tobytes() for c in changed}
     new = sorted({keys[c]: c for c in changed if keys[c] not in memo}.values())
     if new:
-        found = [s.search(dk[new])]  # Eq. 9
+        res = [s.search.both(dk[new])]  # Eq. 9
         if errors is not None:
-            found.append(eqs._search(s, errors)(dk[new]))  # Eq. 10
+            res.append(eqs._search(s, errors).both(dk[new]))  # Eq. 10
         for i, c in enumerate(new):
-            memo[keys[c]] = tuple(float(f[i]) for f in found)
-    s.bounds["alpha"] = np.zeros(len(m.coefficients))
-    for c in changed:
-        s.bounds["alpha"][c] = memo[keys[c]][0]
+            memo[keys[c]] = tuple((float(r.bound[i]), float(r.found[i])) for r in res)
+    for key, at in (("alpha", 0), ("Dalpha", 1)):
+        if at == 1 and errors is None:
+            break
+        s.bounds[key], s.bounds[key + "_found"] = np.zeros(len(m.coefficients)), np.zeros(len(m.coefficients))
+        for c in changed:
+            s.bounds[key][c], s.bounds[key + "_found"][c] = memo[keys[c]][at]
     widest, source = s.bounds["alpha"], "Eq. 9"
     if errors is not None:  # the tube search is floored by the trajectory's own (bounds._search)
-        widest = s.bounds["Dalpha"] = np.zeros(len(m.coefficients))
-        for c in changed:
-            widest[c] = memo[keys[c]][1]
-        source = "Eq. 10"
+        widest, source = s.bounds["Dalpha"], "Eq. 10"
     s.bounds.update(eqs.model_bounds(s, widest))
     s.bounds["source"] = source
     s.bounds["pruning"] = {"threshold": float(threshold), "terms": int(np.count_nonzero(K)),
@@ -160,11 +171,14 @@ def torque_bound(m: ExactModel, alpha_bound: np.ndarray, mo: Motion) -> np.ndarr
 
     With |delta alpha_m(q)| <= alpha_bound_m wherever the bound holds (Eq. 9 on the
     trajectory, Eq. 10 in its tube), this bounds |tau_model - tau| at the
-    reference's velocities and accelerations (N m, N for prismatic joints).
+    reference's velocities and accelerations (N m, N for prismatic joints). The
+    expression grows with |qd| and |qdd|, so it is taken at their proved bounds on
+    each interval between the motion's samples (mo.qd_hi, mo.qdd_hi): a bound over
+    the whole motion, not only at the samples.
     """
     dD, dh, dG = assemble(m, np.asarray(alpha_bound, dtype=float))
-    aq = np.abs(mo.qd)
-    b = np.abs(mo.qdd) @ dD.T + np.einsum("ijk,tj,tk->ti", dh, aq, aq) + dG
+    aq = mo.qd_hi
+    b = mo.qdd_hi @ dD.T + np.einsum("ijk,tj,tk->ti", dh, aq, aq) + dG
     return b.max(axis=0)
 
 
@@ -227,7 +241,7 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
         b = law_bounds(law, s, gains, errors, varied)
         tb = torque_bound(m, s.bounds["Dalpha"], mo)
         for rho in forms:
-            rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd) if rho == "constant" else None
+            rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi) if rho == "constant" else None
             lw = simplified_law(law, s, gains, b, boundary_layer, rho_max)
             built = build(lw)
             ops = dict(built.program.ops(), cycles=built.program.cycles())

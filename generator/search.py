@@ -12,13 +12,25 @@ evaluated, rows that use similar columns are taken together (`_split`), large
 groups of trigonometric terms are evaluated from two small tables of complex
 exponentials (`_Halves`) instead of one sine or cosine per function, and basis
 values are held BLOCK bytes at a time (kept across calls only up to CACHE).
+
+What a search evaluates is a lower estimate of the maximum (`Maxima.found`). Its
+upper bound (`Maxima.bound`) is proved: the domain is covered by cells, each
+bounded by its centre's value and gradient and the Taylor remainder of
+`generator.remainder`, and the cells whose bound exceeds (1 + tol) found are
+split (`_branch_and_bound`) until none does or a budget of evaluations is spent;
+the bound is the largest cell bound, so a spent budget makes it looser, never
+wrong. Along a trajectory the dense samples are the first cells (between two
+samples |e| <= the larger end + h^2/8 max |e''|).
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from .basis import evaluate_derivatives, evaluate_rates
 from .model import ExactModel
+from .remainder import Jets
 
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 BLOCK = 256 * 2**20  # bytes: the largest array of basis values (or derivatives) built at a time
@@ -33,6 +45,200 @@ COS, OUTER, FIXED, FIXED_LOCAL = 400.0, 80.0, 512.0, 16384.0
 # only the groups with at least FACTOR columns take `_Halves`, smaller bases keep the direct one.
 SHARED, FACTOR = 150.0, 1024
 SMALL = 2**18  # multiply-adds: see `_product`
+TOL = 0.02  # a cell is split while its bound exceeds (1 + TOL) times the largest value found
+BUDGET = 400_000  # cell evaluations per search call (all rows together) before the bound is taken as it stands
+
+
+@dataclass(frozen=True)
+class Maxima:
+    """A maximum search's result per error coefficient (r,): what it found and what it proved.
+
+    found: the largest |e| at the points the search evaluated, a lower estimate of the
+    maximum; bound: a proved upper bound of the maximum (bound >= found).
+    """
+
+    found: np.ndarray
+    bound: np.ndarray
+
+
+class _Search:
+    """A maximum search: `both(dk)` gives its Maxima, calling it gives the proved bound (r,)."""
+
+    def both(self, dk: np.ndarray) -> Maxima:  # pragma: no cover - every search defines it
+        raise NotImplementedError
+
+    def found(self, dk: np.ndarray) -> np.ndarray:
+        """(r,) the search's largest values without the bound's cells: a lower estimate of the maximum."""
+        return self.both(dk).found
+
+    def __call__(self, dk: np.ndarray) -> np.ndarray:
+        return self.both(dk).bound
+
+
+class _Cells:
+    """How a search's cells map to joint space: q(x) for cell coordinates x (d of them).
+
+    at(x (K, d)) -> q (K, n), J = dq/dx (K, n, d) (None for the identity), and the second
+    derivative of q along the cell's first coordinate, time (K, n) (None for the identity); reach(w (K, d)) ->
+    W, Z, Y (K, n): proved bounds, over a cell of half-widths w and along any of its
+    segments x_c + s v (|v| <= w), of |dq/ds|, |d^2q/ds^2| and |d^3q/ds^3|; scale (d,):
+    a typical |dq/dx_d| summed over the joints, to weigh the coordinates when splitting.
+    """
+
+    def at(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
+
+    def reach(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
+
+
+class _AlongCells(_Cells):
+    """x = (t,): q = q_r(t)."""
+
+    def __init__(self, trajectory) -> None:
+        self.trajectory = trajectory
+        self.sup = [trajectory.sup(k) for k in (1, 2, 3)]
+        self.scale = np.array([self.sup[0].sum()])
+
+    def at(self, x):
+        q, qd, qdd = self.trajectory.sample(x[:, 0])
+        return q, qd[:, :, None], qdd
+
+    def reach(self, w):
+        wt = w[:, :1]
+        return wt * self.sup[0], wt**2 * self.sup[1], wt**3 * self.sup[2]
+
+
+class _BoxCells(_Cells):
+    """x = q."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.scale = n, np.ones(n)
+
+    def at(self, x):
+        return x, None, None  # J = I: the gradient and Hessian are the joint-space ones
+
+    def reach(self, w):
+        return w, np.zeros_like(w), np.zeros_like(w)
+
+
+class _TubeCells(_AlongCells):
+    """x = (t, u): q = q_r(t) + A u."""
+
+    def __init__(self, trajectory, shape: np.ndarray) -> None:
+        super().__init__(trajectory)
+        self.A, self.absA = shape, np.abs(shape)
+        self.scale = np.concatenate([self.scale, self.absA.sum(axis=0)])
+
+    def at(self, x):
+        qr, qdr, qddr = self.trajectory.sample(x[:, 0])
+        J = np.concatenate([qdr[:, :, None], np.broadcast_to(self.A, (len(x),) + self.A.shape)], axis=2)
+        return qr + x[:, 1:] @ self.A.T, J, qddr
+
+    def reach(self, w):
+        W, Z, Y = super().reach(w)
+        return W + w[:, 1:] @ self.absA.T, Z, Y
+
+
+def _forms(rows: np.ndarray, W: np.ndarray, H: np.ndarray, T3: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """H[row] W (K, n) and T3[row][W, W, W] (K,) for every cell, row by row (one matrix product each)."""
+    K, n = W.shape
+    HW = np.empty((K, n))
+    cube = None if T3 is None else np.empty(K)
+    order = np.argsort(rows, kind="stable")
+    cuts = np.flatnonzero(np.diff(rows[order])) + 1
+    for idx in np.split(order, cuts):
+        r = rows[idx[0]]
+        Wr = W[idx]
+        HW[idx] = Wr @ H[r]
+        if T3 is not None:
+            WW = (Wr[:, :, None] * Wr[:, None, :]).reshape(len(idx), n * n)
+            cube[idx] = np.einsum("ki,ki->k", WW @ T3[r].reshape(n * n, n), Wr)
+    return HW, cube
+
+
+def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells, rows: np.ndarray, lo: np.ndarray,
+                      hi: np.ndarray, found: np.ndarray, feasible=None, linear=None, tol: float | None = None,
+                      budget: int | None = None) -> np.ndarray:
+    """Proved upper bounds (R,) of max |e_row| over the cells [lo, hi] (C, d), cell c belonging to rows[c].
+
+    e_row(q) = dk[row] . phi(q) (dk (R, p) in the basis order), q = q(x) as `cells` maps it.
+    A cell's bound is Taylor's at its centre x_c with the exact value, gradient and (for
+    trigonometric bases) Hessian there:
+
+      |e| + |grad e| . w + 1/2 w^T |Hess e| w + 1/6 (T3[W, W, W] + 3 W^T H Z + g . Y)
+
+    (third order: T3 = sum_l |c_l| |k_l|^3), or |e| + |grad e| . w + 1/2 (W^T H W + g . Z)
+    (second order, for bases with monomials of prismatic coordinates, see
+    `generator.remainder`), plus the rounding allowance. Cells above (1 + tol) found are
+    halved along the coordinate with the largest share of their bound, until none is or
+    `budget` cell evaluations are spent (then the bound is taken as it stands).
+    found (R,) is raised in place to the centre values. feasible(lo, hi) -> (C,) bool
+    drops the cells outside the domain; linear(x, w, e, de) -> (K,) replaces the bound
+    |e| + |grad e| . w over the cell's part of the domain. A row without cells gets 0.
+    """
+    tol = TOL if tol is None else tol
+    budget = BUDGET if budget is None else budget
+    # rows with the same coefficients (h_ijk = h_ikj ...) have the same maximum: bound each once
+    uniq, inverse = np.unique(dk, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    if len(uniq) < len(dk):
+        dk = uniq
+        low = np.zeros(len(dk))
+        np.maximum.at(low, inverse, found)
+        cells_ = np.unique(np.hstack([inverse[rows][:, None], lo, hi]), axis=0)
+        d = lo.shape[1]
+        out = _branch_and_bound(basis, dk, jets, cells, cells_[:, 0].astype(int), cells_[:, 1 : 1 + d], cells_[:, 1 + d :],
+                                low, feasible, linear, tol, budget)
+        np.maximum(found, low[inverse], out=found)
+        return out[inverse]
+    g, H = jets.of(dk)
+    T3 = jets.cubic(dk)
+    reach = float(np.abs(basis.freq).sum(axis=1).max() * max(1.0, float(np.max(cells.reach(0.5 * (hi - lo))[0]))))
+    rnd = jets.rounding(dk, reach)
+    out = np.zeros(len(found))
+    spent = 0
+    while len(rows):
+        x, w = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        q, J, acc = cells.at(x)
+        e, dq, d2q = _Starts(basis, dk, rows).derivatives(q)
+        spent += len(rows)
+        np.maximum.at(found, rows, np.abs(e))
+        de = dq if J is None else (dq[:, None, :] @ J)[:, 0]
+        W, Z, Y = cells.reach(w)
+        HW, WTW = _forms(rows, W, H, T3)
+        first = np.abs(de) * w
+        if T3 is None:
+            quad = np.zeros_like(w)
+            tail = 0.5 * (np.einsum("ki,ki->k", W, HW) + np.einsum("ki,ki->k", g[rows], Z))
+        else:
+            d2e = d2q if J is None else np.swapaxes(J, 1, 2) @ d2q @ J
+            if J is not None:
+                d2e[:, 0, 0] += np.einsum("ki,ki->k", dq, acc)  # time coordinates first: q'' along t
+            quad = 0.5 * w * (np.abs(d2e) @ w[:, :, None])[:, :, 0]
+            tail = (WTW + 3.0 * np.einsum("ki,ki->k", HW, Z) + np.einsum("ki,ki->k", g[rows], Y)) / 6.0
+        ub = (np.abs(e) + first.sum(axis=1) if linear is None else linear(x, w, e, de)) + quad.sum(axis=1) + tail + rnd[rows]
+        open_ = ub > (1.0 + tol) * found[rows]
+        np.maximum.at(out, rows[~open_], ub[~open_])
+        if not open_.any():
+            break
+        if spent + 2 * np.count_nonzero(open_) > budget:  # the bound as it stands
+            np.maximum.at(out, rows[open_], ub[open_])
+            break
+        wide = w * cells.scale
+        share = first + quad + tail[:, None] * wide / np.maximum(wide.sum(axis=1, keepdims=True), np.finfo(float).tiny)
+        rows, lo, hi, w = rows[open_], lo[open_], hi[open_], w[open_]
+        d = np.argmax(share[open_], axis=1)
+        k = np.arange(len(rows))
+        mid = lo[k, d] + w[k, d]
+        lo2, hi1 = lo.copy(), hi.copy()
+        hi1[k, d] = mid
+        lo2[k, d] = mid
+        rows, lo, hi = np.concatenate([rows, rows]), np.vstack([lo, lo2]), np.vstack([hi1, hi])
+        if feasible is not None:
+            keep = feasible(lo, hi)
+            rows, lo, hi = rows[keep], lo[keep], hi[keep]
+    return out
 
 
 def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -337,17 +543,21 @@ class _Starts:
         return e, de, d2e
 
 
-class TrajectoryMax:
+class TrajectoryMax(_Search):
     """max over t in [0, tf] of |e_m(q_r(t))| for error coefficients dK (r, p).
 
     The dense samples (`samples` equispaced times) are computed once, so one
     instance serves many dK (the zeta sweep); their basis values are kept if
-    they fit in CACHE. Between samples, golden-section search around every
+    they fit in CACHE. found: the samples, then golden-section search around every
     sampled local maximum that could beat the column's
     sampled maximum: near a peak a smooth function rises above its sampled value
     by about an eighth of its second difference there, so a peak is refined
     when its value plus its whole second difference reaches the maximum (at most
-    `refine` of them per column, the highest).
+    `refine` of them per column, the highest). bound: between two samples h apart,
+    |e| <= max(|e| at the ends) + h^2/8 max|e''| (the error of the linear interpolant),
+    with |e''| <= qd^T H qd + g . qdd over the trajectory's own proved bounds of |qd_r|
+    and |qdd_r| (`Trajectory.sup`); the intervals where that exceeds (1 + TOL) found are
+    split further (`_branch_and_bound`).
     """
 
     def __init__(self, m: ExactModel, trajectory, samples: int = 20001, refine: int = 8) -> None:
@@ -356,17 +566,31 @@ class TrajectoryMax:
         self.t = np.linspace(0.0, self.tf, samples)
         self.basis = _Basis(m.decomposition.terms)
         self.samples = _Samples(self.basis, trajectory.sample(self.t)[0])
+        self.jets = Jets(self.basis.freq, self.basis.powers, trajectory.sup(0))
 
-    def __call__(self, dk: np.ndarray) -> np.ndarray:
-        out = np.zeros(np.atleast_2d(dk).shape[0])
+    def both(self, dk: np.ndarray) -> Maxima:
+        r = np.atleast_2d(dk).shape[0]
+        found, bound = np.zeros(r), np.zeros(r)
         dk, used = self.basis.take(dk)
         if len(used):
-            out[used] = self._search(dk, len(out))
+            found[used], bound[used] = self._search(dk, r)
+        return Maxima(found, bound)
+
+    def found(self, dk: np.ndarray) -> np.ndarray:
+        r = np.atleast_2d(dk).shape[0]
+        out = np.zeros(r)
+        dk, used = self.basis.take(dk)
+        if len(used):
+            out[used] = self._refine(dk, self.samples.errors(self.samples.plan(dk), 0, len(self.t)), r)
         return out
 
-    def _search(self, dk: np.ndarray, r: int) -> np.ndarray:
-        """The maxima (len(dk),) for the rows dk (in the basis order, each with a nonzero) of a dK with r rows."""
+    def _search(self, dk: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
+        """found and bound (len(dk),) for the rows dk (in the basis order, each with a nonzero) of a dK with r rows."""
         v = self.samples.errors(self.samples.plan(dk), 0, len(self.t))
+        best = self._refine(dk, v, r)
+        return best, _interval_bounds(self, dk, v, best)
+
+    def _refine(self, dk: np.ndarray, v: np.ndarray, r: int) -> np.ndarray:
         best = v.max(axis=0)
         pad = np.vstack([v[1:2], v, v[-2:-1]])  # mirrored ends: an end point can be a peak
         second = np.abs(pad[:-2] - 2 * v + pad[2:])
@@ -406,7 +630,31 @@ class TrajectoryMax:
         return best
 
 
-class SubspaceTrajectoryMax:
+def _interval_bounds(search, dk: np.ndarray, v: np.ndarray, found: np.ndarray, slack: np.ndarray | float = 0.0) -> np.ndarray:
+    """Proved bounds (R,) of max_t |e| from values v (S, R) at the equispaced times search.t, within `slack` (R,) of e.
+
+    Between samples h apart |e| <= the larger end + h^2/8 max |e''| (+ slack + rounding),
+    max |e''| <= qd^T H qd + g . qdd over the trajectory's proved bounds. The intervals
+    where that exceeds (1 + TOL) found go to `_branch_and_bound`, whose cells are
+    evaluated exactly (found (R,) is raised in place to the values it meets).
+    """
+    h = search.t[1] - search.t[0]
+    g, H = search.jets.of(dk)
+    qd, qdd = search.trajectory.sup(1), search.trajectory.sup(2)
+    curvature = np.einsum("i,rij,j->r", qd, H, qd) + g @ qdd
+    tail = h * h / 8.0 * curvature + slack + search.jets.rounding(dk)
+    ub = np.maximum(v[:-1], v[1:]) + tail
+    flag = ub > (1.0 + TOL) * found
+    bound = np.where(flag, 0.0, ub).max(axis=0)
+    i, rows = np.nonzero(flag)
+    if len(rows):
+        lo, hi = search.t[i][:, None], search.t[i + 1][:, None]
+        cells = _AlongCells(search.trajectory)
+        bound = np.maximum(bound, _branch_and_bound(search.basis, dk, search.jets, cells, rows, lo, hi, found))
+    return np.maximum(bound, found)
+
+
+class SubspaceTrajectoryMax(_Search):
     """TrajectoryMax for a large basis, in the few dimensions the functions span along the trajectory.
 
     R (k, p) is the trajectory metric's compressed factor (`metric.compressed_factor`):
@@ -415,17 +663,16 @@ class SubspaceTrajectoryMax:
     space, e(t) = phi(q_r(t)) . dk = psi(t) . (V^T dk) + phi(q_r(t)) (I - V V^T) dk, where
     psi = phi V is kept at the samples with its time derivative: a search costs
     samples x k per row instead of samples x p basis values. The second term is
-    bounded at each sample by rho(t) |dk|_2 with rho(t) = |phi(q_r(t)) (I - V V^T)|_2,
-    measured once, and added. Between samples the maximum of the cubic Hermite
-    interpolant of e (values and derivatives at both ends) is taken: its error is
-    below dt^4 / 384 max |d^4 e / dt^4|, about (Omega dt)^4 / 384 of |e| with Omega the
-    fastest phase rate sum_j |f_j| |qd_j| (14 rad/s on the Panda's trajectory: 1e-10 at
-    5001 samples of 5 s, where the plain sampling of TrajectoryMax needs 20001 and a
-    golden-section search).
+    bounded at each sample by rho |dk|_2 with rho = max_t |phi(q_r(t)) (I - V V^T)|_2,
+    measured at the samples (with its rounding), and added. found: the maximum of the
+    cubic Hermite interpolant of the psi part (values and derivatives at both ends),
+    evaluated exactly (every function) at the best sample of each row; bound: as
+    TrajectoryMax's, from the sampled psi part within rho |dk|_2, the intervals that
+    exceed (1 + TOL) found split with exact evaluations.
     """
 
     def __init__(self, m: ExactModel, trajectory, R: np.ndarray, samples: int = 5001) -> None:
-        self.m = m
+        self.m, self.trajectory = m, trajectory
         self.t = np.linspace(0.0, float(trajectory.tf), samples)
         V, _ = np.linalg.qr(R.T)  # (p, k)
         self.V = V
@@ -444,14 +691,25 @@ class SubspaceTrajectoryMax:
             self.rate[sl] = dphi @ V
             phi -= self.psi[sl] @ V.T
             rho[sl] = np.sqrt(np.einsum("kl,kl->k", phi, phi))
-        self.rho = float(rho.max())
+        # the residual phi - psi V^T is formed with an error below (2 k + 2) u |phi|_2 |V|^2 per sample
+        # (|phi|_2 <= sqrt(p) for cosines and sines), and its norm with a relative p u more
+        self.rho = float(rho.max()) * (1.0 + m.p * np.finfo(float).eps) + (2 * k + 2) * np.finfo(float).eps * np.sqrt(m.p)
+        self.basis = _Basis(terms)
+        self.jets = Jets(self.basis.freq, self.basis.powers, trajectory.sup(0))
 
-    def __call__(self, dk: np.ndarray) -> np.ndarray:
+    def both(self, dk: np.ndarray) -> Maxima:
         dk = np.atleast_2d(dk)
+        r = dk.shape[0]
+        found, bound = np.zeros(r), np.zeros(r)
+        dkb, used = self.basis.take(dk)
+        if not len(used):
+            return Maxima(found, bound)
+        dk = dk[used]
         c = self.V.T @ dk.T  # (k, rows)
         e, de = self.psi @ c, (self.rate @ c) * (self.t[1] - self.t[0])
         v = np.abs(e)
         best = v.max(axis=0)
+        at = self.t[np.argmax(v, axis=0)]  # where the found values are evaluated exactly
         # The cubic Hermite on each interval, h(x) = y0 H00 + m0 H10 + y1 H01 + m1 H11 on [0, 1], is at
         # most max(|y0|, |y1|) + 4/27 (|m0| + |m1|) (max |H10| = max |H11| = 4/27): only the intervals
         # where that reaches the sampled maximum can hold a larger value, and only they are solved.
@@ -465,8 +723,18 @@ class SubspaceTrajectoryMax:
                 inside = (x > 0.0) & (x < 1.0)
                 x = np.where(inside, x, 0.0)
                 h = ((2 * x - 3) * x * x + 1) * y0 + ((x - 2) * x + 1) * x * m0 + (3 - 2 * x) * x * x * y1 + (x - 1) * x * x * m1
-                np.maximum.at(best, col, np.where(inside, np.abs(h), 0.0))
-        return best + self.rho * np.linalg.norm(dk, axis=1)
+                h = np.where(inside, np.abs(h), 0.0)
+                order = np.lexsort((h, col))  # by column, then value: each column's largest last
+                last = order[np.r_[col[order][1:] != col[order][:-1], True]]
+                up = last[h[last] > best[col[last]]]
+                best[col[up]] = h[up]
+                at[col[up]] = self.t[k[up]] + x[up] * (self.t[1] - self.t[0])
+        rows = np.arange(len(used))
+        exact = np.abs(_Starts(self.basis, dkb, rows).value(self.trajectory.sample(at)[0]))
+        slack = self.rho * np.linalg.norm(dk, axis=1)
+        bound[used] = _interval_bounds(self, dkb, v, exact, slack)
+        found[used] = exact  # raised in place by the exact evaluations of the split intervals
+        return Maxima(found, bound)
 
 
 def _quadratic_roots(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -528,13 +796,14 @@ def local_ascent(fgh, x: np.ndarray, project, iterations: int = 30, radius: floa
     return x, f
 
 
-class BoxMax:
+class BoxMax(_Search):
     """max over the joint-limit box of |e_m(q)| for error coefficients dK (r, p).
 
-    Dense points: the box's vertices (up to 2^10 of them) and `samples` points of
-    a Halton sequence, whose basis values are kept (if they fit in CACHE) so that
-    one instance serves many dK; then local ascent (projected on the box) from
-    the `refine` best points of each column.
+    found: dense points (the box's vertices, up to 2^10 of them, and `samples` points
+    of a Halton sequence, whose basis values are kept if they fit in CACHE, so that
+    one instance serves many dK), then local ascent (projected on the box) from the
+    `refine` best points of each column. bound: `_branch_and_bound` from the whole box,
+    a cell's remainder 1/2 w^T H w (`generator.remainder`).
     """
 
     def __init__(self, m: ExactModel, samples: int = 32768, refine: int = 4) -> None:
@@ -548,10 +817,23 @@ class BoxMax:
         self.points = pts
         self.basis = _Basis(m.decomposition.terms)
         self.samples = _Samples(self.basis, pts)
+        self.jets = Jets(self.basis.freq, self.basis.powers, np.maximum(np.abs(self.lo), np.abs(self.hi)))
 
-    def __call__(self, dk: np.ndarray) -> np.ndarray:
+    def found(self, dk: np.ndarray) -> np.ndarray:
         return _max_over_points(self.samples, dk, self.points, lambda x: x, lambda x, starts: starts.derivatives(x),
                                 lambda x: np.clip(x, self.lo, self.hi), self.refine)
+
+    def both(self, dk: np.ndarray) -> Maxima:
+        found = self.found(dk)
+        bound = np.zeros(len(found))
+        dkb, used = self.basis.take(dk)
+        if len(used):
+            rows = np.arange(len(used))
+            lo, hi = np.tile(self.lo, (len(rows), 1)), np.tile(self.hi, (len(rows), 1))
+            f = found[used].copy()
+            bound[used] = np.maximum(_branch_and_bound(self.basis, dkb, self.jets, _BoxCells(self.m.n), rows, lo, hi, f), f)
+            found[used] = f
+        return Maxima(found, bound)
 
 
 def _max_over_points(samples: _Samples, dk: np.ndarray, pts: np.ndarray, to_q, derivs, project, refine: int) -> np.ndarray:
@@ -598,15 +880,75 @@ def _max_over_points(samples: _Samples, dk: np.ndarray, pts: np.ndarray, to_q, d
     return out
 
 
-def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times: int = 1001, directions: int = 128, refine: int = 16) -> np.ndarray:
+class TubeMax(_Search):
     """max over t in [0, tf] and q_e in E_q of |e_m(q_r(t) + q_e)| (Eq. 10).
 
-    E_q = {shape @ u : |u| <= 1} (an ellipsoid, `shape` (n, n)). The dense set
-    holds, at every one of `times` instants, the centre, the ends of the axes,
-    the pair diagonals (+-e_i +- e_j)/sqrt 2 and `directions` Halton directions on
-    the sphere; local ascent then moves (t, u) jointly, with t clipped to
-    [0, tf] and u to the unit ball.
+    E_q = {shape @ u : |u| <= 1} (an ellipsoid, `shape` (n, n)). found: at every one
+    of `times` instants, the centre, the ends of the axes, the pair diagonals
+    (+-e_i +- e_j)/sqrt 2 and `directions` Halton directions on the sphere; local
+    ascent then moves (t, u) jointly, with t clipped to [0, tf] and u to the unit
+    ball (and, with `along`, what a search along the trajectory found). bound:
+    `_branch_and_bound` over cells in (t, u), from `cells` intervals of time times the
+    box [-1, 1]^n; the cells that miss the unit ball are dropped, and the first-order
+    term of a cell that crosses its surface is taken over the ball's part only.
     """
+
+    def __init__(self, m: ExactModel, trajectory, shape: np.ndarray, times: int = 1001, directions: int = 128,
+                 refine: int = 16, cells: int = 16, along: _Search | None = None) -> None:
+        self.along = along  # a search along the trajectory (u = 0): its found values floor the tube's
+        self.m, self.trajectory, self.times, self.directions, self.refine, self.cells = m, trajectory, times, directions, refine, cells
+        self.shape = np.asarray(shape, dtype=float)
+        self.basis = _Basis(m.decomposition.terms)
+        reach = np.abs(self.shape).sum(axis=1)  # max |A u|_j over the box |u_d| <= 1
+        self.jets = Jets(self.basis.freq, self.basis.powers, trajectory.sup(0) + reach)
+
+    def found(self, dk: np.ndarray) -> np.ndarray:
+        found = _tube_search(self.m, self.trajectory, dk, self.shape, self.times, self.directions, self.refine)
+        return found if self.along is None else np.maximum(found, self.along.found(dk))
+
+    def both(self, dk: np.ndarray) -> Maxima:
+        m, trajectory, shape = self.m, self.trajectory, self.shape
+        found = self.found(dk)
+        bound = np.zeros(len(found))
+        dkb, used = self.basis.take(dk)
+        if not len(used):
+            return Maxima(found, bound)
+        n, tf = m.n, float(trajectory.tf)
+
+        def linear(x: np.ndarray, w: np.ndarray, e: np.ndarray, de: np.ndarray) -> np.ndarray:
+            # over the cell's part of the ball u - u_c lies in the box and in the ball, where
+            # max +-du . (u - u_c) = |du|_2 -+ du . u_c: the smaller of the two bounds for each sign
+            du, uc = de[:, 1:], x[:, 1:]
+            box = np.einsum("ki,ki->k", np.abs(du), w[:, 1:])
+            norm, at = np.linalg.norm(du, axis=1), np.einsum("ki,ki->k", du, uc)
+            return np.maximum(e + np.minimum(box, norm - at), -e + np.minimum(box, norm + at)) + np.abs(de[:, 0]) * w[:, 0]
+
+        def feasible(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+            gap = np.maximum(0.0, np.maximum(lo[:, 1:], -hi[:, 1:]))  # the box's distance to the origin per axis
+            return (gap**2).sum(axis=1) <= 1.0
+
+        edges = np.linspace(0.0, tf, self.cells + 1)
+        R = len(used)
+        rows = np.repeat(np.arange(R), self.cells)
+        lo = np.hstack([np.tile(edges[:-1], R)[:, None], -np.ones((len(rows), n))])
+        hi = np.hstack([np.tile(edges[1:], R)[:, None], np.ones((len(rows), n))])
+        f = found[used].copy()
+        bound[used] = np.maximum(_branch_and_bound(self.basis, dkb, self.jets, _TubeCells(trajectory, shape), rows, lo, hi, f,
+                                                   feasible, linear, tol=TUBE_TOL), f)
+        found[used] = f
+        return Maxima(found, bound)
+
+
+TUBE_TOL = 0.1  # the tube's cells are split while above (1 + TUBE_TOL) found: n + 1 dimensions cost more cells
+
+
+def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times: int = 1001, directions: int = 128, refine: int = 16) -> np.ndarray:
+    """The proved bound (r,) of `TubeMax` (Eq. 10) for dK (r, p) over the tube {q_r(t) + shape u : |u| <= 1}."""
+    return TubeMax(m, trajectory, shape, times, directions, refine)(dk)
+
+
+def _tube_search(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times: int, directions: int, refine: int) -> np.ndarray:
+    """The largest |e_m| (r,) found over the tube: the dense set of `TubeMax`, then local ascent in (t, u)."""
     n = m.n
     tf = float(trajectory.tf)
     g = halton(directions, n) * 2.0 - 1.0

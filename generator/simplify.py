@@ -303,7 +303,8 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
     chain = sorted(set(range(1, top + 1)) | set(zetas)) if monotone else sorted(set(zetas))
     est = prob.estimates(chain, per_coefficient)
     out: dict[int, Simplified] = {}
-    found: dict = {}  # the Eq. 9 errors of estimates already searched (zetas past a run's end share them)
+    found: dict = {}  # the Eq. 9 errors found for estimates already searched (zetas past a run's end share them)
+    proved: dict = {}  # the Eq. 9 Maxima of the estimates of a requested zeta, by their error coefficients
     prev: dict[int, tuple] = {}  # row -> (fit, estimate, error) at zeta - 1
     for z in chain:
         rows, sel, values, per, token = est[z]
@@ -313,11 +314,12 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
         err = np.zeros(len(m.coefficients))
         if len(rows):
             if token not in found:
-                found[token] = prob.search(m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values))  # Eq. 9
+                found[token] = prob.search.found(m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values))  # Eq. 9
             err[rows] = found[token]
         if monotone:
             # An estimate of zeta - 1 that uses only functions still selected is a
-            # valid estimate for zeta; keep it where its certified bound is smaller.
+            # valid estimate for zeta; keep it where its largest error found is smaller
+            # (a choice between estimates: the bound of the one kept is proved below).
             allowed_shared = set(shared) if per is None else None
             for i, r in enumerate(rows):
                 last = prev.get(int(r))
@@ -327,9 +329,18 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
                 if {c for c, v in zip(last[0], last[1]) if v} <= allowed:
                     fit[i], values[i], err[r] = last
             prev = {int(r): (fit[i], values[i], err[r]) for i, r in enumerate(rows)}
+        if z not in zetas:
+            continue
+        bound, low = np.zeros(len(m.coefficients)), np.zeros(len(m.coefficients))
+        if len(rows):
+            dk = m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values)
+            key = dk.tobytes()
+            if key not in proved:
+                proved[key] = prob.search.both(dk)  # Eq. 9, proved
+            low[rows], bound[rows] = proved[key].found, proved[key].bound
         out[z] = Simplified(m, z, prob.metric.domain, tuple(int(u) for u in sel), tuple(int(r) for r in rows), tuple(values),
                             prob.metric.omega[rows], per, tuple(fit), prob.metric, prob.trajectory,
-                            {"alpha": err}, prob.search)
+                            {"alpha": bound, "alpha_found": low}, prob.search)
     return out
 
 
@@ -356,10 +367,12 @@ def simplify(m: ExactModel, zeta: int, trajectory=None, *, workspace: bool = Fal
 
     bounds (see `generator.bounds`):
       "alpha" (r,)   delta alpha_max of Eq. 9 for every coefficient (0 for the exact
-                     ones), the maximum over the trajectory or the box;
+                     ones): a proved upper bound of the maximum over the trajectory or
+                     the box ("alpha_found": the largest value the search evaluated);
       "Dalpha" (r,)  Eq. 10 over the tracking-error set `errors` (a bounds.ErrorSet), if given;
       "payload", "payload_shortcut" (r,)  Eq. 44 over the last-link mass scales
                      payload = (low, high), by the search and by the k_m factor, if given;
+                     all of them proved bounds ("Dalpha_found", "payload_found": the values found);
       "D" (n, n), "h" (n, n, n), "G" (n,), "C" (n, n), "B" (n, n)  Eqs. 26-33 from
                      the widest of these that was computed (named by "source");
                      "B" = friction_uncertainty * |B| (relative, a number or (n, n)).
@@ -371,11 +384,15 @@ def simplify(m: ExactModel, zeta: int, trajectory=None, *, workspace: bool = Fal
     s = _run(_Problem(m, trajectory, workspace, nodes), [zeta], per_coefficient, monotone)[zeta]
     widest, source = s.bounds["alpha"], "Eq. 9"
     if errors is not None:
-        widest = s.bounds["Dalpha"] = eqs.tracking_bounds(s, errors)
+        mx = eqs.tracking_maxima(s, errors)
+        widest = s.bounds["Dalpha"] = mx.bound
+        s.bounds["Dalpha_found"] = mx.found
         source = "Eq. 10"
     if payload is not None:
         low, high = payload
-        widest = s.bounds["payload"] = eqs.payload_search(s, low, high, errors=errors)
+        mx = eqs.payload_maxima(s, low, high, errors=errors)
+        widest = s.bounds["payload"] = mx.bound
+        s.bounds["payload_found"] = mx.found
         s.bounds["payload_shortcut"] = eqs.payload_shortcut(s, low, high, errors=errors)
         source = "Eq. 44"
     s.bounds.update(eqs.model_bounds(s, widest, friction_uncertainty))

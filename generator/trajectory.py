@@ -95,6 +95,44 @@ class _Hermite:
                 ddq = ddq * s + k * (k - 1) * c[:, k]
         return q, dq / h, ddq / h**2
 
+    def sup(self, order: int) -> np.ndarray:
+        """(n,) an upper bound of max_t |d^order q_j / dt^order| over the whole spline (order 0..5)."""
+        c = self.coef  # (M, 6, n), powers of s
+        for _ in range(order):
+            c = c[:, 1:] * np.arange(1, c.shape[1])[None, :, None]
+        if not c.shape[1]:
+            return np.zeros(c.shape[2])
+        h = np.diff(self.knots)[:, None]
+        return (_bernstein_sup(c) / h**order).max(axis=0) * (1.0 + _ROUND)
+
+
+# Relative rounding allowance of the polynomial bounds: the shift and the Bernstein sums
+# below have at most ~40 terms of magnitude at most the result's, each rounded once.
+_ROUND = 1e-12
+_SPLIT = 16  # sub-intervals per piece for the Bernstein bound: its overestimate falls as 1/_SPLIT^2
+
+
+def _bernstein_sup(c: np.ndarray) -> np.ndarray:
+    """(M, n) upper bounds of max over s in [0, 1] of |sum_k c[i, k, j] s^k| for c (M, d + 1, n).
+
+    On each of _SPLIT sub-intervals [a, a + w] the polynomial is re-expanded in u in [0, 1]
+    (g_k = w^k p^(k)(a) / k!) and written in the Bernstein basis of degree d, whose
+    coefficients b_i = sum_(k <= i) C(i, k) / C(d, k) g_k enclose it: min b <= p <= max b
+    (the convex-hull property).
+    """
+    d = c.shape[1] - 1
+    w = 1.0 / _SPLIT
+    out = np.zeros((c.shape[0], c.shape[2]))
+    comb = np.array([[math.comb(j, k) for j in range(d + 1)] for k in range(d + 1)], dtype=float)
+    to_bern = np.array([[math.comb(i, k) / math.comb(d, k) if k <= i else 0.0 for k in range(d + 1)] for i in range(d + 1)])
+    for piece in range(_SPLIT):
+        a = piece * w
+        # T[k, j] = C(j, k) a^(j - k) w^k: the coefficients of p(a + w u) in powers of u
+        T = np.array([[comb[k, j] * a ** (j - k) * w**k if j >= k else 0.0 for j in range(d + 1)] for k in range(d + 1)])
+        b = np.einsum("ik,kj,mjn->min", to_bern, T, c)
+        out = np.maximum(out, np.abs(b).max(axis=1))
+    return out
+
 
 @dataclass(frozen=True, eq=False)
 class _Fourier:
@@ -113,6 +151,27 @@ class _Fourier:
         qd = c @ self.a.T + s @ self.b.T
         qdd = -s @ (self.a * w).T + c @ (self.b * w).T
         return q, qd, qdd
+
+    def sup(self, order: int, tf: float = 0.0, samples: int = 20001) -> np.ndarray:
+        """(n,) an upper bound of max over [0, tf] of |d^order q_j / dt^order|.
+
+        The smaller of two bounds: every harmonic at its amplitude, and the largest of
+        `samples` equispaced values plus half their spacing times the first bound of
+        the next derivative (no point is farther than that from a sample).
+        """
+        w = self.omega * np.arange(1, self.a.shape[1] + 1)  # (K,)
+        R, beta = np.hypot(self.a, self.b), np.arctan2(self.b, self.a)  # q = q0 + sum R / w sin(w t - beta)
+
+        def amplitude(r: int) -> np.ndarray:
+            return (R * w ** (r - 1.0)).sum(axis=1) + (np.abs(self.q0) if r == 0 else 0.0)
+
+        t = np.linspace(0.0, tf, samples)
+        x = np.einsum("tnk,nk->tn", np.sin(t[:, None, None] * w - beta[None] + order * np.pi / 2), R * w ** (order - 1.0))
+        if order == 0:
+            x = x + self.q0
+        # the sampled values carry a rounding error below _ROUND of the amplitude sum
+        sampled = np.abs(x).max(axis=0) + 0.5 * (tf / (samples - 1)) * amplitude(order + 1) + _ROUND * amplitude(order)
+        return np.minimum(amplitude(order), sampled) * (1.0 + _ROUND)
 
 
 # --------------------------------------------------------------------------- the trajectory
@@ -151,6 +210,16 @@ class Trajectory:
             raise ValueError(f"trajectory {self.name}: t = {bad!r} s is outside [0, tf] = [0, {self.tf!r}] s")
         q, qd, qdd = self._curve(flat)
         return (q[0], qd[0], qdd[0]) if ts.ndim == 0 else (q, qd, qdd)
+
+    def sup(self, order: int) -> np.ndarray:
+        """(n,) a proved upper bound of max over [0, tf] of |d^order q_j / dt^order| (order 0..3).
+
+        Units rad/s^order (m/s^order for prismatic joints). The maximum-error bounds
+        (`generator.search`) take the remainder between their samples from these.
+        """
+        if order not in (0, 1, 2, 3):
+            raise ValueError(f"trajectory {self.name}: sup(order = {order!r}): expected 0, 1, 2 or 3")
+        return self._curve.sup(order, self.tf) if isinstance(self._curve, _Fourier) else self._curve.sup(order)
 
     def check(self, robot: "Robot") -> None:
         """Raise InputError unless this trajectory fits `robot`: its joint count, and its

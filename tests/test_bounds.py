@@ -93,7 +93,11 @@ def test_simplify_uses_the_widest_bounds_it_was_asked_for(case):
     assert np.array_equal(s.bounds["D"], D) and np.array_equal(s.bounds["G"], G)
     assert np.allclose(s.bounds["C"], h @ m.robot.velocity_limits)  # Eq. 30
     assert np.allclose(s.bounds["B"], 0.2 * np.abs(m.B))
-    assert np.all(s.bounds["payload"] >= s.bounds["Dalpha"] - ROUND * np.abs(m.K).max())
+    # the payload set holds the nominal scale, so its maximum is at least the tube's; each bound sits
+    # up to search.TUBE_TOL above its own maximum, so the proved payload bound is compared with what
+    # the tube search found (a value the error takes), not with the tube's bound
+    assert np.all(s.bounds["payload"] >= s.bounds["Dalpha_found"] - ROUND * np.abs(m.K).max())
+    assert np.all(s.bounds["payload"] >= s.bounds["payload_found"]) and np.all(s.bounds["Dalpha"] >= s.bounds["Dalpha_found"])
 
 
 def test_payload_search_holds_at_fresh_points(case):

@@ -54,7 +54,7 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
         from ..prune import motion
 
         mo = motion(m, trajectory)
-        rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd)
+        rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi)
     elif rho != "state":
         raise ValueError(f"make_law: rho = {rho!r}: expected 'state' or 'constant'")
     return simplified_law(name, s, gains, b, bl, rho_max, dc1)
