@@ -74,6 +74,10 @@ class Jets:
         c = np.abs(np.atleast_2d(dk))
         return (c @ self.T3).reshape(-1, self.n, self.n, self.n)
 
+    def triangle(self, dk: np.ndarray) -> np.ndarray:
+        """(R,) sum_l |dk_l| Mbar_l: the triangle inequality's bound of max |e| over the domain."""
+        return np.abs(np.atleast_2d(dk)) @ self.Mbar * (1.0 + 4 * U * self.p)
+
     def rounding(self, dk: np.ndarray, reach: float = 0.0) -> np.ndarray:
         """(R,) a bound on the rounding error of e and of grad e . v (|v| within `reach` in |k| . |v|).
 

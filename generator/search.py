@@ -46,7 +46,9 @@ COS, OUTER, FIXED, FIXED_LOCAL = 400.0, 80.0, 512.0, 16384.0
 SHARED, FACTOR = 150.0, 1024
 SMALL = 2**18  # multiply-adds: see `_product`
 TOL = 0.02  # a cell is split while its bound exceeds (1 + TOL) times the largest value found
-BUDGET = 400_000  # cell evaluations per search call (all rows together) before the bound is taken as it stands
+# work per search call, in basis-function evaluations (a cell costs its row's functions), before the
+# bound is taken as it stands: ~10 s here on two busy cores, 10^6 cells of a PUMA 560 coefficient
+BUDGET = 40_000_000
 
 
 @dataclass(frozen=True)
@@ -172,7 +174,8 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
     (second order, for bases with monomials of prismatic coordinates, see
     `generator.remainder`), plus the rounding allowance. Cells above (1 + tol) found are
     halved along the coordinate with the largest share of their bound, until none is or
-    `budget` cell evaluations are spent (then the bound is taken as it stands).
+    `budget` basis-function evaluations are spent (then the bound is taken as it stands, and
+    never above the triangle inequality sum_l |c_l| max |phi_l|).
     found (R,) is raised in place to the centre values. feasible(lo, hi) -> (C,) bool
     drops the cells outside the domain; linear(x, w, e, de) -> (K,) replaces the bound
     |e| + |grad e| . w over the cell's part of the domain. A row without cells gets 0.
@@ -192,6 +195,13 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
                                 low, feasible, linear, tol, budget)
         np.maximum(found, low[inverse], out=found)
         return out[inverse]
+    return np.minimum(_cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget),
+                      jets.triangle(dk))
+
+
+def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget) -> np.ndarray:
+    """`_branch_and_bound` on rows without duplicates."""
+    work = np.count_nonzero(dk, axis=1)
     g, H = jets.of(dk)
     T3 = jets.cubic(dk)
     reach = float(np.abs(basis.freq).sum(axis=1).max() * max(1.0, float(np.max(cells.reach(0.5 * (hi - lo))[0]))))
@@ -202,7 +212,7 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
         x, w = 0.5 * (lo + hi), 0.5 * (hi - lo)
         q, J, acc = cells.at(x)
         e, dq, d2q = _Starts(basis, dk, rows).derivatives(q)
-        spent += len(rows)
+        spent += int(work[rows].sum())
         np.maximum.at(found, rows, np.abs(e))
         de = dq if J is None else (dq[:, None, :] @ J)[:, 0]
         W, Z, Y = cells.reach(w)
@@ -222,7 +232,7 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
         np.maximum.at(out, rows[~open_], ub[~open_])
         if not open_.any():
             break
-        if spent + 2 * np.count_nonzero(open_) > budget:  # the bound as it stands
+        if spent + 2 * int(work[rows[open_]].sum()) > budget:  # the bound as it stands
             np.maximum.at(out, rows[open_], ub[open_])
             break
         wide = w * cells.scale

@@ -64,13 +64,13 @@ def test_trajectory_sup_is_above_every_sample(name):
 
 
 def test_known_maximum_on_the_box():
-    """e = c1 cos(q2) + c2 cos(2 q3) on the PUMA 560's box: max c1 + c2 at q2 = q3 = 0 (inside the limits)."""
+    """e = c1 cos(q2) + c2 cos(q3 + q5) on the PUMA 560's box: max c1 + c2 at q2 = q3 = q5 = 0 (inside the limits)."""
     m = generator.exact_model("puma560")
     lim = m.robot.position_limits
-    assert np.all(lim[1:3, 0] < 0) and np.all(lim[1:3, 1] > 0)
+    assert np.all(lim[[1, 2, 4], 0] < 0) and np.all(lim[[1, 2, 4], 1] > 0)
     names = list(m.basis)
     dk = np.zeros((1, m.p))
-    dk[0, names.index("cos(q2)")], dk[0, names.index("cos(2*q3)")] = 0.7, 0.3
+    dk[0, names.index("cos(q2)")], dk[0, names.index("cos(q3 + q5)")] = 0.7, 0.3
     mx = search.BoxMax(m).both(dk)
     assert mx.bound[0] >= 1.0 >= mx.found[0] > 0.99
     assert mx.bound[0] <= (1.0 + search.TOL) * mx.found[0] + SLACK
