@@ -6,6 +6,9 @@ is the paper's 10 ms if the sampled-data check finds the loop stable there,
 otherwise the largest of 5, 2, 1 ms that it finds stable. Generates the C,
 verifies it host-in-the-loop, runs it in closed loop against the plant with
 the last link at 1.2 of its mass, and writes everything into the output folder.
+What `verify` could not run is named with how to install it; the demo's status is
+verify's (`verify.summary`): 1 when a check failed or was not run for want of a tool
+not named in `allow`.
 """
 from __future__ import annotations
 
@@ -28,13 +31,16 @@ from .loop import simulate
 from .plant import Plant
 from .runs import summarize
 from .sampled import check
+from .verify import summary as verdict_of
 from .verify import table, verify
 
 ROBOT, LAW, ZETA, PAYLOAD = "bartoszewicz3", "robust", 2, 1.2
 PERIODS = (0.01, 0.005, 0.002, 0.001)
 
 
-def run(out: str | Path = "zetagen-demo", say=print) -> dict:
+def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()) -> dict:
+    """The demo into `out`; `say` prints progress; `allow`: tools (keys of verify.TOOLS) whose absence does not
+    fail the status. Returns the summary written to summary.json, with "status" the exit status."""
     out = Path(out)
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         raise InputError("zetagen demo", "C compiler", "(none found)", "gcc on the PATH to build the controller (apt install gcc)")
@@ -68,6 +74,7 @@ def run(out: str | Path = "zetagen-demo", say=print) -> dict:
     step("verifying: compilers, Cortex-M4 build, torques, closed loop, sanitizers, operation count")
     checks = verify(out)
     say(table(checks))
+    verdict, status = verdict_of(checks, allow, command="verification")
     step(f"closed loop with the compiled controller, last-link mass {PAYLOAD}x, {traj.tf:g} s")
     c = CController(out, gen.prefix, "double")
     h = chosen / max(1, int(round(chosen / 0.001)))
@@ -83,7 +90,8 @@ def run(out: str | Path = "zetagen-demo", say=print) -> dict:
         "spectral_radius": verdicts[-1].spectral_radius, "ops": ops, "ops_exact": ops_exact,
         "largest_bound": float(law.simplified.bounds["alpha"].max()), "payload": PAYLOAD,
         "rms_error": summ.rms_error, "max_error_final_second": summ.max_error_final_second,
-        "checks": {ch.name: ch.passed for ch in checks}, "seconds": time.perf_counter() - t0,
+        "checks": {ch.name: {"outcome": ch.outcome, "detail": ch.detail, "missing": ch.missing} for ch in checks},
+        "not_applicable": dict(checks.not_applicable), "status": status, "seconds": time.perf_counter() - t0,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     say("")
@@ -93,7 +101,7 @@ def run(out: str | Path = "zetagen-demo", say=print) -> dict:
         f"dG = {np.round(law.dG, 3).tolist()} N m")
     say(f"tracking from 0.2 rad with a {PAYLOAD}x last link at T_s = {chosen * 1e3:g} ms: RMS q_e {summ.rms_error:.4f} rad, "
         f"max |q_e| over the last second {summ.max_error_final_second:.4f} rad")
-    failed = [ch.name for ch in checks if ch.passed is False]
-    say(f"verification: {'FAILED ' + ', '.join(failed) if failed else 'all checks passed'}; plots and files in {out}/")
+    say(verdict)
+    say(f"plots and files in {out}/")
     step("done")
     return summary

@@ -33,7 +33,12 @@ CLOCK_HZ = 168e6  # the part the control-rate figure assumes, at one instruction
 
 
 class FirmwareError(RuntimeError):
-    """The firmware answered wrongly, not at all, or could not be built."""
+    """The firmware answered wrongly, not at all, or could not be built; `missing` names the tool that is not
+    installed when that is why."""
+
+    def __init__(self, message: str, missing: str | None = None) -> None:
+        super().__init__(message)
+        self.missing = missing
 
 
 @dataclass(frozen=True)
@@ -52,7 +57,7 @@ class Image:
 def _need(tool: str, package: str) -> str:
     path = shutil.which(tool)
     if path is None:
-        raise FirmwareError(f"{tool} is not installed (apt install {package})")
+        raise FirmwareError(f"{tool} is not installed (apt-get install {package})", missing=tool)
     return path
 
 

@@ -1,17 +1,25 @@
 """`zetagen verify DIR`: compile a generated controller every way that matters and check it against the reference.
 
-Checks (each passes, fails, or is skipped with the reason):
+Each check has one of three outcomes: it passed, it failed, or it was not run, with the reason and the
+tool (a key of `TOOLS`) or input whose absence kept it from running; a check that was not run never counts
+as passed (`summary`). What does not apply to a controller at all (the instrumented count of a fixed-point
+step) is not a check: it is listed in `Verification.not_applicable`, with why.
+
+Checks:
 - regenerate: the inputs in report.json give the same bytes again;
 - gcc / clang: -std=c99 -pedantic -Wall -Wextra -Werror -Wconversion -Wdouble-promotion -Wshadow -Wvla;
 - cortex-m4: arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -O2, the
-  text/data/bss sizes, and no allocator in the object (nm);
+  text/data/bss sizes, and no allocator in the object (nm); for fixed point (cortex-m3) also no
+  floating-point runtime;
 - torques: the C step against the Python law on the trajectory and on 1000 random states
   (1e-10 relative in double, 1e-4 in float);
 - sampled loop: the linearised sampled-data check of the law at its T_s;
 - closed loop: the C controller in the reference simulation against the Python law;
 - sanitizers: the closed loop with the controller built with -fsanitize=address,undefined;
 - operation count: an instrumented build (the C compiled as C++ over a counting scalar)
-  executes exactly the counts of report.json in one step.
+  executes exactly the counts of report.json in one step;
+- with a target: the firmware build, the closed loop through QEMU, and the instructions of one step
+  against report.json's counts and the sampling period (`check_instructions`).
 """
 from __future__ import annotations
 
@@ -47,11 +55,102 @@ ALLOCATORS = ("malloc", "free", "calloc", "realloc")
 TOLERANCE = {"double": 1e-10, "float": 1e-4}
 
 
+# What `--allow-missing` accepts: each tool verify looks for (and the one input, a trajectory), what it is
+# needed for, and how to install it on Debian or Ubuntu.
+TOOLS = {
+    "gcc": ("the strict gcc compile, the host build and the sanitizers", "apt-get install gcc"),
+    "clang": ("the strict clang compile", "apt-get install clang"),
+    "g++": ("the instrumented operation count", "apt-get install g++"),
+    "libasan": ("the sanitizers (address and undefined behaviour)", "apt-get install gcc (libasan comes with it)"),
+    "arm-none-eabi-gcc": ("the Cortex-M build, its no-allocator and no-floating-point checks, and the firmware",
+                          "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi"),
+    "qemu-system-arm": ("the firmware loop and the target instructions (--target)", "apt-get install qemu-system-arm"),
+    "trajectory": ("the sampled-data and closed-loop checks of a workspace model (a robot without a shipped trajectory)",
+                   "generate along a trajectory (--trajectory)"),
+}
+
+
 @dataclass
 class Check:
+    """One check's outcome: passed True (pass), False (fail) or None (not run: `missing` names the tool or input
+    of `TOOLS` whose absence kept it from running, `detail` says so)."""
+
     name: str
-    passed: bool | None  # None: skipped
+    passed: bool | None
     detail: str
+    missing: str | None = None
+
+    def __post_init__(self) -> None:
+        if (self.passed is None) != (self.missing is not None):
+            raise ValueError(f"check {self.name!r}: not run exactly when something is missing ({self.passed}, {self.missing})")
+        if self.missing is not None and self.missing not in TOOLS:
+            raise ValueError(f"check {self.name!r}: unknown missing tool {self.missing!r}")
+
+    @property
+    def outcome(self) -> str:
+        return "pass" if self.passed is True else "fail" if self.passed is False else "not run"
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "outcome": self.outcome, "detail": self.detail, "missing": self.missing}
+
+
+def not_run(name: str, tool: str, why: str | None = None) -> Check:
+    """A check that could not run for want of `tool` (a key of TOOLS)."""
+    return Check(name, None, why or f"{tool} not found ({TOOLS[tool][1]})", tool)
+
+
+class Verification(list):
+    """The checks `verify` ran or could not run (a list of Check), and `not_applicable`: (name, why) of what does
+    not apply to this controller and so was neither run nor counted."""
+
+    def __init__(self, checks=(), not_applicable=()) -> None:
+        super().__init__(checks)
+        self.not_applicable = list(not_applicable)
+
+
+def parse_allow_missing(text: str | None) -> tuple[str, ...]:
+    """`--allow-missing gcc,clang` -> ("gcc", "clang"); an unknown name is an InputError."""
+    if text is None:
+        return ()
+    names = tuple(t.strip() for t in text.split(","))
+    for t in names:
+        if t not in TOOLS:
+            raise InputError("command line", "--allow-missing", t or "(empty)", "a comma-separated list of " + ", ".join(TOOLS))
+    return names
+
+
+def summary(checks: list[Check], allow: tuple[str, ...] = (), command: str = "verify") -> tuple[str, int]:
+    """The summary lines and the exit status: 1 when a check failed or was not run for want of something not
+    named in `allow`, else 0. It names every check that was not run, allowed or not, and says "all checks
+    passed" only when every check ran and passed."""
+    passed = [c for c in checks if c.passed is True]
+    failed = [c for c in checks if c.passed is False]
+    missed = [c for c in checks if c.passed is None]
+    lines = []
+    if not failed and not missed:
+        lines.append(f"{command}: all {len(passed)} checks passed")
+    else:
+        lines.append(f"{command}: {len(passed)} passed, {len(failed)} failed, {len(missed)} not run")
+    if failed:
+        lines.append("  FAILED: " + ", ".join(c.name for c in failed))
+    for tool in dict.fromkeys(c.missing for c in missed):
+        names = ", ".join(c.name for c in missed if c.missing == tool)
+        verdict = "NOT CHECKED (allowed by --allow-missing)" if tool in allow else "not run"
+        how = TOOLS[tool][1] if tool == "trajectory" else "install it: " + TOOLS[tool][1]
+        lines.append(f"  {verdict}: {names}: no {tool}; {how}")
+    na = getattr(checks, "not_applicable", [])
+    if na:
+        lines.append("  not applicable: " + "; ".join(f"{name} ({why})" for name, why in na))
+    blocking = sorted({c.missing for c in missed if c.missing not in allow})
+    if blocking:
+        lines.append(f"  (exit status 1: a check that was not run is not a pass; --allow-missing {','.join(blocking)} "
+                     "accepts it)")
+    return "\n".join(lines), 1 if failed or blocking else 0
+
+
+def missing_tools(checks: list[Check]) -> list[str]:
+    """The tools (keys of TOOLS) whose absence kept some check from running."""
+    return list(dict.fromkeys(c.missing for c in checks if c.missing is not None))
 
 
 def load(directory: str | Path) -> tuple[dict, Path]:
@@ -86,34 +185,41 @@ def _run(cmd: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess
 
 
 def check_compilers(d: Path, prefix: str, scalar: str = "double") -> list[Check]:
+    """The strict gcc and clang compiles, and the Cortex-M build with its symbol checks (no allocator; for fixed
+    point, no floating-point runtime): each check is in the list whether it ran or not."""
     out = []
     target, flags = ("cortex-m3 build", ARM_M3) if scalar == "q" else ("cortex-m4 build", ARM)
+    objects = [target, "no allocator"] + (["no floating point"] if scalar == "q" else [])
     src = str(d / f"{prefix}.c")
     with tempfile.TemporaryDirectory() as tmp:
         for cc in ("gcc", "clang"):
             if shutil.which(cc) is None:
-                out.append(Check(f"{cc} strict", None, f"{cc} not installed"))
+                out.append(not_run(f"{cc} strict", cc))
                 continue
             r = _run([cc, *STRICT, "-O2", "-c", src, "-o", f"{tmp}/{cc}.o"])
             out.append(Check(f"{cc} strict", r.returncode == 0, (r.stderr.strip().splitlines() or ["no warnings"])[0]))
         arm = shutil.which("arm-none-eabi-gcc")
-        if arm is None:
-            out.append(Check(target, None, "arm-none-eabi-gcc not installed (apt: gcc-arm-none-eabi)"))
-        else:
-            obj = f"{tmp}/arm.o"
-            r = _run([arm, *flags, "-Wall", "-Wextra", "-Werror", "-c", src, "-o", obj])
-            if r.returncode != 0:
-                out.append(Check(target, False, r.stderr.strip().splitlines()[0]))
-            else:
-                size = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[-1].split()
-                out.append(Check(target, True, f"text {size[0]} B, data {size[1]} B, bss {size[2]} B"))
-                names = [line.split()[-1] for line in _run(["arm-none-eabi-nm", obj]).stdout.splitlines() if line.strip()]
-                bad = [s for s in ALLOCATORS if s in names]
-                out.append(Check("no allocator", not bad, "references " + ", ".join(bad) if bad else "no malloc/free/calloc/realloc"))
-                if scalar == "q":
-                    fp = sorted(x for x in names if FLOAT_RUNTIME.match(x))
-                    out.append(Check("no floating point", not fp, "references " + ", ".join(fp) if fp
-                                     else "no __aeabi_f*/__aeabi_d* or libm symbols"))
+        # size and nm come with the cross compiler (binutils-arm-none-eabi, a dependency of gcc-arm-none-eabi)
+        absent = [t for t in ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm") if shutil.which(t) is None]
+        if absent:
+            why = f"{', '.join(absent)} not found ({TOOLS['arm-none-eabi-gcc'][1]})"
+            return out + [not_run(name, "arm-none-eabi-gcc", why) for name in objects]
+        obj = f"{tmp}/arm.o"
+        r = _run([arm, *flags, "-Wall", "-Wextra", "-Werror", "-c", src, "-o", obj])
+        if r.returncode != 0:
+            # the symbol checks read the object: without it they fail too, rather than vanish
+            first = (r.stderr.strip().splitlines() or ["?"])[0]
+            return out + [Check(target, False, first)] + [Check(name, False, f"no object to read: {target} failed")
+                                                           for name in objects[1:]]
+        size = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[-1].split()
+        out.append(Check(target, True, f"text {size[0]} B, data {size[1]} B, bss {size[2]} B"))
+        names = [line.split()[-1] for line in _run(["arm-none-eabi-nm", obj]).stdout.splitlines() if line.strip()]
+        bad = [s for s in ALLOCATORS if s in names]
+        out.append(Check("no allocator", not bad, "references " + ", ".join(bad) if bad else "no malloc/free/calloc/realloc"))
+        if scalar == "q":
+            fp = sorted(x for x in names if FLOAT_RUNTIME.match(x))
+            out.append(Check("no floating point", not fp, "references " + ", ".join(fp) if fp
+                             else "no __aeabi_f*/__aeabi_d* or libm symbols"))
     return out
 
 
@@ -172,7 +278,7 @@ def check_sampled(law, traj, m) -> Check:
 
     traj = _loop_trajectory(m, traj)
     if traj is None:
-        return Check("sampled loop", None, "no trajectory to linearise along")
+        return not_run("sampled loop", "trajectory", "no trajectory to linearise along")
     v = check(Plant(m), law, traj, law.gains.dt)
     return Check("sampled loop", v.stable, f"spectral radius {v.spectral_radius:.4f} at T_s = {law.gains.dt * 1e3:g} ms; "
                  f"slow mode {v.slow:.3g} 1/s, fast mode {v.fast:.3g} 1/s")
@@ -181,7 +287,7 @@ def check_sampled(law, traj, m) -> Check:
 def check_closed_loop(c: CController, law, traj, m, scalar: str, trig: str = "libm") -> Check:
     traj = _loop_trajectory(m, traj)
     if traj is None:
-        return Check("closed loop", None, "a workspace model of a robot without a shipped trajectory")
+        return not_run("closed loop", "trajectory", "a workspace model of a robot without a shipped trajectory")
     g = law.gains
     h = g.dt / max(1, int(round(g.dt / 0.001)))
     runs = []
@@ -201,9 +307,11 @@ def check_closed_loop(c: CController, law, traj, m, scalar: str, trig: str = "li
 
 def start_sanitizers(d: Path) -> subprocess.Popen | Check:
     """Start the sanitized closed loop in its own process (libasan must be loaded first); finish with `end_sanitizers`."""
+    if shutil.which("gcc") is None:
+        return not_run("sanitizers", "gcc")
     libasan = _run(["gcc", "-print-file-name=libasan.so"]).stdout.strip()
     if not os.path.isabs(libasan) or not os.path.exists(libasan):
-        return Check("sanitizers", None, "libasan not found")
+        return not_run("sanitizers", "libasan")
     env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="halt_on_error=1")
     code = "import sys; from firmware_sim.verify import sanitized_loop; sanitized_loop(sys.argv[1])"
     return subprocess.Popen([sys.executable, "-c", code, str(d)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -240,15 +348,22 @@ def sanitized_loop(directory: str) -> None:
     print("closed loop ran clean under address and undefined-behaviour sanitizers")
 
 
-def check_op_count(d: Path, report: dict) -> Check:
+def op_count_applies(report: dict) -> str | None:
+    """Why the instrumented count does not apply to this controller, or None when it does."""
     if report["scalar"] == "q":
-        ops = report["fixed"]["ops"]
-        return Check("operation count", None, "fixed point: integer operations counted statically: " +
-                     ", ".join(f"{k} {v}" for k, v in ops.items()))
+        return "fixed point: integer operations counted statically: " + ", ".join(f"{k} {v}" for k, v in report["fixed"]["ops"].items())
     if report.get("trig") == "lut":
-        return Check("operation count", None, "sin/cos from the table: the IR counts each as one sin or cos")
+        return "sin/cos from the table: the IR counts each lookup as one sin or cos, the C as its arithmetic"
+    return None
+
+
+def check_op_count(d: Path, report: dict) -> Check:
+    """The instrumented build's executed counts against report.json's (only where `op_count_applies` is None)."""
+    why = op_count_applies(report)
+    if why is not None:
+        raise ValueError(f"the instrumented operation count does not apply: {why}")
     if shutil.which("g++") is None:
-        return Check("operation count", None, "g++ not installed")
+        return not_run("operation count", "g++")
     prefix, n = report["prefix"], report["n"]
     counting = resources.files("firmware_sim").joinpath("counting.hpp")
     with tempfile.TemporaryDirectory() as tmp:
@@ -284,14 +399,18 @@ int main() {{
                  + ("" if same else f": {dynamic} vs {static}"))
 
 
-def verify(directory: str | Path, target: str | None = None) -> list[Check]:
-    """The host-in-the-loop checks; with target ("cortex-m4" or "cortex-m3") also the firmware-in-the-loop ones."""
+def verify(directory: str | Path, target: str | None = None) -> Verification:
+    """Every host-in-the-loop check; with target ("cortex-m4" or "cortex-m3") also the firmware-in-the-loop ones."""
     report, d = load(directory)
     prefix, scalar = report["prefix"], report["scalar"]
     sanitized = start_sanitizers(d)  # runs alongside the other checks
     try:
-        out = _checks(report, d, prefix, scalar) + [end_sanitizers(sanitized), check_op_count(d, report)]
-        return out + (check_firmware(report, d, target) if target else [])
+        out = _checks(report, d, prefix, scalar) + [end_sanitizers(sanitized)]
+        na = op_count_applies(report)
+        if na is None:
+            out.append(check_op_count(d, report))
+        out += check_firmware(report, d, target) if target else []
+        return Verification(out, [("operation count", na)] if na else [])
     finally:
         if isinstance(sanitized, subprocess.Popen) and sanitized.poll() is None:
             sanitized.kill()  # only when a check above raised
@@ -306,10 +425,15 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix, scalar)
+    host = ["torques", "closed loop"]  # the checks that run the compiled step
+    if shutil.which("gcc") is None:  # cffi builds the host controller with the C compiler Python was built with, gcc
+        return checks + [not_run(name, "gcc") for name in ["host build", *host]] + [check_sampled(law, traj, m)]
     try:
         c = CController(d, prefix, scalar)
-    except Exception as e:  # no compiler, or code that does not build: report it, do not crash
-        return checks + [Check("host build", False, f"cffi could not build the controller: {str(e).splitlines()[0]}")]
+    except Exception as e:  # code that does not build: report it, do not crash
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        return (checks + [Check("host build", False, f"cffi could not build the controller: {first}")]
+                + [Check(name, False, "no host build") for name in host] + [check_sampled(law, traj, m)])
     rng = np.random.default_rng(0)
     if scalar == "q":
         checks.append(check_fixed_torques(c, law, gen.built.program, report, rng))
@@ -415,45 +539,90 @@ def check_fixed_loop(c: CController, law, traj, m, doubles: dict) -> Check:
 
 def check_firmware(report: dict, d: Path, target: str) -> list[Check]:
     """The controller as firmware on the emulated target: its build (size, stack), the closed loop across the
-    emulator boundary against the host build of the same C, and the instructions of one step."""
-    from .firmware import CLOCK_HZ, Firmware, FirmwareError, build, instructions, qemu_command
+    emulator boundary against the host build of the same C, and the instructions of one step. Each of the three
+    is in the list whether it ran or not."""
+    from .firmware import Firmware, FirmwareError, build, instructions, qemu_command
 
     prefix, scalar, n = report["prefix"], report["scalar"], report["n"]
+    names = (f"{target} firmware", "firmware loop", "target instructions")
     try:
         img = build(d, prefix, scalar, n, target)
     except FirmwareError as e:
-        return [Check(f"{target} firmware", None if "not installed" in str(e) else False, str(e))]
-    out = [Check(f"{target} firmware", True, f"text {img.text} B, data {img.data} B, bss {img.bss} B (with newlib and "
+        if e.missing:
+            return [not_run(name, e.missing, str(e)) for name in names]
+        return [Check(names[0], False, str(e))] + [Check(name, False, f"no image: {names[0]} failed") for name in names[1:]]
+    out = [Check(names[0], True, f"text {img.text} B, data {img.data} B, bss {img.bss} B (with newlib and "
                  f"the message loop); step stack {img.stack} B")]
+    if shutil.which("qemu-system-arm") is None:
+        return out + [not_run(name, "qemu-system-arm") for name in names[1:]]
     m = generator.exact_model(report.get("robot_file") or report["robot"])
     traj = _loop_trajectory(m, generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None)
-    if traj is None:
-        return out + [Check("firmware loop", None, "no trajectory to run along")]
     host = CController(d, prefix, scalar)
     dt = float(report["dt"])
-    h = dt / max(1, int(round(dt / 0.001)))
-    try:
-        with Firmware(qemu_command(img), scalar, n, host.frac) as fw:
-            a = simulate(Plant(m), fw.step, traj, float(traj.tf), dt, h, 0.2)
-        b = simulate(Plant(m), host.step, traj, float(traj.tf), dt, h, 0.2, state=host.initial_state())
-        dq = float(np.abs(a.q - b.q).max()) if len(a.t) == len(b.t) else float("inf")
-        tol = {"q": 0.0, "double": 1e-9, "float": 1e-3}[scalar]  # integers are exact; floating point differs in libm
-        out.append(Check("firmware loop", dq <= tol, f"{len(a.t)} samples through qemu ({img.target}); max |q_fw - q_host| "
-                         f"{dq:.2e} rad (limit {tol:g}); RMS q_e {np.sqrt(np.mean(a.qe**2)):.4g} rad"))
+    if traj is None:
+        out.append(not_run("firmware loop", "trajectory", "no trajectory to run along"))
+        lim = m.robot.position_limits
+        mid, z = lim.mean(axis=1), np.zeros(n)
+        samples = [(mid + 0.05, z, mid, z, z), (lim[:, 0] + 0.05, z, lim[:, 0], z, z), (lim[:, 1] - 0.05, z, lim[:, 1], z, z)]
+    else:
+        h = dt / max(1, int(round(dt / 0.001)))
+        try:
+            with Firmware(qemu_command(img), scalar, n, host.frac) as fw:
+                a = simulate(Plant(m), fw.step, traj, float(traj.tf), dt, h, 0.2)
+            b = simulate(Plant(m), host.step, traj, float(traj.tf), dt, h, 0.2, state=host.initial_state())
+            dq = float(np.abs(a.q - b.q).max()) if len(a.t) == len(b.t) else float("inf")
+            tol = {"q": 0.0, "double": 1e-9, "float": 1e-3}[scalar]  # integers are exact; floating point differs in libm
+            out.append(Check("firmware loop", dq <= tol, f"{len(a.t)} samples through qemu ({img.target}); max |q_fw - q_host| "
+                             f"{dq:.2e} rad (limit {tol:g}); RMS q_e {np.sqrt(np.mean(a.qe**2)):.4g} rad"))
+        except FirmwareError as e:
+            out.append(Check("firmware loop", False, str(e)))
         qr, qdr, qddr = traj.sample(np.array([0.3, 0.6, 0.9]) * float(traj.tf))
-        counts = instructions(img, host.frac, [(qr[k] + 0.05, qdr[k], qr[k], qdr[k], qddr[k]) for k in range(3)])
-        worst = max(counts)
-        out.append(Check("target instructions", len(counts) == 3, f"{', '.join(map(str, counts))} per step (exact, traced); "
-                         f"at {CLOCK_HZ / 1e6:g} MHz and 1 instruction per cycle: {CLOCK_HZ / worst / 1e3:.1f} kHz at most"))
+        samples = [(qr[k] + 0.05, qdr[k], qr[k], qdr[k], qddr[k]) for k in range(3)]
+    try:
+        counts = instructions(img, host.frac, samples)
     except FirmwareError as e:
-        out.append(Check("firmware loop", False, str(e)))
-    return out
+        return out + [Check("target instructions", False, str(e))]
+    return out + [check_instructions(counts, len(samples), report, dt)]
+
+
+def check_instructions(counts: list[int], expected: int, report: dict, dt: float) -> Check:
+    """The traced instructions of each step (`firmware.instructions`) between two bounds that do not come from
+    the trace.
+
+    Below: report.json's floating-point operations, which the instrumented host build confirms the step
+    executes; each needs at least half an instruction on the target (a fused multiply-add does one multiply
+    and one add; without -ffast-math the compiler may not drop or reassociate any other), so a trace that
+    misses part of the step fails. Not for fixed point, where the compiler may legally merge integer
+    operations further (shifts into adds, a multiply by a power of two into a shift): there the lower bound
+    is one instruction.
+    Above: the sampling period. The Cortex-M3/M4 retire at most one instruction per cycle, so a step of N
+    instructions takes at least N cycles; more than T_s x CLOCK_HZ cycles cannot meet T_s on the part the
+    control-rate figure assumes. Passing is necessary, not sufficient: wait states and multi-cycle
+    instructions (a 14-cycle vdiv, soft-float calls) add cycles the trace does not show.
+
+    counts: instructions per step (one per sample); expected: how many samples were sent; dt: T_s in s."""
+    from .firmware import CLOCK_HZ
+
+    ops = report["ops"]
+    floating = ops["add"] + ops["mul"] + ops["div"] + ops["sqrt"]
+    low = 1 if report["scalar"] == "q" else max(1, (floating + 1) // 2)
+    budget = dt * CLOCK_HZ  # cycles in one sampling period
+    if len(counts) != expected:
+        return Check("target instructions", False, f"{len(counts)} steps found in the trace for {expected} samples")
+    worst = max(counts)
+    ok = min(counts) >= low and worst <= budget
+    why = "one per step" if report["scalar"] == "q" else f"half of report.json's {floating} add/mul/div/sqrt"
+    return Check("target instructions", ok, f"{', '.join(map(str, counts))} per step (exact, traced); at least {low} "
+                 f"({why}), at most {budget:.0f} (T_s = {dt * 1e3:g} ms at {CLOCK_HZ / 1e6:g} MHz, one instruction "
+                 f"per cycle at best): the worst step needs {100 * worst / budget:.2g} % of T_s or more, "
+                 f"{CLOCK_HZ / worst / 1e3:.1f} kHz at most")
 
 
 def table(checks: list[Check]) -> str:
+    """One row per check: pass, FAIL or "not run", its name and detail."""
     width = max(len(c.name) for c in checks)
     rows = []
     for c in checks:
-        verdict = "skip" if c.passed is None else ("pass" if c.passed else "FAIL")
-        rows.append(f"{verdict:<5} {c.name:<{width}}  {c.detail}")
+        verdict = {"pass": "pass", "fail": "FAIL", "not run": "not run"}[c.outcome]
+        rows.append(f"{verdict:<7} {c.name:<{width}}  {c.detail}")
     return "\n".join(rows)

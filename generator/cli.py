@@ -369,15 +369,26 @@ def _import_urdf(args: argparse.Namespace) -> None:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from firmware_sim.verify import table, verify
+    import json
+
+    from firmware_sim.verify import parse_allow_missing, summary, table, verify
 
     if args.target is not None and args.target not in ("cortex-m4", "cortex-m3"):
         raise InputError("command line", "--target", args.target, "cortex-m4 or cortex-m3")
+    allow = parse_allow_missing(args.allow_missing)
     checks = verify(args.dir, args.target)
+    text, code = summary(checks, allow)
+    if args.json:
+        sys.stdout.write(json.dumps({"checks": [c.as_dict() for c in checks],
+                                     "not_applicable": [{"name": n, "why": w} for n, w in checks.not_applicable],
+                                     "passed": sum(c.outcome == "pass" for c in checks),
+                                     "failed": sum(c.outcome == "fail" for c in checks),
+                                     "not_run": sum(c.outcome == "not run" for c in checks),
+                                     "allow_missing": list(allow), "status": code}, indent=2) + "\n")
+        return code
     print(table(checks))
-    failed = [c.name for c in checks if c.passed is False]
-    print("verify: " + ("FAILED: " + ", ".join(failed) if failed else "all checks passed"))
-    return 1 if failed else 0
+    print(text)
+    return code
 
 
 def _ops(args: argparse.Namespace) -> None:
@@ -411,8 +422,11 @@ def _ops(args: argparse.Namespace) -> None:
 def _demo(args: argparse.Namespace) -> int:
     from firmware_sim.demo import run
 
-    summary = run(args.out, say=lambda msg: print(msg, flush=True))
-    return 1 if any(v is False for v in summary["checks"].values()) else 0
+    from firmware_sim.verify import parse_allow_missing
+
+    allow = parse_allow_missing(args.allow_missing)
+    summary = run(args.out, say=lambda msg: print(msg, flush=True), allow=allow)
+    return summary["status"]
 
 
 def parser() -> argparse.ArgumentParser:
@@ -499,6 +513,9 @@ def parser() -> argparse.ArgumentParser:
     s.set_defaults(run=_ops)
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
+    s.add_argument("--allow-missing", metavar="TOOL,...", help="exit 0 although the checks needing these tools did not "
+                   "run (they are still named as not checked): gcc, clang, g++, libasan, arm-none-eabi-gcc, "
+                   "qemu-system-arm, trajectory")
     s.set_defaults(run=_demo)
     s = sub.add_parser("import-urdf", help="the serial chain between two links of a URDF, as a robot TOML file")
     s.add_argument("file", help="a URDF file")
@@ -513,6 +530,10 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("dir", help="a directory written by zetagen generate")
     s.add_argument("--target", help="also run it as firmware on an emulated cortex-m4 (mps2-an386) or cortex-m3 "
                    "(mps2-an385) under qemu-system-arm: the closed loop across the emulator and the instructions per step")
+    s.add_argument("--allow-missing", metavar="TOOL,...", help="exit 0 although the checks needing these tools did not "
+                   "run (they are still named as not checked): gcc, clang, g++, libasan, arm-none-eabi-gcc, "
+                   "qemu-system-arm, trajectory")
+    s.add_argument("--json", action="store_true", help="print the checks and their outcomes as JSON")
     s.set_defaults(run=_verify)
     s = sub.add_parser("paper", help="reproduce the paper's Section 4: figures, data and the table of claims")
     s.add_argument("--out", default="paper", help="folder for the figures and data (replaced; default ./paper)")
