@@ -60,7 +60,7 @@ def main() -> int:
     print(table(checks))
     print(f"puma560 {args.law}: {gen.report['ops']['total']} operations per step ({gen.report['form']}); "
           f"generate {t1 - t0:.2f} s + verify {t2 - t1:.2f} s = {t2 - t0:.2f} s (target {TARGET} s)")
-    return 0 if t2 - t0 <= TARGET and all(c.passed is not False for c in checks) else 1
+    return 0 if t2 - t0 <= TARGET and all(c.passed is True for c in checks) else 1
 
 
 if __name__ == "__main__":

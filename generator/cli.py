@@ -513,9 +513,9 @@ def parser() -> argparse.ArgumentParser:
     s.set_defaults(run=_ops)
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
-    s.add_argument("--allow-missing", metavar="TOOL,...", help="exit 0 although the checks needing these tools did not "
-                   "run (they are still named as not checked): gcc, clang, g++, libasan, arm-none-eabi-gcc, "
-                   "qemu-system-arm, trajectory")
+    s.add_argument("--allow-missing", metavar="TOOL,...", help="TOOL is one of gcc, clang, g++, libasan, arm-none-eabi-gcc, "
+                   "qemu-system-arm, trajectory; the checks that did not run for want of these do not fail the exit "
+                   "status (they are still named as not checked)")
     s.set_defaults(run=_demo)
     s = sub.add_parser("import-urdf", help="the serial chain between two links of a URDF, as a robot TOML file")
     s.add_argument("file", help="a URDF file")
@@ -530,9 +530,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("dir", help="a directory written by zetagen generate")
     s.add_argument("--target", help="also run it as firmware on an emulated cortex-m4 (mps2-an386) or cortex-m3 "
                    "(mps2-an385) under qemu-system-arm: the closed loop across the emulator and the instructions per step")
-    s.add_argument("--allow-missing", metavar="TOOL,...", help="exit 0 although the checks needing these tools did not "
-                   "run (they are still named as not checked): gcc, clang, g++, libasan, arm-none-eabi-gcc, "
-                   "qemu-system-arm, trajectory")
+    s.add_argument("--allow-missing", metavar="TOOL,...", help="TOOL is one of gcc, clang, g++, libasan, arm-none-eabi-gcc, "
+                   "qemu-system-arm, trajectory; the checks that did not run for want of these do not fail the exit "
+                   "status (they are still named as not checked)")
     s.add_argument("--json", action="store_true", help="print the checks and their outcomes as JSON")
     s.set_defaults(run=_verify)
     s = sub.add_parser("paper", help="reproduce the paper's Section 4: figures, data and the table of claims")

@@ -1,3 +1,4 @@
+import shutil
 import sys
 from pathlib import Path
 
@@ -7,6 +8,21 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import generator  # noqa: E402
+
+# What a host `zetagen verify` runs (firmware_sim.verify.TOOLS without QEMU and the input "trajectory"); libasan
+# comes with gcc. A test that needs a tool says so with `needs(...)`, which skips that test alone, and CI
+# (.ci/run, which installs every one) fails on any skip.
+VERIFY_TOOLS = ("gcc", "g++", "clang", "arm-none-eabi-gcc")
+FIRMWARE_TOOLS = VERIFY_TOOLS + ("qemu-system-arm",)
+
+
+def needs(*tools: str):
+    """A skipif marker for one test: the tools (executables on the PATH) it cannot run without."""
+    missing = [t for t in tools if shutil.which(t) is None]
+    return pytest.mark.skipif(bool(missing), reason="needs " + ", ".join(missing) + " (.ci/run installs them)")
+
+
+needs_verify = needs(*VERIFY_TOOLS)
 
 # The Panda (p = 13257 basis functions, against 141 for the PUMA 560) is left out of the
 # every-robot tests: each would take minutes on it, and the suite has ten. tests/test_panda.py

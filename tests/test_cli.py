@@ -4,7 +4,7 @@ import subprocess
 import sys
 import zipfile
 
-from conftest import ROBOTS, ROOT
+from conftest import ROBOTS, ROOT, needs_verify
 
 import generator
 
@@ -167,13 +167,15 @@ def test_paper_writes_figures_data_and_the_table(tmp_path):
     assert "](paper/ts10ms_fig2.png)" in doc and "| claim | where | measured | holds |" in doc
 
 
+@needs_verify
 def test_demo_runs_the_whole_job(tmp_path):
     out = zetagen("demo", "--out", str(tmp_path / "demo"))
     assert out.returncode == 0, out.stdout + out.stderr
     names = {p.name for p in (tmp_path / "demo").iterdir()}
     assert {"bartoszewicz3.h", "bartoszewicz3.c", "report.json", "summary.json", "trajectory.png", "torques.png"} <= names
     summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
-    assert all(v is not False for v in summary["checks"].values())
+    assert all(v["outcome"] == "pass" for v in summary["checks"].values()), summary["checks"]
+    assert summary["status"] == 0 and "cortex-m4 build" in summary["checks"] and "no allocator" in summary["checks"]
     assert summary["dt"] in (0.01, 0.005, 0.002, 0.001) and summary["seconds"] < 60
     assert "all checks passed" in out.stdout and "[" in out.stdout  # progress lines
 

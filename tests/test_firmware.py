@@ -1,17 +1,14 @@
 """Firmware in the loop (firmware_sim.firmware): the controller as a bare-metal image under qemu-system-arm."""
-import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import FIRMWARE_TOOLS, ROOT, needs
 
 from firmware_sim.firmware import Firmware, FirmwareError, build, fnv, qemu_command
 from firmware_sim.verify import verify
 
-needs = pytest.mark.skipif(shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None,
-                           reason="needs qemu-system-arm and gcc-arm-none-eabi")
 
 
 def zetagen(*args):
@@ -29,7 +26,7 @@ def generated(tmp_path_factory):
     return out
 
 
-@needs
+@needs(*FIRMWARE_TOOLS)
 @pytest.mark.parametrize("name, target", [("q", "cortex-m3"), ("float", "cortex-m4")])
 def test_firmware_loop_tracks_like_the_host_build(generated, name, target):
     """The closed loop across the emulator boundary matches the host build of the same C (fixed point: identical;
@@ -44,7 +41,7 @@ def test_firmware_loop_tracks_like_the_host_build(generated, name, target):
         assert len(set(counts)) == 1 and int(counts[0]) > 500
 
 
-@needs
+@needs("arm-none-eabi-gcc", "qemu-system-arm")
 def test_a_corrupted_message_is_rejected_not_used(generated):
     d = generated["q"]
     img = build(d, "bartoszewicz3", "q", 3, "cortex-m3")

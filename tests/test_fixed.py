@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, needs, needs_verify
 
 import generator
 from firmware_sim.cbuild import CController
@@ -16,7 +16,7 @@ from generator.fixed import LUT_BITS, lut_error
 # one worker runs this file: its module fixtures are built once (pyproject: --dist loadgroup)
 pytestmark = pytest.mark.xdist_group("fixed")
 
-needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+needs_gcc = needs("gcc")
 
 
 def zetagen(*args):
@@ -38,14 +38,17 @@ def fixed_dirs(tmp_path_factory):
     return out
 
 
-@needs_gcc
+@needs_verify
 @pytest.mark.parametrize("name", ["b-exact", "b-robust", "b-adaptive", "p-exact"])
 def test_fixed_point_controller_verifies(fixed_dirs, name):
     """Every check passes: strict compiles, Cortex-M3 soft-float with no floating-point runtime, the torque within the
     generator's bound over the envelope, the analysed ranges covering the closed loop's (the adaptive estimates' too),
     RMS within 10 % of the double law at payloads 0.8, 1 and 1.2 without saturation, sanitizers."""
-    checks = {c.name: c for c in verify(fixed_dirs[name])}
-    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    result = verify(fixed_dirs[name])
+    checks = {c.name: c for c in result}
+    assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    # the instrumented count does not apply to integer code: named as such, not run and not counted as a pass
+    assert [n for n, _ in result.not_applicable] == ["operation count"] and "operation count" not in checks
     for key in ("torques", "ranges", "closed loop", "no floating point", "gcc strict"):
         assert checks[key].passed, (key, checks[key].detail)
     rep = json.loads((fixed_dirs[name] / "report.json").read_text())
@@ -129,7 +132,7 @@ def test_fixed_sine_table_meets_its_stated_error(fixed_dirs, tmp_path):
     assert worst > 0.5 * (2 * np.pi / 2**LUT_BITS) ** 2 / 8  # and the stated error is not loose by more than 2x
 
 
-@needs_gcc
+@needs_verify
 def test_float_sine_table_verifies_and_meets_its_error(tmp_path):
     d = tmp_path / "f"
     r = zetagen("generate", "bartoszewicz3", "--law", "exact", "--scalar", "float", "--trig", "lut", "--dt", "0.002",
@@ -150,10 +153,10 @@ def test_float_sine_table_verifies_and_meets_its_error(tmp_path):
     worst = _harness(tmp_path, d, "bartoszewicz3", body)
     assert worst <= lut_error(LUT_BITS) + 1e-6
     checks = {c.name: c for c in verify(d)}
-    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
 
 
-@needs_gcc
+@needs_verify
 @pytest.mark.parametrize("tables", ["never", "always"])
 def test_double_sine_table_verifies_against_the_same_table(tmp_path, tables):
     """A double controller with --trig lut (straight-line and table form) is checked against its IR with the
@@ -166,7 +169,7 @@ def test_double_sine_table_verifies_against_the_same_table(tmp_path, tables):
                 "--dt", "0.004", "--out", str(d))
     assert r.returncode == 0, r.stderr
     checks = {c.name: c for c in verify(d)}
-    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
     assert "difference 0.00e+00 against the IR with the sine table" in checks["torques"].detail
     moved = float(checks["torques"].detail.split("moves them ")[1].split()[0])
     assert 1e-10 < moved <= 1e-3  # the table does move the torques, by about its own error
@@ -184,7 +187,7 @@ def test_double_sine_table_verifies_against_the_same_table(tmp_path, tables):
     (bad / "bartoszewicz3.c").write_text(src.replace(" + quarter;", " - quarter;", 1))  # cos turns into -cos
     assert (bad / "bartoszewicz3.c").read_text() != src
     wrong = check_torques(CController(bad, "bartoszewicz3"), law, traj, m, "double", np.random.default_rng(0), prog)
-    assert not wrong.passed, wrong.detail
+    assert wrong.passed is False, wrong.detail
 
 
 @pytest.mark.parametrize("extra, field", [

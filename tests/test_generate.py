@@ -6,7 +6,7 @@ import subprocess
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROBOTS, ROOT
+from conftest import ROBOTS, ROOT, VERIFY_TOOLS, needs, needs_verify
 
 import generator
 from firmware_sim.cbuild import CController
@@ -17,9 +17,6 @@ from generator.control.factory import default_zeta, make_law
 from generator.controller import build
 from generator.generate import exact_ops, render, write
 from generator.printer import literal
-
-ARM_NEEDED = "install gcc-arm-none-eabi and libnewlib-arm-none-eabi (.ci/run does)"
-
 
 @pytest.fixture(scope="module")
 def arm():
@@ -98,18 +95,17 @@ def test_regeneration_is_byte_identical(generated, arm):
     assert again.files == gen.files
 
 
+@needs("gcc", "clang", "arm-none-eabi-gcc")
 def test_compile_gates(generated):
     _, gen, out, _ = generated
     checks = {c.name: c for c in check_compilers(out, gen.prefix)}
-    assert checks["gcc strict"].passed, checks["gcc strict"].detail
-    if shutil.which("clang"):
-        assert checks["clang strict"].passed, checks["clang strict"].detail
-    if shutil.which("arm-none-eabi-gcc") is None:
-        pytest.skip(ARM_NEEDED)
-    assert checks["cortex-m4 build"].passed and "text" in checks["cortex-m4 build"].detail
-    assert checks["no allocator"].passed
+    assert set(checks) == {"gcc strict", "clang strict", "cortex-m4 build", "no allocator"}
+    for c in checks.values():
+        assert c.passed is True, (c.name, c.detail)
+    assert "text" in checks["cortex-m4 build"].detail
 
 
+@needs("g++")
 def test_instrumented_count_equals_the_static_count(generated):
     _, gen, out, _ = generated
     c = check_op_count(out, gen.report)
@@ -132,15 +128,17 @@ def test_c_torque_equals_the_python_law(generated, arm):
         assert np.abs(a - b).max() <= tol * max(1.0, np.abs(b).max())
 
 
+@needs_verify
 def test_verify_passes_everything(generated):
     _, gen, out, _ = generated
     checks = verify(out)
-    failed = [(c.name, c.detail) for c in checks if c.passed is False]
-    assert not failed
+    assert all(c.passed is True for c in checks), [(c.name, c.outcome, c.detail) for c in checks if c.passed is not True]
+    assert not checks.not_applicable
     names = {c.name for c in checks}
     assert {"regenerate", "gcc strict", "torques", "closed loop", "sanitizers", "operation count"} <= names
 
 
+@needs("gcc")
 def test_verify_notices_an_edited_file(generated, tmp_path):
     _, gen, out, _ = generated
     copy = tmp_path / "copy"
@@ -151,6 +149,7 @@ def test_verify_notices_an_edited_file(generated, tmp_path):
     assert checks["regenerate"].passed is False and checks["torques"].passed is False
 
 
+@needs_verify
 def test_cli_generate_and_verify(tmp_path):
     def zetagen(*args):
         return subprocess.run(["python3", "-m", "generator", *args], cwd=ROOT, capture_output=True, text=True)
@@ -168,6 +167,7 @@ def test_cli_generate_and_verify(tmp_path):
         assert not (tmp_path / "bad").exists()
 
 
+@needs_verify
 def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
     """The cheapest exact form for the 6-joint arm is the modified recursion; its C equals its Python law."""
     from generator.controller import cheapest_exact
@@ -182,7 +182,7 @@ def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
     gen = render(law, "exact", "double", None, traj, exact_ops(law))
     write(gen, tmp_path)
     checks = {c.name: c for c in verify(tmp_path)}
-    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
 
 
 def _c_equals_law(c: CController, law, m, seed: int) -> None:
@@ -195,6 +195,7 @@ def _c_equals_law(c: CController, law, m, seed: int) -> None:
         assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
 
 
+@needs("gcc")
 def test_prismatic_joints_generate_and_match(tmp_path):
     """Monomials of a prismatic coordinate print as products; the C equals the Python law."""
     m, traj = _arm_and_trajectory("rp", tmp_path)
@@ -203,10 +204,11 @@ def test_prismatic_joints_generate_and_match(tmp_path):
         gen = render(law, name, "double", "rp", traj, exact_ops(law))
         out = tmp_path / name
         write(gen, out)
-        assert check_compilers(out, "rp")[0].passed
+        assert check_compilers(out, "rp")[0].passed is True
         _c_equals_law(CController(out, "rp"), law, m, 2)
 
 
+@needs(*VERIFY_TOOLS)
 @pytest.mark.parametrize("name, scalar", [("adaptive", "double"), ("robust", "float")])
 def test_a_long_step_split_into_parts_computes_the_same(arm, name, scalar, tmp_path, monkeypatch):
     """A step longer than printer.SEGMENT statements is printed as parts passing what crosses them in an
@@ -224,7 +226,7 @@ def test_a_long_step_split_into_parts_computes_the_same(arm, name, scalar, tmp_p
     write(split, tmp_path / "split")
     src = (tmp_path / "split" / f"{split.prefix}.c").read_text()
     assert src.count(f"_PART {split.prefix}_part") >= 5 and split.report["ops"] == whole.report["ops"]
-    assert all(c.passed is not False for c in check_compilers(tmp_path / "split", split.prefix, scalar)), "strict compiles"
+    assert all(c.passed is True for c in check_compilers(tmp_path / "split", split.prefix, scalar)), "strict compiles"
     assert check_op_count(tmp_path / "split", split.report).passed
     a, b = CController(tmp_path / "whole", whole.prefix, scalar), CController(tmp_path / "split", split.prefix, scalar)
     rng = np.random.default_rng(4)
@@ -285,6 +287,7 @@ def test_table_stages_compute_what_the_straight_line_does(robot, tmp_path):
             assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max())
 
 
+@needs_verify
 @pytest.mark.parametrize("robot, scalar", [("bartoszewicz3", "double"), ("puma560", "float"), ("rp", "double")])
 def test_a_table_form_controller_verifies(robot, scalar, tmp_path):
     """The table form through C: strict compiles, the Cortex-M4 build, the instrumented count (the loops
@@ -300,11 +303,11 @@ def test_a_table_form_controller_verifies(robot, scalar, tmp_path):
     assert f"static const {scalar} {gen.prefix}_alpha_value[" in src and f"{gen.prefix}_phi(q, phi);" in src
     assert not any(f"cos{'f' if scalar == 'float' else ''}(t" in line for line in src.splitlines())  # no combination's cos
     if robot == "rp":  # no shipped trajectory to close the loop on: the C against the law, and the strict compiles
-        assert all(c.passed is not False for c in check_compilers(out, gen.prefix)) and check_op_count(out, gen.report).passed
+        assert all(c.passed is True for c in check_compilers(out, gen.prefix)) and check_op_count(out, gen.report).passed
         _c_equals_law(CController(out, gen.prefix), law, m, 6)
         return
     checks = {c.name: c for c in verify(out)}
-    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
     assert checks["operation count"].passed and checks["closed loop"].passed and checks["regenerate"].passed
 
 
@@ -331,6 +334,7 @@ def test_cli_tables_errors(tmp_path, args, field):
     assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr and not (tmp_path / "o").exists()
 
 
+@needs_verify
 def test_a_split_table_form_step_computes_the_same(arm, tmp_path, monkeypatch):
     """A table-form step whose body is split into parts passes the stages' arrays to them: the same torques."""
     from generator import printer
@@ -344,7 +348,7 @@ def test_a_split_table_form_step_computes_the_same(arm, tmp_path, monkeypatch):
     write(split, tmp_path / "split")
     src = (tmp_path / "split" / f"{split.prefix}.c").read_text()
     assert src.count(f"_PART {split.prefix}_part") >= 3 and f"const {split.prefix}_real alpha[]" in src
-    assert all(c.passed is not False for c in check_compilers(tmp_path / "split", split.prefix)), "strict compiles"
+    assert all(c.passed is True for c in check_compilers(tmp_path / "split", split.prefix)), "strict compiles"
     assert check_op_count(tmp_path / "split", split.report).passed
     a, b = CController(tmp_path / "whole", whole.prefix), CController(tmp_path / "split", split.prefix)
     rng = np.random.default_rng(4)

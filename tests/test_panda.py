@@ -8,7 +8,7 @@ zeta, with the closed loop and the sanitizers, takes minutes: benchmarks/panda_c
 """
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, needs_verify
 
 import generator
 from generator.basis import ROUNDING
@@ -75,6 +75,7 @@ def test_workspace_simplification_bounds_hold(panda, workspace):
     assert np.all(err <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12 * np.abs(m.K).max())
 
 
+@needs_verify
 def test_a_table_form_controller_compiles_counts_and_computes_the_law(panda, workspace, tmp_path):
     """The robust law on the workspace simplification at zeta = 1000 (ONE step of some 10^5 multiply-adds):
     `--tables auto` takes the table form; the C passes the strict gcc and clang compiles, the instrumented
@@ -95,7 +96,8 @@ def test_a_table_form_controller_compiles_counts_and_computes_the_law(panda, wor
     assert gen.report["form"] == "basis-table" and gen.report["ops"]["total"] > 50_000
     write(gen, tmp_path)
     checks = {c.name: c for c in check_compilers(tmp_path, gen.prefix)}
-    assert checks["gcc strict"].passed and all(c.passed is not False for c in checks.values()), checks
+    assert set(checks) == {"gcc strict", "clang strict", "cortex-m4 build", "no allocator"}
+    assert all(c.passed is True for c in checks.values()), checks
     count = check_op_count(tmp_path, gen.report)
     assert count.passed, count.detail
     torques = check_torques(CController(tmp_path, gen.prefix), law, traj, m, "double", np.random.default_rng(10))

@@ -1,22 +1,19 @@
 """The peers benchmark's machinery (benchmarks/peers.py): the same law from CasADi and from zetagen, compiled."""
-import shutil
 import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, needs
 
 import generator
 from generator.control import make_gains
 from generator.controller import cheapest_exact
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
-peers = pytest.importorskip("peers")
-
-needs = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("valgrind") is None, reason="needs gcc and valgrind")
+import peers  # noqa: E402  (benchmarks/ is not a package: a rename must fail here, not skip)
 
 
-@needs
+@needs("gcc", "valgrind")
 def test_casadi_and_zetagen_controllers_agree_and_are_counted(tmp_path, monkeypatch):
     """CasADi's generated law and zetagen's compile to the same torques; callgrind counts each step's instructions."""
     monkeypatch.chdir(tmp_path)
@@ -37,6 +34,7 @@ def test_casadi_and_zetagen_controllers_agree_and_are_counted(tmp_path, monkeypa
 
 
 def test_pinocchio_cross_check_is_tight():
+    pytest.importorskip("pinocchio")  # peers.pinocchio_check imports it; only this test needs it
     m = generator.exact_model("bartoszewicz3")
     rel, us = peers.pinocchio_check(m, make_gains(3, dt=0.002), states=50)
     assert rel < 1e-12 and us > 0 and np.isfinite(us)

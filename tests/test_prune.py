@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, needs_verify
 from test_control import V_of
 
 import generator
@@ -172,6 +172,7 @@ def zetagen(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "generator", *args], capture_output=True, text=True, cwd=cwd or ROOT)
 
 
+@needs_verify
 def test_generate_with_a_budget_verifies(tmp_path):
     out = tmp_path / "b"
     r = zetagen("generate", "bartoszewicz3", "--law", "robust", "--budget", "2%", "--dt", "0.002", "--out", str(out))

@@ -1,4 +1,7 @@
-"""URDF import (generator.urdf): against Pinocchio's own URDF parser, round trips, and clear errors."""
+"""URDF import (generator.urdf): against Pinocchio's own URDF parser, round trips, and clear errors.
+
+Only the tests that compare with Pinocchio need it (the `pin` fixture skips them alone without it); the
+round trips and the errors always run."""
 import pathlib
 import subprocess
 import sys
@@ -7,20 +10,25 @@ import sysconfig
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROOT, random_states
+from conftest import ROOT, needs_verify, random_states
 
 from generator.errors import InputError
 from generator.recursive import inverse_dynamics
 from generator.robot import load_robot, parse_robot
 from generator.urdf import urdf_to_toml
 
-pin = pytest.importorskip("pinocchio")
 DATA = pathlib.Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots"
 ARMS = {"ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"), "panda": ("panda_description/urdf/panda.urdf", "panda_link8")}
 needs_data = pytest.mark.skipif(not DATA.exists(), reason="example-robot-data is not installed")
 
 
-def _pin_reduced(path: pathlib.Path, names: list[str]):
+@pytest.fixture
+def pin():
+    """Pinocchio, the independent URDF parser and rigid-body library (the test extra `pin`)."""
+    return pytest.importorskip("pinocchio")
+
+
+def _pin_reduced(pin, path: pathlib.Path, names: list[str]):
     """Pinocchio's model of the URDF with every joint off our chain locked at zero (a gripper's fingers)."""
     full = pin.buildModelFromUrdf(str(path))
     lock = [full.getJointId(nm) for nm in full.names[1:] if nm not in names]
@@ -29,13 +37,13 @@ def _pin_reduced(path: pathlib.Path, names: list[str]):
 
 @needs_data
 @pytest.mark.parametrize("arm", sorted(ARMS))
-def test_imported_arm_agrees_with_pinocchio(arm):
+def test_imported_arm_agrees_with_pinocchio(arm, pin):
     """D, G and tau of the imported chain (zetagen's own recursion) equal Pinocchio's from the URDF, to 1e-9."""
     f, tip = ARMS[arm]
     robot = load_robot(str(DATA / f), tip=tip)
     n = robot.n
     assert n == (6 if arm == "ur5" else 7)
-    ref = _pin_reduced(DATA / f, [j.name for j in robot.joints])
+    ref = _pin_reduced(pin, DATA / f, [j.name for j in robot.joints])
     data = ref.createData()
     q, qd, qdd = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd"))
     z = ca.SX.zeros(n)
@@ -92,7 +100,7 @@ def _toy(tmp_path, extra: str = "", text: str | None = None) -> pathlib.Path:
     return p
 
 
-def test_fixed_joints_are_merged_exactly(tmp_path):
+def test_fixed_joints_are_merged_exactly(tmp_path, pin):
     """The fixed link's inertia moves onto the moving link before it: the toy arm equals Pinocchio's parse."""
     p = _toy(tmp_path)
     robot = load_robot(str(p))
@@ -138,6 +146,7 @@ def test_base_must_be_an_ancestor_of_the_tip(tmp_path):
     assert parse_robot(urdf_to_toml(p).encode(), "x").n == 2  # the only leaf is the default tip
 
 
+@needs_verify
 def test_ur5_pipeline_generates_and_verifies(tmp_path):
     """The shipped UR5 (imported from its URDF): the robust law at the demo's rule for zeta (half the largest term
     count) with the inertia-scaled gains of docs/examples, generated at 2 ms and verified host-in-the-loop."""
@@ -151,4 +160,4 @@ def test_ur5_pipeline_generates_and_verifies(tmp_path):
                         "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     checks = {c.name: c for c in verify(tmp_path)}
-    assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
+    assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
