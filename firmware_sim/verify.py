@@ -589,12 +589,13 @@ def check_instructions(counts: list[int], expected: int, report: dict, dt: float
     """The traced instructions of each step (`firmware.instructions`) between two bounds that do not come from
     the trace.
 
-    Below: report.json's floating-point operations, which the instrumented host build confirms the step
-    executes; each needs at least half an instruction on the target (a fused multiply-add does one multiply
-    and one add; without -ffast-math the compiler may not drop or reassociate any other), so a trace that
-    misses part of the step fails. Not for fixed point, where the compiler may legally merge integer
-    operations further (shifts into adds, a multiply by a power of two into a shift): there the lower bound
-    is one instruction.
+    Below: half the step's multiplications, divisions, square roots and sines/cosines in report.json (for
+    fixed point its multiplications and table lookups), which the instrumented host build confirms the step
+    executes. One Thumb-2 instruction does at most one of them: a multiply-accumulate is one multiplication,
+    a call one sine, a load one table entry; the additions, which a fused multiply-add or a shifted operand
+    absorbs, and negations, which fold into both, are not counted. The half leaves room for what the
+    compiler may still merge: a multiplication the IR's CSE left duplicated (0 to 2 measured on the bartoszewicz3 and PUMA 560 laws),
+    or constant factors folded together in integer code. A trace that lost part of the step fails.
     Above: the sampling period. The Cortex-M3/M4 retire at most one instruction per cycle, so a step of N
     instructions takes at least N cycles; more than T_s x CLOCK_HZ cycles cannot meet T_s on the part the
     control-rate figure assumes. Passing is necessary, not sufficient: wait states and multi-cycle
@@ -603,19 +604,23 @@ def check_instructions(counts: list[int], expected: int, report: dict, dt: float
     counts: instructions per step (one per sample); expected: how many samples were sent; dt: T_s in s."""
     from .firmware import CLOCK_HZ
 
-    ops = report["ops"]
-    floating = ops["add"] + ops["mul"] + ops["div"] + ops["sqrt"]
-    low = 1 if report["scalar"] == "q" else max(1, (floating + 1) // 2)
+    if report["scalar"] == "q":
+        kinds = ("mul", "lut")
+        ops = report["fixed"]["ops"]
+    else:
+        kinds = ("mul", "div", "sqrt", "sin", "cos")
+        ops = report["ops"]
+    counted = sum(ops[k] for k in kinds)
+    low = max(1, counted // 2)
     budget = dt * CLOCK_HZ  # cycles in one sampling period
     if len(counts) != expected:
         return Check("target instructions", False, f"{len(counts)} steps found in the trace for {expected} samples")
     worst = max(counts)
     ok = min(counts) >= low and worst <= budget
-    why = "one per step" if report["scalar"] == "q" else f"half of report.json's {floating} add/mul/div/sqrt"
     return Check("target instructions", ok, f"{', '.join(map(str, counts))} per step (exact, traced); at least {low} "
-                 f"({why}), at most {budget:.0f} (T_s = {dt * 1e3:g} ms at {CLOCK_HZ / 1e6:g} MHz, one instruction "
-                 f"per cycle at best): the worst step needs {100 * worst / budget:.2g} % of T_s or more, "
-                 f"{CLOCK_HZ / worst / 1e3:.1f} kHz at most")
+                 f"(half of report.json's {counted} {'/'.join(kinds)}), at most {budget:.0f} (T_s = {dt * 1e3:g} ms at "
+                 f"{CLOCK_HZ / 1e6:g} MHz, one instruction per cycle at best): the worst step needs "
+                 f"{100 * worst / budget:.2g} % of T_s or more, {CLOCK_HZ / worst / 1e3:.1f} kHz at most")
 
 
 def table(checks: list[Check]) -> str:

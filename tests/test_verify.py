@@ -144,20 +144,24 @@ def test_summary_counts_and_status():
 
 
 def _report(scalar: str, **ops) -> dict:
-    return {"scalar": scalar, "ops": {k: ops.get(k, 0) for k in ("add", "mul", "div", "sqrt")}}
+    if scalar == "q":
+        return {"scalar": "q", "fixed": {"ops": {k: ops.get(k, 0) for k in ("add", "mul", "shift", "sat", "cmp", "lut")}}}
+    return {"scalar": scalar, "ops": {k: ops.get(k, 0) for k in ("add", "mul", "div", "sqrt", "sin", "cos")}}
 
 
 def test_target_instructions_check_fails_outside_its_bounds():
-    """check_instructions against hand numbers: at T_s = 1 ms the budget is 168000 instructions (168 MHz, at most
-    one instruction per cycle); below, half of the add/mul/div/sqrt count (100 + 60 + 3 + 1 = 164 -> 82)."""
-    rep, dt = _report("float", add=100, mul=60, div=3, sqrt=1), 1e-3
+    """check_instructions against hand numbers. At T_s = 1 ms the budget is 168000 instructions (168 MHz, at most
+    one instruction per cycle). Below: half of mul + div + sqrt + sin + cos = (60 + 3 + 1 + 2 + 2) / 2 = 34 (the
+    1000 additions do not count); for fixed point half of mul + lut = (40 + 4) / 2 = 22."""
+    rep, dt = _report("float", add=1000, mul=60, div=3, sqrt=1, sin=2, cos=2), 1e-3
     assert dt * CLOCK_HZ == 168000
-    assert V.check_instructions([82, 500, 168000], 3, rep, dt).passed is True
-    assert V.check_instructions([81, 500, 600], 3, rep, dt).passed is False  # fewer than the step's operations need
+    assert V.check_instructions([34, 500, 168000], 3, rep, dt).passed is True
+    assert V.check_instructions([33, 500, 600], 3, rep, dt).passed is False  # fewer than the step's operations need
     assert V.check_instructions([500, 500, 168001], 3, rep, dt).passed is False  # cannot meet T_s on the part
     assert V.check_instructions([500, 500], 3, rep, dt).passed is False  # a step missing from the trace
-    assert V.check_instructions([1, 1, 1], 3, _report("q", add=100), dt).passed is True  # integer: one at least
-    assert V.check_instructions([0, 1, 1], 3, _report("q", add=100), dt).passed is False
+    q = _report("q", add=500, mul=40, shift=300, lut=4)
+    assert V.check_instructions([22, 22, 22], 3, q, dt).passed is True
+    assert V.check_instructions([21, 22, 22], 3, q, dt).passed is False
 
 
 @needs(*VERIFY_TOOLS)
