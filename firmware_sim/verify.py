@@ -594,8 +594,8 @@ def check_instructions(counts: list[int], expected: int, report: dict, dt: float
     executes. One Thumb-2 instruction does at most one of them: a multiply-accumulate is one multiplication,
     a call one sine, a load one table entry; the additions, which a fused multiply-add or a shifted operand
     absorbs, and negations, which fold into both, are not counted. The half leaves room for what the
-    compiler may still merge: a multiplication the IR's CSE left duplicated (0 to 2 measured on the bartoszewicz3 and PUMA 560 laws),
-    or constant factors folded together in integer code. A trace that lost part of the step fails.
+    compiler may still merge: a multiplication the IR's CSE left duplicated (0 to 2 measured on the
+    bartoszewicz3 and PUMA 560 laws), or constant factors folded together in integer code. A trace that lost part of the step fails.
     Above: the sampling period. The Cortex-M3/M4 retire at most one instruction per cycle, so a step of N
     instructions takes at least N cycles; more than T_s x CLOCK_HZ cycles cannot meet T_s on the part the
     control-rate figure assumes. Passing is necessary, not sufficient: wait states and multi-cycle
