@@ -126,11 +126,8 @@ def summary(checks: list[Check], allow: tuple[str, ...] = (), command: str = "ve
     passed = [c for c in checks if c.passed is True]
     failed = [c for c in checks if c.passed is False]
     missed = [c for c in checks if c.passed is None]
-    lines = []
-    if not failed and not missed:
-        lines.append(f"{command}: all {len(passed)} checks passed")
-    else:
-        lines.append(f"{command}: {len(passed)} passed, {len(failed)} failed, {len(missed)} not run")
+    lines = [f"{command}: {len(passed)} passed, {len(failed)} failed, {len(missed)} not run"
+             + (": all checks passed" if not failed and not missed else "")]
     if failed:
         lines.append("  FAILED: " + ", ".join(c.name for c in failed))
     for tool in dict.fromkeys(c.missing for c in missed):

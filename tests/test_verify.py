@@ -132,7 +132,7 @@ def test_summary_counts_and_status():
     every check ran and passed."""
     ok, bad = V.Check("a", True, ""), V.Check("b", False, "")
     skipped = V.not_run("c", "clang")
-    assert V.summary([ok]) == ("verify: all 1 checks passed", 0)
+    assert V.summary([ok]) == ("verify: 1 passed, 0 failed, 0 not run: all checks passed", 0)
     text, status = V.summary([ok, bad, skipped], ("clang",))
     assert status == 1 and text.startswith("verify: 1 passed, 1 failed, 1 not run") and "FAILED: b" in text
     text, status = V.summary([ok, skipped], ("clang",))
