@@ -339,10 +339,12 @@ def sanitized_loop(directory: str) -> None:
         st = c.initial_state()
         for q in np.linspace(lim[:, 0], lim[:, 1], 500):
             c.step(st, q, z, q, z, z)
+        print("500 steps along the joint-limit box's diagonal (no trajectory to close the loop on) ran clean under "
+              "address and undefined-behaviour sanitizers")
     else:
         h = dt / max(1, int(round(dt / 0.001)))
         simulate(Plant(m), c.step, traj, float(traj.tf), dt, h, 0.2, state=c.initial_state())
-    print("closed loop ran clean under address and undefined-behaviour sanitizers")
+        print("closed loop ran clean under address and undefined-behaviour sanitizers")
 
 
 def op_count_applies(report: dict) -> str | None:

@@ -127,6 +127,28 @@ def test_fixed_point_symbol_checks_are_not_run_without_the_cross_compiler(tmp_pa
     assert V.summary(list(checks.values()), ("arm-none-eabi-gcc",))[1] == 0
 
 
+@needs(*VERIFY_TOOLS)
+def test_a_workspace_model_without_a_trajectory_is_not_closed_loop_checked(tmp_path):
+    """A workspace model of a robot file (no shipped trajectory): the sampled-data and closed-loop checks are not
+    run for want of a trajectory, which fails the status unless --allow-missing names "trajectory"."""
+    from conftest import PRISMATIC_ROBOT
+
+    (tmp_path / "rp.toml").write_text(PRISMATIC_ROBOT)
+    d = tmp_path / "rp"
+    r = zetagen("generate", str(tmp_path / "rp.toml"), "--law", "robust", "--zeta", "3", "--workspace", "--dt", "0.002",
+                "--out", str(d))
+    assert r.returncode == 0, r.stderr
+    checks = V.verify(d)
+    by = {c.name: c for c in checks}
+    assert by["sampled loop"].missing == by["closed loop"].missing == "trajectory"
+    assert {c.name for c in checks if c.passed is not True} == {"sampled loop", "closed loop"}
+    assert "500 steps" in by["sanitizers"].detail  # what ran under the sanitizers, not a closed loop
+    text, status = V.summary(checks)
+    assert status == 1 and "not run: sampled loop, closed loop: no trajectory" in text
+    text, status = V.summary(checks, ("trajectory",))
+    assert status == 0 and "NOT CHECKED" in text and "all checks passed" not in text
+
+
 def test_summary_counts_and_status():
     """Three outcomes, counted apart; a failure is status 1 whatever is allowed; "all checks passed" only when
     every check ran and passed."""
