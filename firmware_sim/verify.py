@@ -145,11 +145,6 @@ def summary(checks: list[Check], allow: tuple[str, ...] = (), command: str = "ve
     return "\n".join(lines), 1 if failed or blocking else 0
 
 
-def missing_tools(checks: list[Check]) -> list[str]:
-    """The tools (keys of TOOLS) whose absence kept some check from running."""
-    return list(dict.fromkeys(c.missing for c in checks if c.missing is not None))
-
-
 def load(directory: str | Path) -> tuple[dict, Path]:
     d = Path(directory)
     path = d / "report.json"

@@ -1,6 +1,5 @@
 """Fixed-point controllers (--scalar q) and the sine table (--trig lut)."""
 import json
-import shutil
 import subprocess
 import sys
 
