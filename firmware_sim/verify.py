@@ -584,8 +584,9 @@ def check_instructions(counts: list[int], expected: int, report: dict, dt: float
     the trace.
 
     Below: half the step's multiplications, divisions, square roots and sines/cosines in report.json (for
-    fixed point its multiplications and table lookups), which the instrumented host build confirms the step
-    executes. One Thumb-2 instruction does at most one of them: a multiply-accumulate is one multiplication,
+    fixed point its multiplications and table lookups); for double and float with libm the instrumented host
+    build confirms the step executes them, for fixed point and the sine table the count is the generator's
+    static one. One Thumb-2 instruction does at most one of them: a multiply-accumulate is one multiplication,
     a call one sine, a load one table entry; the additions, which a fused multiply-add or a shifted operand
     absorbs, and negations, which fold into both, are not counted. The half leaves room for what the
     compiler may still merge: a multiplication the IR's CSE left duplicated (0 to 2 measured on the
