@@ -549,6 +549,8 @@ def check_firmware(report: dict, d: Path, target: str) -> list[Check]:
                  f"the message loop); step stack {img.stack} B")]
     if shutil.which("qemu-system-arm") is None:
         return out + [not_run(name, "qemu-system-arm") for name in names[1:]]
+    if shutil.which("gcc") is None:  # the firmware loop runs against the host build, which cffi builds with gcc
+        return out + [not_run(name, "gcc") for name in names[1:]]
     m = generator.exact_model(report.get("robot_file") or report["robot"])
     traj = _loop_trajectory(m, generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None)
     host = CController(d, prefix, scalar)
