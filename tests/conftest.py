@@ -56,3 +56,15 @@ def random_states(robot, count, seed):
     qd = rng.uniform(-2, 2, (count, robot.n)) * robot.velocity_limits
     qdd = rng.uniform(-2, 2, (count, robot.n)) * robot.acceleration_limits
     return q, qd, qdd
+
+
+def executed_ops(law, law_name: str, ops: dict, out, built=None, tables: str = "auto"):
+    """The instrumented build's check (firmware_sim.verify.check_op_count) of `law` printed to C in `out`,
+    against the counts `ops` by kind: the C, compiled over a counting scalar, executes one step and every
+    addition, multiplication, ..., comparison it performs is counted, independently of the IR's counter."""
+    from firmware_sim.verify import check_op_count
+    from generator.generate import render, write
+
+    gen = render(law, law_name, "double", None, None, built=built, tables=tables)
+    write(gen, out)
+    return check_op_count(out, dict(gen.report, ops=ops))

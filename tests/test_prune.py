@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, executed_ops
 from test_control import V_of
 
 import generator
@@ -54,7 +54,12 @@ def test_pruned_bounds_hold_at_fresh_points(case):
     q_tube = qr + u @ errors.shape.T
     for th in (0.2, 0.05, 0.01, 0.001):
         s = P.prune(base, th, sig, errors)
-        assert s.bounds["pruning"]["terms"] < np.count_nonzero(m.K) or th < 0.2
+        # exactly the terms whose significance reaches th stay (at 0.2 some go on both robots; on bartoszewicz3
+        # every term reaches 0.042 of peak torque, so at 0.01 and 0.001 none does)
+        kept = (m.K != 0) & (sig >= th)
+        assert np.array_equal(s.K != 0, kept) and s.bounds["pruning"]["terms"] == np.count_nonzero(kept)
+        if th == 0.2:  # the largest threshold drops terms on both robots (13 of 28 and 11 of 1198 stay)
+            assert np.count_nonzero(kept) < np.count_nonzero(m.K)
         dK = m.K - s.K
         # the searches refine sampled peaks; what they report is a maximum they reached, so a fresh
         # point may only tie it (1e-9 relative, rounding)
@@ -95,11 +100,13 @@ def test_front_is_monotone_and_dominates(bart_candidates):
         assert any(f.ops["total"] <= c.ops["total"] and f.relative_bound <= c.relative_bound for f in fr)
 
 
-def test_the_count_is_the_generated_codes(bart_candidates):
-    """The candidate's operation count is what building its law again gives (the generator's own counter)."""
+def test_the_count_is_the_generated_codes(bart_candidates, tmp_path):
+    """The candidate's operation count, by kind, is what its C executes in one step (the instrumented build:
+    the C compiled over a counting scalar), not what the IR's counter says again."""
     *_, mo, cands = bart_candidates
-    for c in cands[::5]:
-        assert build(c.law).program.ops()["total"] == c.ops["total"]
+    for i, c in enumerate(cands[::5]):
+        check = executed_ops(c.law, "robust", c.ops, tmp_path / str(i))
+        assert check.passed is True, (c.describe(), check.detail)
 
 
 @pytest.mark.parametrize("fraction", [0.5, 0.1, 0.02, 0.005, 1e-4])
