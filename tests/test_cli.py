@@ -4,7 +4,8 @@ import subprocess
 import sys
 import zipfile
 
-from conftest import ROBOTS, ROOT
+import numpy as np
+from conftest import ROBOTS, ROOT, executed_ops
 
 import generator
 
@@ -178,13 +179,23 @@ def test_demo_runs_the_whole_job(tmp_path):
     assert "all checks passed" in out.stdout and "[" in out.stdout  # progress lines
 
 
-def test_ops_zeta_sweep():
+def test_ops_zeta_sweep(tmp_path):
     out = zetagen("ops", "planar2", "--zeta-sweep", "--dt", "0.002", "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     m = generator.exact_model("planar2")
     assert [r["zeta"] for r in data["rows"]] == list(range(1, m.p + 1))
     assert data["rows"][-1]["largest_bound"] == 0.0
-    assert all(r["ops"]["total"] == sum(r["ops"][k] for k in ("add", "mul", "div", "sqrt", "sin", "cos", "call", "cmp")) for r in data["rows"])
+    # each row's counts, by kind, are what the C of that zeta's law executes in one step (the instrumented build)
+    from generator.control import ExactLaw, SimplifiedLaw, make_gains
+
+    g = make_gains(m.n, dt=0.002)
+    traj = generator.load_trajectory("planar2_default", m.robot)
+    for r in data["rows"][:int(np.count_nonzero(m.K, axis=1).max())]:  # past the largest term count the rows repeat
+        law = SimplifiedLaw(generator.simplify(m, r["zeta"], traj), g)
+        check = executed_ops(law, "simplified", r["ops"], tmp_path / str(r["zeta"]))
+        assert check.passed is True, (r["zeta"], check.detail)
+    check = executed_ops(ExactLaw(m, g), "exact", data["exact"]["ops"], tmp_path / "exact")
+    assert check.passed is True, check.detail
     bad = zetagen("ops", "planar2")
     assert bad.returncode == 2 and "--zeta-sweep" in bad.stderr

@@ -1,7 +1,12 @@
 """The simplifier (Eqs. 2-9), over a trajectory, the workspace or per coefficient."""
+import hashlib
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
-from conftest import ROBOTS
+from conftest import ROBOTS, ROOT
 
 import generator
 from generator.basis import ROUNDING
@@ -108,12 +113,25 @@ def test_quadrature_is_converged(case):
 def test_sweep_equals_separate_runs(case):
     m, traj = case
     zetas = sorted({1, 2, 3, max(1, m.p // 8)} & set(range(1, m.p + 1)))
+    approximate = []  # the zetas that leave some coefficient simplified (nonzero bounds)
     for s, z in zip(sweep(m, traj, zetas=zetas), zetas):
+        if s.simplified:
+            approximate.append(z)
         one = simplify(m, z, traj)
         assert one.selected == s.selected
         assert np.array_equal(one.K, s.K)
         assert np.array_equal(one.bounds["alpha"], s.bounds["alpha"])
-    assert simplify(m, zetas[-1], traj).selected == simplify(m, zetas[-1], traj).selected  # deterministic
+    # deterministic: another process, with another string-hash seed (set and dict orders of names differ), selects
+    # the same functions and gives the same estimates and bounds to the bit (regeneration is byte-identical)
+    z = approximate[-1]
+    code = ("import hashlib, generator; from generator.simplify import simplify; "
+            f"m = generator.exact_model({m.robot.name!r}); s = simplify(m, {z}, generator.load_trajectory({traj.name!r}, m.robot)); "
+            "print(list(s.selected), hashlib.sha256(s.K.tobytes()).hexdigest(), hashlib.sha256(s.bounds['alpha'].tobytes()).hexdigest())")
+    one = simplify(m, z, traj)
+    here = f"{list(one.selected)} {hashlib.sha256(one.K.tobytes()).hexdigest()} {hashlib.sha256(one.bounds['alpha'].tobytes()).hexdigest()}"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONHASHSEED="1"))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == here
 
 
 def test_bounds_never_increase_with_zeta_where_the_selections_nest(swept):
