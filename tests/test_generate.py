@@ -6,7 +6,7 @@ import subprocess
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROBOTS, ROOT
+from conftest import ROBOTS, ROOT, executed_ops
 
 import generator
 from firmware_sim.cbuild import CController
@@ -269,14 +269,12 @@ def test_table_stages_compute_what_the_straight_line_does(robot, tmp_path):
     pairs.append((forms["basis-table"][0], forms["basis-recurrence"][0]))
     rng = np.random.default_rng(5)
     lim = m.robot.position_limits
-    for table, line in pairs:
+    for (table, line), (lw, name) in zip(pairs, ((law, "robust"), (exact, "exact"))):
         assert [type(s).__name__ for s in table.stages] == ["Basis", "Product"] and not line.stages
-        counts = ir.Program("body", (), (), table.body, ()).ops()
-        for st in table.stages:
-            for k, v in st.ops().items():
-                counts[k] += v
-                counts["total"] += v
-        assert table.ops() == counts and {n for n, _ in table.inputs} == {"q", "qd", "qr", "qdr", "qddr"}
+        assert {n for n, _ in table.inputs} == {"q", "qd", "qr", "qdr", "qddr"}
+        # the counts (the stages' formulas plus the body's) are what the table form's C executes in one step
+        check = executed_ops(lw, name, table.ops(), tmp_path / name, built=controller.Built(table, "basis-table"))
+        assert check.passed is True, check.detail
         for _ in range(20):
             q = rng.uniform(lim[:, 0], lim[:, 1])
             vals = {"q": q, "qd": rng.normal(size=m.n), "qr": q + rng.uniform(-0.1, 0.1, m.n), "qdr": rng.normal(size=m.n),
