@@ -68,3 +68,20 @@ def executed_ops(law, law_name: str, ops: dict, out, built=None, tables: str = "
     gen = render(law, law_name, "double", None, None, built=built, tables=tables)
     write(gen, out)
     return check_op_count(out, dict(gen.report, ops=ops))
+
+
+def rounding_tolerance(program, values: dict, scalar: str) -> float:
+    """The largest |tau_C - tau_law| rounding explains at one state (first order), for the C of `program`.
+
+    Each of the step's operations, and each input's conversion to the scalar, rounds its result by at most
+    u = eps/2 of it in the C and again in the Python law (double): 2u = eps per operation (in float the
+    law's own u is 2^-29 of the C's, so eps = 2^-23 covers both). An error passes an addition unchanged and
+    a multiplication scaled into the product's magnitude, so it reaches the torque no larger than eps times
+    the largest intermediate: tol = (operations + inputs) * eps * max(1, |inputs|, |temporaries|)."""
+    from generator import ir
+
+    eps = {"double": 2.0**-52, "float": 2.0**-23}[scalar]
+    _, t = ir.evaluate(program, values, temps=True)
+    scale = max([1.0] + [abs(x) for x in t] + [abs(float(x)) for v in values.values() for x in v])
+    inputs = sum(size for _, size in program.inputs)
+    return (program.ops()["total"] + inputs) * eps * scale

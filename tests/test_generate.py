@@ -6,7 +6,7 @@ import subprocess
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROBOTS, ROOT, executed_ops
+from conftest import ROBOTS, ROOT, executed_ops, rounding_tolerance
 
 import generator
 from firmware_sim.cbuild import CController
@@ -120,7 +120,6 @@ def test_c_torque_equals_the_python_law(generated, arm):
     law, gen, out, scalar = generated
     m, traj = arm
     c = CController(out, gen.prefix, scalar)
-    tol = 1e-10 if scalar == "double" else 1e-4
     rng = np.random.default_rng(1)
     lim = m.robot.position_limits
     for _ in range(200):
@@ -129,7 +128,9 @@ def test_c_torque_equals_the_python_law(generated, arm):
         q, qd = qr + rng.uniform(-0.3, 0.3, 3), qdr + rng.uniform(-1, 1, 3)
         a = c.step(c.initial_state(), q, qd, qr, qdr, qddr)
         b = law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-        assert np.abs(a - b).max() <= tol * max(1.0, np.abs(b).max())
+        # rounding alone (measured: at most 4.5 eps of the largest intermediate, the bound is ~130-230 eps)
+        values = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
+        assert np.abs(a - b).max() <= rounding_tolerance(gen.built.program, values, scalar)
 
 
 def test_verify_passes_everything(generated):
@@ -185,14 +186,16 @@ def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
     assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
 
 
-def _c_equals_law(c: CController, law, m, seed: int) -> None:
-    """The compiled step gives the law's torques to 1e-10 relative at 100 random states near the limits' box."""
+def _c_equals_law(c: CController, law, m, seed: int, program) -> None:
+    """The compiled step gives the law's torques to rounding (conftest.rounding_tolerance of its IR `program`)
+    at 100 random states near the limits' box."""
     rng = np.random.default_rng(seed)
     for _ in range(100):
         qr = rng.uniform(m.robot.position_limits[:, 0], m.robot.position_limits[:, 1])
         q, qd, qdr, qddr = qr + rng.uniform(-0.1, 0.1, m.n), rng.normal(size=m.n), rng.normal(size=m.n), rng.normal(size=m.n)
         a, b = c.step(c.initial_state(), q, qd, qr, qdr, qddr), law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-        assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+        values = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
+        assert np.abs(a - b).max() <= rounding_tolerance(program, values, "double")
 
 
 def test_prismatic_joints_generate_and_match(tmp_path):
@@ -204,7 +207,7 @@ def test_prismatic_joints_generate_and_match(tmp_path):
         out = tmp_path / name
         write(gen, out)
         assert check_compilers(out, "rp")[0].passed
-        _c_equals_law(CController(out, "rp"), law, m, 2)
+        _c_equals_law(CController(out, "rp"), law, m, 2, gen.built.program)
 
 
 @pytest.mark.parametrize("name, scalar", [("adaptive", "double"), ("robust", "float")])
@@ -299,7 +302,7 @@ def test_a_table_form_controller_verifies(robot, scalar, tmp_path):
     assert not any(f"cos{'f' if scalar == 'float' else ''}(t" in line for line in src.splitlines())  # no combination's cos
     if robot == "rp":  # no shipped trajectory to close the loop on: the C against the law, and the strict compiles
         assert all(c.passed is not False for c in check_compilers(out, gen.prefix)) and check_op_count(out, gen.report).passed
-        _c_equals_law(CController(out, gen.prefix), law, m, 6)
+        _c_equals_law(CController(out, gen.prefix), law, m, 6, gen.built.program)
         return
     checks = {c.name: c for c in verify(out)}
     assert all(c.passed is not False for c in checks.values()), {k: c.detail for k, c in checks.items()}
