@@ -133,6 +133,35 @@ def test_c_torque_equals_the_python_law(generated, arm):
         assert np.abs(a - b).max() <= rounding_tolerance(gen.built.program, values, scalar)
 
 
+def test_float_closed_loop_follows_the_double_law(arm, tmp_path):
+    """The exact law's float C in the closed loop stays within what its rounding can move the joints
+    (verify's own closed-loop limit in float, 1e-2 rad, is the size of the 0.01 rad convergence threshold).
+
+    Linearised about the loop, the error dynamics D s' = -K s + P_qq q_e + d_tau, q_e' = s - P_12 q_e
+    (gains multiples of I) decouple in D's eigenvectors into d l^2 + (d P_12 + K) l + (K P_12 - P_qq):
+    real negative poles (the discriminant is (d P_12 - K)^2 + 4 d P_qq > 0), so a positive impulse response
+    whose integral is the compliance c = 1 / (K P_12 - P_qq). A torque difference bounded by delta per joint
+    (conftest.rounding_tolerance at every sample) moves each joint by at most n c delta (the n: from
+    per-joint to the modes and back). Measured on bartoszewicz3 (T_s = 4 ms): 4.5e-8 rad against a bound of 3.7e-4 rad; with
+    every float literal 3e-4 off, 6.7e-4 rad, which 1e-2 would pass."""
+    from firmware_sim.loop import simulate
+    from firmware_sim.plant import Plant
+
+    m, traj = arm
+    law = make_law("exact", m, make_gains(3, dt=0.004), traj)
+    gen = render(law, "exact", "float", None, traj, exact_ops(law))
+    write(gen, tmp_path)
+    c = CController(tmp_path, gen.prefix, "float")
+    g = law.gains
+    a, b = (simulate(Plant(m), ctl.step, traj, float(traj.tf), g.dt, 0.001, 0.2, state=ctl.initial_state()) for ctl in (c, law))
+    assert not a.diverged and not b.diverged and len(a.t) == len(b.t)
+    delta = max(rounding_tolerance(gen.built.program, {"q": a.q[k], "qd": a.qd[k], "qr": a.qr[k], "qdr": a.qdr[k],
+                                                        "qddr": a.qddr[k], "theta": []}, "float") for k in range(len(a.t)))
+    K, P12, Pqq = (float(x[0, 0]) for x in (g.K, g.P12, g.Pqq))
+    assert all(np.array_equal(x, x[0, 0] * np.eye(3)) for x in (g.K, g.P12, g.Pqq))  # the argument's premise
+    assert np.abs(a.q - b.q).max() <= m.n * delta / (K * P12 - Pqq)
+
+
 def test_verify_passes_everything(generated):
     _, gen, out, _ = generated
     checks = verify(out)
