@@ -7,6 +7,7 @@ import pytest
 from conftest import ROOT
 
 import generator
+from generator import ir
 from generator.control import make_gains
 from generator.controller import cheapest_exact
 
@@ -30,10 +31,21 @@ def test_casadi_and_zetagen_controllers_agree_and_are_counted(tmp_path, monkeypa
     assert law.coriolis == "christoffel"  # so both are the same law, term for term
     exe_z, fn_z = peers.bench_zetagen(law, "exact", 3, tmp_path / "zg", built)
     a, b = peers.run_outputs(exe_c, 500), peers.run_outputs(exe_z, 500)
-    assert abs(a - b) <= 1e-10 * abs(a)
+    # the checksum sums 500 x 3 torques; each differs by at most the rounding of both implementations' operations,
+    # u = 2^-53 of the largest intermediate per operation (first order, as conftest.rounding_tolerance), at the
+    # loop's own states (peers._LOOP): measured 1.5e-16 relative, the bound 4.8e-13
+    scale = 0.0
+    for k in range(500):
+        x = 1e-3 * (k % 1000) + 0.1 * np.arange(3)
+        _, t = ir.evaluate(built.program, {"q": x, "qd": 0.5 - x, "qr": x + 0.01, "qdr": np.full(3, 0.4), "qddr": x - 0.2}, temps=True)
+        scale = max(scale, max(abs(v) for v in t))
+    assert abs(a - b) <= 500 * 3 * (ops["total"] + built.program.ops()["total"]) * 2.0**-53 * scale
     ic, iz = peers.instructions(exe_c, fn_c, 50), peers.instructions(exe_z, fn_z, 50)
-    # a step is hundreds of instructions at least, and the same count twice (callgrind is deterministic)
-    assert 100 < iz < ic and peers.instructions(exe_z, fn_z, 50) == iz
+    # a step is hundreds of instructions, and no fewer than its operations: at -O2 each arithmetic operation of the
+    # IR is a scalar SSE instruction, or half of a packed one where gcc pairs them (sin and cos are calls)
+    for count, o in ((iz, built.program.ops()), (ic, ops)):
+        assert count >= (o["total"] - o["sin"] - o["cos"]) / 2 + o["sin"] + o["cos"]
+    assert 100 < iz < ic
 
 
 def test_pinocchio_cross_check_is_tight():
