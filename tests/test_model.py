@@ -115,11 +115,14 @@ def test_puma_agrees_with_robotics_toolbox(name, links):
     ref = rtb.models.DH.Puma560().nofriction(coulomb=True, viscous=False)
     if links < 6:
         ref = rtb.DHRobot(ref.links[:links])
+    from pinocchio_ref import dynamics_rounding, term_scale
+
     m = generator.exact_model(name)
     q, qd, qdd = random_states(m.robot, 100, 7)
+    tol = dynamics_rounding(m)  # rne is a Newton-Euler recursion too
     for s in zip(q, qd, qdd):
         expected = ref.rne(*s)
-        assert np.abs(m.tau(*s) - expected).max() < 1e-9 * np.abs(expected).max()
+        assert np.abs(m.tau(*s) - expected).max() <= tol * term_scale(m, *s)
 
 
 def test_regressor_times_theta_is_tau(model):
