@@ -30,7 +30,7 @@ def _pin_reduced(path: pathlib.Path, names: list[str]):
 @needs_data
 @pytest.mark.parametrize("arm", sorted(ARMS))
 def test_imported_arm_agrees_with_pinocchio(arm):
-    """D, G and tau of the imported chain (zetagen's own recursion) equal Pinocchio's from the URDF, to 1e-9."""
+    """D, G and tau of the imported chain (zetagen's own recursion) equal Pinocchio's from the URDF, to rounding."""
     f, tip = ARMS[arm]
     robot = load_robot(str(DATA / f), tip=tip)
     n = robot.n
@@ -42,16 +42,20 @@ def test_imported_arm_agrees_with_pinocchio(arm):
     tau = ca.Function("tau", [q, qd, qdd], [inverse_dynamics(robot, q, qd, qdd)])
     D = ca.Function("D", [q], [ca.jacobian(inverse_dynamics(robot, q, z, qdd, gravity=False), qdd)])
     Q, QD, QDD = random_states(robot, 50, 3)
+    # first order, every operation of either side rounds by u = 2^-53 of at most the magnitude its sums add up;
+    # Pinocchio's RNEA and CRBA are taken to cost what our recursion and its Jacobian do (2x ours in all)
+    u = 2.0**-53
     for k in range(50):
         t_pin = pin.rnea(ref, data, Q[k], QD[k], QDD[k])
         g_pin = pin.computeGeneralizedGravity(ref, data, Q[k])
         d_pin = pin.crba(ref, data, Q[k])
         d_pin = np.triu(d_pin) + np.triu(d_pin, 1).T
-        scale = np.abs(t_pin).max()
-        assert np.abs(np.array(tau(Q[k], QD[k], QDD[k])).ravel() - t_pin).max() <= 1e-9 * scale
+        c_pin = pin.computeCoriolisMatrix(ref, data, Q[k], QD[k])
+        scale = np.max(np.abs(d_pin) @ np.abs(QDD[k]) + np.abs(c_pin) @ np.abs(QD[k]) + np.abs(g_pin))
+        assert np.abs(np.array(tau(Q[k], QD[k], QDD[k])).ravel() - t_pin).max() <= 2 * tau.n_instructions() * u * scale
         zero = np.zeros(n)
-        assert np.abs(np.array(tau(Q[k], zero, zero)).ravel() - g_pin).max() <= 1e-9 * max(1.0, np.abs(g_pin).max())
-        assert np.abs(np.array(D(Q[k])) - d_pin).max() <= 1e-9 * np.abs(d_pin).max()
+        assert np.abs(np.array(tau(Q[k], zero, zero)).ravel() - g_pin).max() <= 2 * tau.n_instructions() * u * np.abs(g_pin).max()
+        assert np.abs(np.array(D(Q[k])) - d_pin).max() <= 2 * D.n_instructions() * u * np.abs(d_pin).max()
     assert robot.velocity_limits.min() > 0
 
 
