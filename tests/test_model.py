@@ -130,7 +130,11 @@ def test_regressor_times_theta_is_tau(model):
     Y = model.Y(q, qd, qdd)
     assert Y.shape == (100, model.n, len(model.theta))
     tau = model.tau(q, qd, qdd)
-    assert np.abs(Y @ model.theta - tau).max() < 1e-10 * np.abs(tau).max()
+    # first order, each operation of the two CasADi functions and of the product rounds by u = 2^-53 of at most
+    # the magnitude the products add up (measured: at most 3.1 u of it; the former limit, 1e-10 of |tau|, ~1e6 u)
+    ops = model._f["Y"].n_instructions() + model._f["tau"].n_instructions() + 2 * len(model.theta)
+    scale = np.abs(Y * model.theta).sum(axis=2).max()
+    assert np.abs(Y @ model.theta - tau).max() <= ops * 2.0**-53 * scale
     # 10 inertial parameters per link, an armature and a viscous b_ii per joint, nonzero b_ij
     assert len(model.theta_names) == len(model.theta) == 12 * model.n + np.count_nonzero(np.triu(model.B, 1))
 
