@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from conftest import dynamics_rounding, term_scale
 from generator.robot import Robot
 
 
@@ -30,30 +31,6 @@ def pinocchio_model(robot: Robot) -> pin.Model:
 def pinocchio_tau(model: pin.Model, robot: Robot, q, qd, qdd) -> np.ndarray:
     """tau = D qdd + C qd + G + B qd with Pinocchio's RNEA (which includes model.armature)."""
     return pin.rnea(model, model.createData(), q, qd, qdd) + robot.viscous_friction @ qd
-
-
-def dynamics_rounding(m) -> float:
-    """What rounding allows between m.tau and another inverse dynamics, relative to `term_scale`.
-
-    First order, each operation rounds by u = 2^-53 of at most the terms' magnitude: m.tau's CasADi function
-    (the expanded Lagrange-Euler model) has N_LE operations, a Newton-Euler recursion (Pinocchio's RNEA,
-    the toolbox's rne) about as many as zetagen's own (generator.recursive), N_NE; tol = (N_LE + N_NE) u.
-    Measured on the shipped robots (200 random states): at most 4.7 u of term_scale, where this is 941 u
-    (planar2) to 40800 u (puma560); the former limit, 1e-9 of the largest torque, is 9e6 u."""
-    import casadi as ca
-
-    from generator.recursive import inverse_dynamics
-
-    q, qd, qdd = (ca.SX.sym(k, m.n) for k in ("q", "qd", "qdd"))
-    ne = ca.Function("ne", [q, qd, qdd], [inverse_dynamics(m.robot, q, qd, qdd)]).n_instructions()
-    le = ca.Function("le", [m.symbolic.q, m.symbolic.qd, m.symbolic.qdd, m.symbolic.theta], [m.symbolic.tau]).n_instructions()
-    return (le + ne) * 2.0**-53
-
-
-def term_scale(m, q, qd, qdd) -> float:
-    """The largest magnitude the torque's sums add up: max_i (|D| |qdd| + |C| |qd| + |B| |qd| + |G|)_i."""
-    return float(np.max(np.abs(m.D(q)) @ np.abs(qdd) + np.abs(m.C(q, qd)) @ np.abs(qd) + np.abs(m.B) @ np.abs(qd)
-                        + np.abs(m.G(q))))
 
 
 def assert_matches_pinocchio(m, states, rel: float | None = None) -> None:

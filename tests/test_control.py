@@ -2,7 +2,7 @@
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import PRISMATIC_ROBOT, ROBOTS, random_states
+from conftest import PRISMATIC_ROBOT, ROBOTS, dynamics_rounding, random_states, term_scale
 
 import generator
 from firmware_sim.loop import simulate
@@ -44,9 +44,15 @@ def test_recursive_dynamics_is_the_exact_model(name):
         assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
     plant = Plant(m)
     tau = m.tau(Q, QD, QDD)
+    rounding = dynamics_rounding(m)
     for k in range(5):
         xd = plant.derivative(np.concatenate([Q[k], QD[k]]), tau[k])
-        assert np.allclose(xd[n:], QDD[k], rtol=1e-9, atol=1e-9 * np.abs(QDD).max())
+        # the two dynamics differ by rounding (dynamics_rounding x term_scale per joint), which D^-1 carries into
+        # qdd, plus the solve's own n cond(D) u (measured: 2.4e-15 of |qdd|; the former limit was 1e-9)
+        D = m.D(Q[k])
+        tol = (np.linalg.norm(np.linalg.inv(D), 2) * np.sqrt(n) * rounding * term_scale(m, Q[k], QD[k], QDD[k])
+               + n * np.linalg.cond(D) * 2.0**-53 * np.abs(QDD[k]).max())
+        assert np.abs(xd[n:] - QDD[k]).max() <= tol
 
 
 def test_plant_interval_is_repeated_steps(arm):

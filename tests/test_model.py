@@ -115,7 +115,7 @@ def test_puma_agrees_with_robotics_toolbox(name, links):
     ref = rtb.models.DH.Puma560().nofriction(coulomb=True, viscous=False)
     if links < 6:
         ref = rtb.DHRobot(ref.links[:links])
-    from pinocchio_ref import dynamics_rounding, term_scale
+    from conftest import dynamics_rounding, term_scale
 
     m = generator.exact_model(name)
     q, qd, qdd = random_states(m.robot, 100, 7)
