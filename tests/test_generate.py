@@ -1,7 +1,10 @@
 """The generated C: IR, printer, templates, host-in-the-loop verification and the compile gates."""
+import hashlib
 import json
+import os
 import shutil
 import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
@@ -91,11 +94,18 @@ def _object(out, prefix):
     return obj
 
 
-def test_regeneration_is_byte_identical(generated, arm):
+def test_regeneration_is_byte_identical(generated):
+    """Another process, with another string-hash seed (set and dict orders differ), generates the same bytes."""
     law, gen, out, scalar = generated
-    m, traj = arm
-    again = render(law, gen.report["law"], scalar, None, traj, gen.report["ops_exact"])
-    assert again.files == gen.files
+    code = ("import hashlib, json, generator; from generator.control import make_gains; "
+            "from generator.control.factory import make_law; from generator.generate import exact_ops, render; "
+            "m = generator.exact_model('bartoszewicz3'); traj = generator.load_trajectory('bartoszewicz3_default'); "
+            f"law = make_law({gen.report['law']!r}, m, make_gains(3, dt=0.004), traj, zeta=2); "
+            f"gen = render(law, {gen.report['law']!r}, {scalar!r}, None, traj, exact_ops(law)); "
+            "print(json.dumps({k: hashlib.sha256(v.encode()).hexdigest() for k, v in gen.files.items()}))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONHASHSEED="1"))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == {k: hashlib.sha256(v.encode()).hexdigest() for k, v in gen.files.items()}
 
 
 def test_compile_gates(generated):
