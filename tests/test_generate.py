@@ -138,7 +138,8 @@ def test_c_torque_equals_the_python_law(generated, arm):
         q, qd = qr + rng.uniform(-0.3, 0.3, 3), qdr + rng.uniform(-1, 1, 3)
         a = c.step(c.initial_state(), q, qd, qr, qdr, qddr)
         b = law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-        # rounding alone (measured: at most 4.5 eps of the largest intermediate, the bound is ~130-230 eps)
+        # rounding alone: measured at most 4.5 eps of the largest intermediate, the bound is (operations + inputs) eps,
+        # 143 to 263 eps here (the former limits, 1e-10 and 1e-4 of max(1, |tau|), are ~5e5 and ~840 eps)
         values = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
         assert np.abs(a - b).max() <= rounding_tolerance(gen.built.program, values, scalar)
 
