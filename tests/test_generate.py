@@ -153,8 +153,9 @@ def test_float_closed_loop_follows_the_double_law(arm, tmp_path):
     real negative poles (the discriminant is (d P_12 - K)^2 + 4 d P_qq > 0), so a positive impulse response
     whose integral is the compliance c = 1 / (K P_12 - P_qq). A torque difference bounded by delta per joint
     (conftest.rounding_tolerance at every sample) moves each joint by at most n c delta (the n: from
-    per-joint to the modes and back). Measured on bartoszewicz3 (T_s = 4 ms): 4.5e-8 rad against a bound of 3.7e-4 rad; with
-    every float literal 3e-4 off, 6.7e-4 rad, which 1e-2 would pass."""
+    per-joint to the modes and back). Measured: 4.5e-8 rad on bartoszewicz3 (T_s = 4 ms) against a bound
+    of 3.7e-4 rad; with every float literal 3e-4 off, 6.7e-4 rad, which 1e-2 would pass. (On the PUMA 560,
+    T_s = 2 ms, this worst case is 8.1e-3 rad against 1.1e-8 measured: too loose to be worth running there.)"""
     from firmware_sim.loop import simulate
     from firmware_sim.plant import Plant
 
