@@ -267,9 +267,11 @@ def test_a_long_step_split_into_parts_computes_the_same(arm, name, scalar, tmp_p
     split = render(law, name, scalar, None, traj, exact_ops(law))
     write(split, tmp_path / "split")
     src = (tmp_path / "split" / f"{split.prefix}.c").read_text()
-    assert src.count(f"_PART {split.prefix}_part") >= 5 and split.report["ops"] == whole.report["ops"]
+    assert src.count(f"_PART {split.prefix}_part") >= 5
     assert all(c.passed is not False for c in check_compilers(tmp_path / "split", split.prefix, scalar)), "strict compiles"
-    assert check_op_count(tmp_path / "split", split.report).passed
+    # the split C executes exactly the unsplit step's counts (both reports carry the one IR's, so comparing them
+    # could not fail)
+    assert check_op_count(tmp_path / "split", whole.report).passed
     a, b = CController(tmp_path / "whole", whole.prefix, scalar), CController(tmp_path / "split", split.prefix, scalar)
     rng = np.random.default_rng(4)
     sa, sb = a.initial_state(), b.initial_state()
