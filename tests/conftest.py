@@ -72,3 +72,58 @@ def random_states(robot, count, seed):
     qd = rng.uniform(-2, 2, (count, robot.n)) * robot.velocity_limits
     qdd = rng.uniform(-2, 2, (count, robot.n)) * robot.acceleration_limits
     return q, qd, qdd
+
+
+def executed_ops(law, law_name: str, ops: dict, out, built=None, tables: str = "auto"):
+    """The instrumented build's check (firmware_sim.verify.check_op_count) of `law` printed to C in `out`,
+    against the counts `ops` by kind: the C, compiled over a counting scalar, executes one step and every
+    addition, multiplication, ..., comparison it performs is counted, independently of the IR's counter."""
+    from firmware_sim.verify import check_op_count
+    from generator.generate import render, write
+
+    gen = render(law, law_name, "double", None, None, built=built, tables=tables)
+    write(gen, out)
+    return check_op_count(out, dict(gen.report, ops=ops))
+
+
+def rounding_tolerance(program, values: dict, scalar: str) -> float:
+    """The largest |tau_C - tau_law| rounding explains at one state (first order), for the C of `program`.
+
+    Each of the step's operations, and each input's conversion to the scalar, rounds its result by at most
+    u = eps/2 of it in the C and again in the Python law (double): 2u = eps per operation (in float the
+    law's own u is 2^-29 of the C's, so eps = 2^-23 covers both). An error passes an addition unchanged and
+    a multiplication scaled into the product's magnitude, so it reaches the torque no larger than eps times
+    the largest intermediate: tol = (operations + inputs) * eps * max(1, |inputs|, |temporaries|)."""
+    from generator import ir
+
+    eps = {"double": 2.0**-52, "float": 2.0**-23}[scalar]
+    _, t = ir.evaluate(program, values, temps=True)
+    scale = max([1.0] + [abs(x) for x in t] + [abs(float(x)) for v in values.values() for x in v])
+    inputs = sum(size for _, size in program.inputs)
+    return (program.ops()["total"] + inputs) * eps * scale
+
+
+def dynamics_rounding(m) -> float:
+    """What rounding allows between m.tau and another inverse dynamics, relative to `term_scale`.
+
+    First order, each operation rounds by u = 2^-53 of at most the terms' magnitude: m.tau's CasADi function
+    (the expanded Lagrange-Euler model) has N_LE operations, a Newton-Euler recursion (Pinocchio's RNEA,
+    the toolbox's rne) about as many as zetagen's own (generator.recursive), N_NE; tol = (N_LE + N_NE) u.
+    Measured on the shipped robots (200 random states): at most 4.7 u of term_scale, where this is 941 u
+    (planar2) to 40800 u (puma560); the former limit, 1e-9 of the largest torque, is 9e6 u."""
+    import casadi as ca
+
+    from generator.recursive import inverse_dynamics
+
+    q, qd, qdd = (ca.SX.sym(k, m.n) for k in ("q", "qd", "qdd"))
+    ne = ca.Function("ne", [q, qd, qdd], [inverse_dynamics(m.robot, q, qd, qdd)]).n_instructions()
+    le = ca.Function("le", [m.symbolic.q, m.symbolic.qd, m.symbolic.qdd, m.symbolic.theta], [m.symbolic.tau]).n_instructions()
+    return (le + ne) * 2.0**-53
+
+
+def term_scale(m, q, qd, qdd) -> float:
+    """The largest magnitude the torque's sums add up: max_i (|D| |qdd| + |C| |qd| + |B| |qd| + |G|)_i."""
+    import numpy as np
+
+    return float(np.max(np.abs(m.D(q)) @ np.abs(qdd) + np.abs(m.C(q, qd)) @ np.abs(qd) + np.abs(m.B) @ np.abs(qd)
+                        + np.abs(m.G(q))))

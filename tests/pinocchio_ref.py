@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from conftest import dynamics_rounding, term_scale
 from generator.robot import Robot
 
 
@@ -32,9 +33,10 @@ def pinocchio_tau(model: pin.Model, robot: Robot, q, qd, qdd) -> np.ndarray:
     return pin.rnea(model, model.createData(), q, qd, qdd) + robot.viscous_friction @ qd
 
 
-def assert_matches_pinocchio(m, states, rel: float = 1e-9) -> None:
-    """m.tau equals Pinocchio's at every (q, qd, qdd) in states, to `rel` of the largest torque."""
+def assert_matches_pinocchio(m, states, rel: float | None = None) -> None:
+    """m.tau equals Pinocchio's at every (q, qd, qdd) in states, to `rel` (default: dynamics_rounding) of term_scale."""
     pm = pinocchio_model(m.robot)
+    rel = dynamics_rounding(m) if rel is None else rel
     for q, qd, qdd in states:
         ref = pinocchio_tau(pm, m.robot, q, qd, qdd)
-        assert np.abs(m.tau(q, qd, qdd) - ref).max() < rel * np.abs(ref).max()
+        assert np.abs(m.tau(q, qd, qdd) - ref).max() <= rel * term_scale(m, q, qd, qdd)

@@ -1,12 +1,15 @@
 """The generated C: IR, printer, templates, host-in-the-loop verification and the compile gates."""
+import hashlib
 import json
+import os
 import shutil
 import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROBOTS, ROOT, VERIFY_TOOLS, needs, needs_verify
+from conftest import ROBOTS, ROOT, VERIFY_TOOLS, executed_ops, needs, needs_verify, rounding_tolerance
 
 import generator
 from firmware_sim.cbuild import CController
@@ -88,11 +91,18 @@ def _object(out, prefix):
     return obj
 
 
-def test_regeneration_is_byte_identical(generated, arm):
+def test_regeneration_is_byte_identical(generated):
+    """Another process, with another string-hash seed (set and dict orders differ), generates the same bytes."""
     law, gen, out, scalar = generated
-    m, traj = arm
-    again = render(law, gen.report["law"], scalar, None, traj, gen.report["ops_exact"])
-    assert again.files == gen.files
+    code = ("import hashlib, json, generator; from generator.control import make_gains; "
+            "from generator.control.factory import make_law; from generator.generate import exact_ops, render; "
+            "m = generator.exact_model('bartoszewicz3'); traj = generator.load_trajectory('bartoszewicz3_default'); "
+            f"law = make_law({gen.report['law']!r}, m, make_gains(3, dt=0.004), traj, zeta=2); "
+            f"gen = render(law, {gen.report['law']!r}, {scalar!r}, None, traj, exact_ops(law)); "
+            "print(json.dumps({k: hashlib.sha256(v.encode()).hexdigest() for k, v in gen.files.items()}))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONHASHSEED="1"))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == {k: hashlib.sha256(v.encode()).hexdigest() for k, v in gen.files.items()}
 
 
 @needs("gcc", "clang", "arm-none-eabi-gcc")
@@ -116,7 +126,6 @@ def test_c_torque_equals_the_python_law(generated, arm):
     law, gen, out, scalar = generated
     m, traj = arm
     c = CController(out, gen.prefix, scalar)
-    tol = 1e-10 if scalar == "double" else 1e-4
     rng = np.random.default_rng(1)
     lim = m.robot.position_limits
     for _ in range(200):
@@ -125,7 +134,40 @@ def test_c_torque_equals_the_python_law(generated, arm):
         q, qd = qr + rng.uniform(-0.3, 0.3, 3), qdr + rng.uniform(-1, 1, 3)
         a = c.step(c.initial_state(), q, qd, qr, qdr, qddr)
         b = law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-        assert np.abs(a - b).max() <= tol * max(1.0, np.abs(b).max())
+        # rounding alone: measured at most 4.5 eps of the largest intermediate, the bound is (operations + inputs) eps,
+        # 143 to 263 eps here (the former limits, 1e-10 and 1e-4 of max(1, |tau|), are ~5e5 and ~840 eps)
+        values = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
+        assert np.abs(a - b).max() <= rounding_tolerance(gen.built.program, values, scalar)
+
+
+def test_float_closed_loop_follows_the_double_law(arm, tmp_path):
+    """The exact law's float C in the closed loop stays within what its rounding can move the joints
+    (verify's own closed-loop limit in float, 1e-2 rad, is the size of the 0.01 rad convergence threshold).
+
+    Linearised about the loop, the error dynamics D s' = -K s + P_qq q_e + d_tau, q_e' = s - P_12 q_e
+    (gains multiples of I) decouple in D's eigenvectors into d l^2 + (d P_12 + K) l + (K P_12 - P_qq):
+    real negative poles (the discriminant is (d P_12 - K)^2 + 4 d P_qq > 0), so a positive impulse response
+    whose integral is the compliance c = 1 / (K P_12 - P_qq). A torque difference bounded by delta per joint
+    (conftest.rounding_tolerance at every sample) moves each joint by at most n c delta (the n: from
+    per-joint to the modes and back). Measured: 4.5e-8 rad on bartoszewicz3 (T_s = 4 ms) against a bound
+    of 3.7e-4 rad; with every float literal 3e-4 off, 6.7e-4 rad, which 1e-2 would pass. (On the PUMA 560,
+    T_s = 2 ms, this worst case is 8.1e-3 rad against 1.1e-8 measured: too loose to be worth running there.)"""
+    from firmware_sim.loop import simulate
+    from firmware_sim.plant import Plant
+
+    m, traj = arm
+    law = make_law("exact", m, make_gains(3, dt=0.004), traj)
+    gen = render(law, "exact", "float", None, traj, exact_ops(law))
+    write(gen, tmp_path)
+    c = CController(tmp_path, gen.prefix, "float")
+    g = law.gains
+    a, b = (simulate(Plant(m), ctl.step, traj, float(traj.tf), g.dt, 0.001, 0.2, state=ctl.initial_state()) for ctl in (c, law))
+    assert not a.diverged and not b.diverged and len(a.t) == len(b.t)
+    delta = max(rounding_tolerance(gen.built.program, {"q": a.q[k], "qd": a.qd[k], "qr": a.qr[k], "qdr": a.qdr[k],
+                                                        "qddr": a.qddr[k], "theta": []}, "float") for k in range(len(a.t)))
+    K, P12, Pqq = (float(x[0, 0]) for x in (g.K, g.P12, g.Pqq))
+    assert all(np.array_equal(x, x[0, 0] * np.eye(3)) for x in (g.K, g.P12, g.Pqq))  # the argument's premise
+    assert np.abs(a.q - b.q).max() <= m.n * delta / (K * P12 - Pqq)
 
 
 @needs_verify
@@ -185,14 +227,16 @@ def test_puma560_exact_law_takes_the_recursion_and_verifies(tmp_path):
     assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
 
 
-def _c_equals_law(c: CController, law, m, seed: int) -> None:
-    """The compiled step gives the law's torques to 1e-10 relative at 100 random states near the limits' box."""
+def _c_equals_law(c: CController, law, m, seed: int, program) -> None:
+    """The compiled step gives the law's torques to rounding (conftest.rounding_tolerance of its IR `program`)
+    at 100 random states near the limits' box."""
     rng = np.random.default_rng(seed)
     for _ in range(100):
         qr = rng.uniform(m.robot.position_limits[:, 0], m.robot.position_limits[:, 1])
         q, qd, qdr, qddr = qr + rng.uniform(-0.1, 0.1, m.n), rng.normal(size=m.n), rng.normal(size=m.n), rng.normal(size=m.n)
         a, b = c.step(c.initial_state(), q, qd, qr, qdr, qddr), law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-        assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+        values = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
+        assert np.abs(a - b).max() <= rounding_tolerance(program, values, "double")
 
 
 @needs("gcc")
@@ -205,7 +249,7 @@ def test_prismatic_joints_generate_and_match(tmp_path):
         out = tmp_path / name
         write(gen, out)
         assert check_compilers(out, "rp")[0].passed is True
-        _c_equals_law(CController(out, "rp"), law, m, 2)
+        _c_equals_law(CController(out, "rp"), law, m, 2, gen.built.program)
 
 
 @needs(*VERIFY_TOOLS)
@@ -225,9 +269,11 @@ def test_a_long_step_split_into_parts_computes_the_same(arm, name, scalar, tmp_p
     split = render(law, name, scalar, None, traj, exact_ops(law))
     write(split, tmp_path / "split")
     src = (tmp_path / "split" / f"{split.prefix}.c").read_text()
-    assert src.count(f"_PART {split.prefix}_part") >= 5 and split.report["ops"] == whole.report["ops"]
+    assert src.count(f"_PART {split.prefix}_part") >= 5
     assert all(c.passed is True for c in check_compilers(tmp_path / "split", split.prefix, scalar)), "strict compiles"
-    assert check_op_count(tmp_path / "split", split.report).passed
+    # the split C executes exactly the unsplit step's counts (both reports carry the one IR's, so comparing them
+    # could not fail)
+    assert check_op_count(tmp_path / "split", whole.report).passed
     a, b = CController(tmp_path / "whole", whole.prefix, scalar), CController(tmp_path / "split", split.prefix, scalar)
     rng = np.random.default_rng(4)
     sa, sb = a.initial_state(), b.initial_state()
@@ -271,14 +317,12 @@ def test_table_stages_compute_what_the_straight_line_does(robot, tmp_path):
     pairs.append((forms["basis-table"][0], forms["basis-recurrence"][0]))
     rng = np.random.default_rng(5)
     lim = m.robot.position_limits
-    for table, line in pairs:
+    for (table, line), (lw, name) in zip(pairs, ((law, "robust"), (exact, "exact"))):
         assert [type(s).__name__ for s in table.stages] == ["Basis", "Product"] and not line.stages
-        counts = ir.Program("body", (), (), table.body, ()).ops()
-        for st in table.stages:
-            for k, v in st.ops().items():
-                counts[k] += v
-                counts["total"] += v
-        assert table.ops() == counts and {n for n, _ in table.inputs} == {"q", "qd", "qr", "qdr", "qddr"}
+        assert {n for n, _ in table.inputs} == {"q", "qd", "qr", "qdr", "qddr"}
+        # the counts (the stages' formulas plus the body's) are what the table form's C executes in one step
+        check = executed_ops(lw, name, table.ops(), tmp_path / name, built=controller.Built(table, "basis-table"))
+        assert check.passed is True, check.detail
         for _ in range(20):
             q = rng.uniform(lim[:, 0], lim[:, 1])
             vals = {"q": q, "qd": rng.normal(size=m.n), "qr": q + rng.uniform(-0.1, 0.1, m.n), "qdr": rng.normal(size=m.n),
@@ -304,7 +348,7 @@ def test_a_table_form_controller_verifies(robot, scalar, tmp_path):
     assert not any(f"cos{'f' if scalar == 'float' else ''}(t" in line for line in src.splitlines())  # no combination's cos
     if robot == "rp":  # no shipped trajectory to close the loop on: the C against the law, and the strict compiles
         assert all(c.passed is True for c in check_compilers(out, gen.prefix)) and check_op_count(out, gen.report).passed
-        _c_equals_law(CController(out, gen.prefix), law, m, 6)
+        _c_equals_law(CController(out, gen.prefix), law, m, 6, gen.built.program)
         return
     checks = {c.name: c for c in verify(out)}
     assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
