@@ -161,7 +161,7 @@ def _forms(rows: np.ndarray, W: np.ndarray, H: np.ndarray, T3: np.ndarray | None
 
 def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells, rows: np.ndarray, lo: np.ndarray,
                       hi: np.ndarray, found: np.ndarray, feasible=None, linear=None, tol: float | None = None,
-                      budget: int | None = None) -> np.ndarray:
+                      budget: int | None = None, ub: np.ndarray | None = None) -> np.ndarray:
     """Proved upper bounds (R,) of max |e_row| over the cells [lo, hi] (C, d), cell c belonging to rows[c].
 
     e_row(q) = dk[row] . phi(q) (dk (R, p) in the basis order), q = q(x) as `cells` maps it.
@@ -178,37 +178,49 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
     never above the triangle inequality sum_l |c_l| max |phi_l|).
     found (R,) is raised in place to the centre values. feasible(lo, hi) -> (C,) bool
     drops the cells outside the domain; linear(x, w, e, de) -> (K,) replaces the bound
-    |e| + |grad e| . w over the cell's part of the domain. A row without cells gets 0.
+    |e| + |grad e| . w over the cell's part of the domain. ub (C,): bounds the cells already
+    have (default: the triangle inequality's). A row without cells gets 0.
     """
     tol = TOL if tol is None else tol
     budget = BUDGET if budget is None else budget
     # rows with the same coefficients (h_ijk = h_ikj ...) have the same maximum: bound each once
+    triangle = jets.triangle(dk)
+    ub = triangle[rows] if ub is None else np.minimum(ub, triangle[rows])
     uniq, inverse = np.unique(dk, axis=0, return_inverse=True)
     inverse = inverse.ravel()
     if len(uniq) < len(dk):
         dk = uniq
         low = np.zeros(len(dk))
         np.maximum.at(low, inverse, found)
-        cells_ = np.unique(np.hstack([inverse[rows][:, None], lo, hi]), axis=0)
+        cells_ = np.unique(np.hstack([inverse[rows][:, None], lo, hi, ub[:, None]]), axis=0)
         d = lo.shape[1]
-        out = _branch_and_bound(basis, dk, jets, cells, cells_[:, 0].astype(int), cells_[:, 1 : 1 + d], cells_[:, 1 + d :],
-                                low, feasible, linear, tol, budget)
+        out = _branch_and_bound(basis, dk, jets, cells, cells_[:, 0].astype(int), cells_[:, 1 : 1 + d],
+                                cells_[:, 1 + d : 1 + 2 * d], low, feasible, linear, tol, budget, cells_[:, -1])
         np.maximum(found, low[inverse], out=found)
         return out[inverse]
-    return np.minimum(_cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget),
-                      jets.triangle(dk))
+    return _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget, ub)
 
 
-def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget) -> np.ndarray:
-    """`_branch_and_bound` on rows without duplicates."""
+def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget, ub) -> np.ndarray:
+    """`_branch_and_bound` on rows without duplicates; ub (C,) the cells' bounds known so far."""
     work = np.count_nonzero(dk, axis=1)
     g, H = jets.of(dk)
     T3 = jets.cubic(dk)
     reach = float(np.abs(basis.freq).sum(axis=1).max() * max(1.0, float(np.max(cells.reach(0.5 * (hi - lo))[0]))))
     rnd = jets.rounding(dk, reach)
     out = np.zeros(len(found))
-    spent = 0
+    spent, last = 0, False
     while len(rows):
+        cost = work[rows]
+        if spent + int(cost.sum()) > budget:
+            # the cells with the largest bounds first (they make the result); the rest stand as they are
+            order = np.argsort(-ub, kind="stable")
+            take = np.sort(order[np.cumsum(cost[order]) <= budget - spent])
+            rest = np.setdiff1d(np.arange(len(rows)), take)
+            np.maximum.at(out, rows[rest], ub[rest])
+            rows, lo, hi, ub, last = rows[take], lo[take], hi[take], ub[take], True
+            if not len(rows):
+                break
         x, w = 0.5 * (lo + hi), 0.5 * (hi - lo)
         q, J, acc = cells.at(x)
         e, dq, d2q = _Starts(basis, dk, rows).derivatives(q)
@@ -227,27 +239,29 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
                 d2e[:, 0, 0] += np.einsum("ki,ki->k", dq, acc)  # time coordinates first: q'' along t
             quad = 0.5 * w * (np.abs(d2e) @ w[:, :, None])[:, :, 0]
             tail = (WTW + 3.0 * np.einsum("ki,ki->k", HW, Z) + np.einsum("ki,ki->k", g[rows], Y)) / 6.0
-        ub = (np.abs(e) + first.sum(axis=1) if linear is None else linear(x, w, e, de)) + quad.sum(axis=1) + tail + rnd[rows]
+        # a cell's bound: Taylor's, or its parent's if that is smaller (both cover it)
+        ub = np.minimum(ub, (np.abs(e) + first.sum(axis=1) if linear is None else linear(x, w, e, de)) + quad.sum(axis=1)
+                        + tail + rnd[rows])
         open_ = ub > (1.0 + tol) * found[rows]
         np.maximum.at(out, rows[~open_], ub[~open_])
         if not open_.any():
             break
-        if spent + 2 * int(work[rows[open_]].sum()) > budget:  # the bound as it stands
+        if last:  # the budget is spent: the bound as it stands
             np.maximum.at(out, rows[open_], ub[open_])
             break
         wide = w * cells.scale
         share = first + quad + tail[:, None] * wide / np.maximum(wide.sum(axis=1, keepdims=True), np.finfo(float).tiny)
-        rows, lo, hi, w = rows[open_], lo[open_], hi[open_], w[open_]
+        rows, lo, hi, w, ub = rows[open_], lo[open_], hi[open_], w[open_], ub[open_]
         d = np.argmax(share[open_], axis=1)
         k = np.arange(len(rows))
         mid = lo[k, d] + w[k, d]
         lo2, hi1 = lo.copy(), hi.copy()
         hi1[k, d] = mid
         lo2[k, d] = mid
-        rows, lo, hi = np.concatenate([rows, rows]), np.vstack([lo, lo2]), np.vstack([hi1, hi])
+        rows, lo, hi, ub = np.concatenate([rows, rows]), np.vstack([lo, lo2]), np.vstack([hi1, hi]), np.concatenate([ub, ub])
         if feasible is not None:
             keep = feasible(lo, hi)
-            rows, lo, hi = rows[keep], lo[keep], hi[keep]
+            rows, lo, hi, ub = rows[keep], lo[keep], hi[keep], ub[keep]
     return out
 
 
@@ -660,7 +674,7 @@ def _interval_bounds(search, dk: np.ndarray, v: np.ndarray, found: np.ndarray, s
     if len(rows):
         lo, hi = search.t[i][:, None], search.t[i + 1][:, None]
         cells = _AlongCells(search.trajectory)
-        bound = np.maximum(bound, _branch_and_bound(search.basis, dk, search.jets, cells, rows, lo, hi, found))
+        bound = np.maximum(bound, _branch_and_bound(search.basis, dk, search.jets, cells, rows, lo, hi, found, ub=ub[i, rows]))
     return np.maximum(bound, found)
 
 
