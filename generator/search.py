@@ -690,9 +690,11 @@ class SubspaceTrajectoryMax(_Search):
     bounded at each sample by rho |dk|_2 with rho = max_t |phi(q_r(t)) (I - V V^T)|_2,
     measured at the samples (with its rounding), and added. found: the maximum of the
     cubic Hermite interpolant of the psi part (values and derivatives at both ends),
-    evaluated exactly (every function) at the best sample of each row; bound: as
-    TrajectoryMax's, from the sampled psi part within rho |dk|_2, the intervals that
-    exceed (1 + TOL) found split with exact evaluations.
+    evaluated exactly (every function) where it peaks; bound: that maximum of the
+    interpolant plus its error, h^4/384 max |e''''| (from the trajectory's proved bounds
+    of its first four derivatives), plus what the psi part's values and slopes miss,
+    rho |dk|_2 + 8/27 h rho' |dk|_2 (rho' the same residual of d phi/dt); for bases with
+    monomials, TrajectoryMax's interval bounds from the sampled psi part within rho |dk|_2.
     """
 
     def __init__(self, m: ExactModel, trajectory, R: np.ndarray, samples: int = 5001) -> None:
@@ -704,7 +706,7 @@ class SubspaceTrajectoryMax(_Search):
         k = V.shape[1]
         self.psi = np.empty((samples, k))
         self.rate = np.empty((samples, k))
-        rho = np.empty(samples)
+        rho, rho_rate = np.empty(samples), np.empty(samples)
         terms = m.decomposition.terms
         block = max(1, BLOCK // (16 * max(1, m.p)))
         for s0 in range(0, samples, block):
@@ -715,11 +717,25 @@ class SubspaceTrajectoryMax(_Search):
             self.rate[sl] = dphi @ V
             phi -= self.psi[sl] @ V.T
             rho[sl] = np.sqrt(np.einsum("kl,kl->k", phi, phi))
+            dphi -= self.rate[sl] @ V.T
+            rho_rate[sl] = np.sqrt(np.einsum("kl,kl->k", dphi, dphi))
         # the residual phi - psi V^T is formed with an error below (2 k + 2) u |phi|_2 |V|^2 per sample
         # (|phi|_2 <= sqrt(p) for cosines and sines), and its norm with a relative p u more
-        self.rho = float(rho.max()) * (1.0 + m.p * np.finfo(float).eps) + (2 * k + 2) * np.finfo(float).eps * np.sqrt(m.p)
+        eps = np.finfo(float).eps
+        self.rho = float(rho.max()) * (1.0 + m.p * eps) + (2 * k + 2) * eps * np.sqrt(m.p)
+        # d phi/dt is at most |k|.|qd| <= |k|_1 max|qd| per function
+        freq = np.abs(np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1))
+        rate = float(np.sqrt(((freq @ trajectory.sup(1)) ** 2).sum()))
+        self.rho_rate = float(rho_rate.max()) * (1.0 + m.p * eps) + (2 * k + 2) * eps * rate
         self.basis = _Basis(terms)
         self.jets = Jets(self.basis.freq, self.basis.powers, trajectory.sup(0))
+        # |d^4/dt^4 T(k . q_r(t))| <= a^4 + 6 a^2 b + 3 b^2 + 4 a c + d, with a, b, c, d = |k| . the
+        # proved bounds of |qd_r|, |qdd_r|, |qddd_r|, |qdddd_r| (the chain rule to fourth order, |T^(j)| <= 1)
+        if not self.basis.powers.any():
+            a, b, c, d = (np.abs(self.basis.freq) @ trajectory.sup(j) for j in (1, 2, 3, 4))
+            self.fourth = a**4 + 6 * a**2 * b + 3 * b**2 + 4 * a * c + d
+        else:
+            self.fourth = None
 
     def both(self, dk: np.ndarray) -> Maxima:
         dk = np.atleast_2d(dk)
@@ -755,8 +771,15 @@ class SubspaceTrajectoryMax(_Search):
                 at[col[up]] = self.t[k[up]] + x[up] * (self.t[1] - self.t[0])
         rows = np.arange(len(used))
         exact = np.abs(_Starts(self.basis, dkb, rows).value(self.trajectory.sample(at)[0]))
-        slack = self.rho * np.linalg.norm(dk, axis=1)
-        bound[used] = _interval_bounds(self, dkb, v, exact, slack)
+        h = self.t[1] - self.t[0]
+        if self.fourth is not None:
+            # the cubic Hermite interpolant of e is within h^4/384 max|e''''| of it; the one of the psi
+            # part, maximised above, within rho |dk| (the values) + 2 (4/27) h rho' |dk| (the slopes)
+            norm = np.linalg.norm(dk, axis=1)
+            tail = h**4 / 384.0 * (np.abs(dkb) @ self.fourth) + (self.rho + 8.0 / 27.0 * h * self.rho_rate) * norm
+            bound[used] = np.maximum(best * (1.0 + 8 * np.finfo(float).eps) + tail + self.jets.rounding(dkb), exact)
+        else:
+            bound[used] = _interval_bounds(self, dkb, v, exact, self.rho * np.linalg.norm(dk, axis=1))
         found[used] = exact  # raised in place by the exact evaluations of the split intervals
         return Maxima(found, bound)
 

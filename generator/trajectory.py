@@ -212,13 +212,13 @@ class Trajectory:
         return (q[0], qd[0], qdd[0]) if ts.ndim == 0 else (q, qd, qdd)
 
     def sup(self, order: int) -> np.ndarray:
-        """(n,) a proved upper bound of max over [0, tf] of |d^order q_j / dt^order| (order 0..3).
+        """(n,) a proved upper bound of max over [0, tf] of |d^order q_j / dt^order| (order 0..4).
 
         Units rad/s^order (m/s^order for prismatic joints). The maximum-error bounds
         (`generator.search`) take the remainder between their samples from these.
         """
-        if order not in (0, 1, 2, 3):
-            raise ValueError(f"trajectory {self.name}: sup(order = {order!r}): expected 0, 1, 2 or 3")
+        if order not in (0, 1, 2, 3, 4):
+            raise ValueError(f"trajectory {self.name}: sup(order = {order!r}): expected 0, 1, 2, 3 or 4")
         return self._curve.sup(order, self.tf) if isinstance(self._curve, _Fourier) else self._curve.sup(order)
 
     def check(self, robot: "Robot") -> None:
