@@ -187,7 +187,11 @@ def _bounds(law, m) -> dict | None:
     if not isinstance(law, SimplifiedLaw):
         return None
     s = law.simplified
+    # "alpha": Eq. 9's proved bounds, "alpha_found": the largest values their searches evaluated
     return {"alpha": {m.coefficients[r]: float(s.bounds["alpha"][r]) for r in s.simplified},
+            "alpha_found": {m.coefficients[r]: float(s.bounds["alpha_found"][r]) for r in s.simplified},
+            **{key: {m.coefficients[r]: float(s.bounds[key][r]) for r in s.simplified}
+               for key in ("Dalpha", "Dalpha_found", "payload", "payload_found") if key in s.bounds},
             "D": law.dD.tolist(), "C": law.dC.tolist(), "G": law.dG.tolist(), "B": law.dB.tolist(), "k": law.k,
             "rho_max": None if law.rho_max is None else law.rho_max.tolist(),
             "source": s.bounds.get("source")}

@@ -99,10 +99,14 @@ def simplify_data(s, traj, errors=None, payload=None, friction_uncertainty=0.0) 
     rows = []
     for r, name in enumerate(m.coefficients):
         terms = {m.basis[l]: float(s.K[r, l]) for l in np.flatnonzero(s.K[r])}
-        row = {"name": name, "simplified": r in s.simplified, "terms": terms, "bound": float(b["alpha"][r])}
+        # "bound": Eq. 9's proved upper bound, "found": the largest value its search evaluated (likewise
+        # "Dalpha"/"Dalpha_found", "payload"/"payload_found"); "payload_shortcut" is the k_m factor's bound
+        row = {"name": name, "simplified": r in s.simplified, "terms": terms, "bound": float(b["alpha"][r]),
+               "found": float(b["alpha_found"][r])}
         if r in fits:
             row["fitted_on"] = [m.basis[l] for l in fits[r]]
         row.update({key: float(b[key][r]) for key in extra})
+        row.update({key + "_found": float(b[key + "_found"][r]) for key in extra if key + "_found" in b})
         rows.append(row)
     data = {
         "robot": m.robot.name,
@@ -119,6 +123,7 @@ def simplify_data(s, traj, errors=None, payload=None, friction_uncertainty=0.0) 
         "terms": int(np.count_nonzero(s.K)),
         "exact_terms": int(np.count_nonzero(m.K)),
         "largest_bound": float(b["alpha"].max()),
+        "largest_found": float(b["alpha_found"].max()),
         "matrices_from": b["source"],
         "friction_uncertainty": float(friction_uncertainty),
         "matrices": {key: b[key].tolist() for key in ("D", "G", "C", "B")},
@@ -151,7 +156,13 @@ def simplify_text(s, traj, errors=None, payload=None, friction_uncertainty=0.0) 
     for key, label in (("D", "Delta D"), ("G", "Delta G"), ("C", "Delta C"), ("B", "Delta B")):
         matrix_rows += _matrix_rows(label, data["matrices"][key])
     where = f"along {data['trajectory']} (tf = {data['tf']} s)" if traj is not None else "over the joint-limit box"
-    notes = []
+    over = []
+    for key, label in (("bound", "Eq. 9"), ("Dalpha", "Eq. 10"), ("payload", "Eq. 44")):
+        rows = [c for c in data["coefficients"] if c["simplified"] and c.get(key + "_found" if key != "bound" else "found", 0) > 0]
+        if rows:
+            ratio = max(c[key] / c[key + "_found" if key != "bound" else "found"] for c in rows)
+            over.append(f"{label}'s within {100 * (ratio - 1):.3g} %")
+    notes = ["every bound is a proved upper bound, above the largest value its search found: " + ", ".join(over)] if over else []
     if errors is not None:
         e = data["error_set"]
         notes.append(f"tracking errors (Eqs. 41-43): V_max = {e['V_max']:.4g}, |q_e,i| <= {max(e['radius']):.4g} rad, "

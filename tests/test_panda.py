@@ -2,7 +2,7 @@
 
 The every-robot tests leave the Panda out (conftest.LARGE_ROBOTS): its basis is ~100 times the PUMA 560's.
 Here: the exact expansion, the simplifier along its trajectory (the compressed-factor form) and over
-the workspace (the Gram form), with their certified bounds checked at fresh points, and a table-form
+the workspace (the Gram form), with their proved bounds checked at fresh points, and a table-form
 controller compiled, counted and checked against the law (the whole `zetagen verify` at the demo's
 zeta, with the closed loop and the sanitizers, takes minutes: benchmarks/panda_controller.py).
 """
@@ -51,8 +51,13 @@ def test_trajectory_simplification_bounds_hold(panda):
     t = np.random.default_rng(8).uniform(0.0, traj.tf, 5000)
     q = traj.sample(t)[0]
     err = np.abs(m.alpha(q) - s.alpha(q)).max(axis=0)
-    # the search's own sampling: a maximum between samples rises above it by rounding only (see search.py)
-    assert np.all(err <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12 * np.abs(m.K).max())
+    # a proved bound (search.SubspaceTrajectoryMax): no fresh value exceeds it beyond the rounding of
+    # evaluating alpha - alpha_ itself (a sum of some 10^4 terms: 1e-12 of the coefficients' size)
+    assert np.all(err <= s.bounds["alpha"] + 1e-12 * np.abs(m.K).max())
+    rows = list(s.simplified)
+    # and it is tight: within 2 % of the largest value the search evaluated (measured: 0.9 %)
+    assert np.all(s.bounds["alpha"][rows] >= s.bounds["alpha_found"][rows])
+    assert np.all(s.bounds["alpha"][rows] <= 1.02 * s.bounds["alpha_found"][rows])
 
 
 @pytest.fixture(scope="module")
@@ -70,9 +75,10 @@ def test_workspace_simplification_bounds_hold(panda, workspace):
     lim = m.robot.position_limits
     q = np.random.default_rng(9).uniform(lim[:, 0], lim[:, 1], (5000, m.n))
     err = np.abs(m.alpha(q) - s.alpha(q)).max(axis=0)
-    # the box search is a sampled search with local ascent, not a proof; at fresh points it holds (as on the
-    # other robots, tests/test_bounds.py), with the rounding of the sums on top
-    assert np.all(err <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12 * np.abs(m.K).max())
+    # a proved bound (search.BoxMax: its cells' budget spent, looser than along the trajectory, see
+    # docs/bounds.md): no fresh value exceeds it beyond the rounding of evaluating alpha - alpha_ itself
+    assert np.all(err <= s.bounds["alpha"] + 1e-12 * np.abs(m.K).max())
+    assert np.all(s.bounds["alpha"] >= s.bounds["alpha_found"])
 
 
 @needs_verify
