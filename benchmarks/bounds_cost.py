@@ -50,12 +50,14 @@ def measure(name: str, repeat: int) -> list[dict]:
              ("Eq. 10, the tube of E_q", bounds._search(s, E), (m.K - s.K)[list(s.simplified)]),
              ("Eq. 9, the workspace box", w.search, (m.K - w.K)[list(w.simplified)])]
     for label, srch, dk in cases:
-        t_found, _ = timed(lambda: srch.found(dk), repeat)
+        t_found, alone = timed(lambda: srch.found(dk), repeat)
         t_both, mx = timed(lambda: srch.both(dk), repeat)
-        ratio = mx.bound / np.maximum(mx.found, np.finfo(float).tiny)
-        assert np.all(mx.bound >= mx.found)
+        tiny = np.finfo(float).tiny
+        ratio = mx.bound / np.maximum(mx.found, tiny)
+        assert np.all(mx.bound >= mx.found) and np.all(mx.found >= alone)
         rows.append({"robot": name, "zeta": zeta, "case": label, "coefficients": len(dk), "max": float(ratio.max()),
-                     "median": float(np.median(ratio)), "t_found": t_found, "t_both": t_both})
+                     "median": float(np.median(ratio)), "t_found": t_found, "t_both": t_both,
+                     "missed": float((mx.found / np.maximum(alone, tiny)).max() - 1.0)})
     return rows
 
 
@@ -82,13 +84,16 @@ def page(rows: list[dict], command: str) -> str:
         "",
         f"Measured on {machine}; times are the median of the runs, the machine shared with other work.",
         "",
-        "| robot | zeta | maximum | coefficients | bound / found, largest | median | search alone (s) | with the proof (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| robot | zeta | maximum | coefficients | bound / found, largest | median | what the search alone missed | search alone (s) | with the proof (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(f"| {r['robot']} | {r['zeta']} | {r['case']} | {r['coefficients']} | {r['max']:.4f} | {r['median']:.4f} | "
-                     f"{r['t_found']:.2f} | {r['t_both']:.2f} |")
-    lines += ["", "A ratio at the tolerance's 1 + tol means the cells stopped there; one above it, that the",
+                     f"{100 * r['missed']:.3g} % | {r['t_found']:.2f} | {r['t_both']:.2f} |")
+    lines += ["", "'What the search alone missed': how far above the search's own largest value (dense samples",
+              "and local ascent, what earlier versions reported as the maximum) the cells' centres found one,",
+              "largest over the coefficients.", "",
+              "A ratio at the tolerance's 1 + tol means the cells stopped there; one above it, that the",
               "budget ran out first (the workspace boxes of six joints: the cells needed grow with the",
               "box's volume in every joint the coefficient depends on).", ""]
     return "\n".join(lines)

@@ -46,6 +46,7 @@ COS, OUTER, FIXED, FIXED_LOCAL = 400.0, 80.0, 512.0, 16384.0
 SHARED, FACTOR = 150.0, 1024
 SMALL = 2**18  # multiply-adds: see `_product`
 TOL = 0.02  # a cell is split while its bound exceeds (1 + TOL) times the largest value found
+TUBE_TOL = 0.1  # the same over the tube of Eq. 10, whose n + 1 dimensions cost more cells
 # work per search call, in basis-function evaluations (a cell costs its row's functions), before the
 # bound is taken as it stands: ~10 s here on two busy cores, 10^6 cells of a PUMA 560 coefficient
 BUDGET = 40_000_000
@@ -985,8 +986,6 @@ class TubeMax(_Search):
         found[used] = f
         return Maxima(found, bound)
 
-
-TUBE_TOL = 0.1  # the tube's cells are split while above (1 + TUBE_TOL) found: n + 1 dimensions cost more cells
 
 
 def tube_max(m: ExactModel, trajectory, dk: np.ndarray, shape: np.ndarray, times: int = 1001, directions: int = 128, refine: int = 16) -> np.ndarray:
