@@ -298,11 +298,17 @@ def verify(directory: str | Path, target: str | None = None) -> list[Check]:
             sanitized.wait()
 
 
-def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
+def regenerated(report: dict):
+    """The law, model and trajectory of report.json (`rebuild`) and the files they generate: what "regenerate" compares."""
     law, m, traj = rebuild(report)
+    gen = render(law, report["law"], report["scalar"], report["prefix"], traj, report["ops_exact"],
+                 selection=report.get("selection"), trig=report.get("trig", "libm"), tables=report.get("tables", "auto"))
+    return law, m, traj, gen
+
+
+def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
+    law, m, traj, gen = regenerated(report)
     checks = []
-    gen = render(law, report["law"], scalar, prefix, traj, report["ops_exact"], selection=report.get("selection"),
-                 trig=report.get("trig", "libm"), tables=report.get("tables", "auto"))
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix, scalar)

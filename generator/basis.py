@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .dynamics import Symbolic
+from .dynamics import Symbolic, last_link
 
 # Relative size below which a computed coefficient is rounding noise (the
 # transforms are accurate to ~1e-15 of the largest value of the function).
@@ -170,7 +170,7 @@ def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decompo
     n = sym.q.shape[0]
     n_theta = sym.theta.shape[0]
     last = np.zeros(n_theta)
-    last[10 * (n - 1) : 10 * n] = theta[10 * (n - 1) : 10 * n]
+    last[last_link(n)] = theta[last_link(n)]
     directions = np.column_stack([theta, last])  # (n_theta, 2)
     k = directions.shape[1]
     s = ca.SX.sym("s", k)

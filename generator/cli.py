@@ -302,11 +302,19 @@ def _pick(args: argparse.Namespace, m, g, traj):
     where = (f"point {place + 1} of {len(fr)} on the front of operations against certified bound" if place is not None
              else "not on the front (a cheaper point has a bound as small)")
     print(f"picked {c.describe()}; {where}", file=sys.stderr)
+    # The law emitted is rebuilt from what report.json records (threshold, rho), by the call
+    # `verify` makes, not taken from the front: the front's bounds come from searches batched
+    # across its thresholds (prune's memo), and the search's BLAS products round by the batch's
+    # shape, so c.law's bounds can sit an ulp from a fresh rebuild's and "regenerate" would differ.
+    from .control.factory import make_law
+
+    law = make_law(args.law, m, g, traj, c.zeta, boundary_layer=g.boundary_layer, threshold=c.threshold, rho=c.rho,
+                   per_coefficient=args.per_coefficient)
     selection = {"budget": args.budget, "max_ops": args.max_ops, "threshold": c.threshold, "rho": c.rho,
                  "torque_bound": c.torque_bound.tolist(), "peak_torque": mo.peak.tolist(), "relative_bound": c.relative_bound,
                  "front_position": None if place is None else place + 1, "front_size": len(fr),
                  "front": [{"ops": f.ops["total"], "relative_bound": f.relative_bound, "threshold": f.threshold, "rho": f.rho} for f in fr]}
-    return c.law, selection
+    return law, selection
 
 
 def _pareto(args: argparse.Namespace) -> None:

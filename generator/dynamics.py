@@ -24,6 +24,24 @@ from .robot import Robot
 LINK_PARAMS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
+def link_slice(i: int) -> slice:
+    """Where theta holds link i's (0-based) ten inertial parameters (LINK_PARAMS order)."""
+    k = len(LINK_PARAMS)
+    return slice(k * i, k * (i + 1))
+
+
+def last_link(n: int) -> slice:
+    """Where theta holds the last link's ten inertial parameters (payload lumped in) of an n-joint arm: what a
+    payload scales (the armatures and frictions after them do not)."""
+    return link_slice(n - 1)
+
+
+def armature_slice(n: int) -> slice:
+    """Where theta holds the n joints' armatures (after the links' parameters, before the frictions)."""
+    k = len(LINK_PARAMS)
+    return slice(k * n, (k + 1) * n)
+
+
 @dataclass(frozen=True)
 class Symbolic:
     """SX expressions of the exact model, in symbols q, qd, qdd (n,) and theta (n_theta,)."""
@@ -96,13 +114,13 @@ def build_symbolic(robot: Robot) -> Symbolic:
     potential = ca.SX(0)
     for i, (joint, frame) in enumerate(zip(robot.joints, robot.link_frames)):
         t = t @ ca.DM(joint.placement) @ _motion(joint.kind, joint.axis, q[i])
-        j = _pseudo_inertia(theta[10 * i : 10 * i + 10], frame)
+        j = _pseudo_inertia(theta[link_slice(i)], frame)
         # The velocity of a body point r is Tdot r, so KE = 1/2 tr(Tdot J Tdot^T) (Lagrange-Euler).
         tdot = ca.reshape(ca.jtimes(ca.vec(t), q, qd), 4, 4)
         kinetic += 0.5 * ca.trace(tdot @ j @ tdot.T)
         # PE = -g^T (R h + m o): the last column of T J gives [R h + m o; m].
         potential -= ca.dot(g, (t @ j[:, 3])[:3])
-    armature = theta[10 * n : 11 * n]
+    armature = theta[armature_slice(n)]
     kinetic += 0.5 * ca.dot(armature, qd * qd)
 
     D = ca.hessian(kinetic, qd)[0]
@@ -116,8 +134,8 @@ def build_symbolic(robot: Robot) -> Symbolic:
     G = ca.gradient(potential, q)
     B = ca.SX(n, n)
     for idx, (a, b) in enumerate(pairs):
-        B[a, b] = theta[11 * n + idx]
-        B[b, a] = theta[11 * n + idx]
+        B[a, b] = theta[armature_slice(n).stop + idx]
+        B[b, a] = theta[armature_slice(n).stop + idx]
     C = ca.SX(n, n)
     for i in range(n):
         for j in range(n):

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .dynamics import last_link
 from .ir import Operand, Program
 
 WORD = 31  # magnitude bits of an int32 (saturation at +-(2^31 - 1))
@@ -139,7 +140,7 @@ def theta_envelope(law, V_max: float) -> tuple[np.ndarray, np.ndarray]:
         true = []
         for c in (low, 1.0, high):
             th = m.theta.copy()
-            th[10 * (m.n - 1):] *= c
+            th[last_link(m.n)] *= c  # the payload scales the last link's ten parameters only
             true.append(th)
     P = np.linalg.inv(law.Ptheta_inv)
     V0 = V_max + max(0.5 * float((theta0 - t) @ P @ (theta0 - t)) for t in true)

@@ -12,6 +12,7 @@ from generator.control.factory import make_law
 from firmware_sim.sampled import check, stability_limit
 from generator import bounds as eqs
 from generator.control import LAWS, ExactAdaptiveLaw, lyapunov, load_gains, make_gains
+from generator.dynamics import last_link
 from generator.errors import InputError
 from generator.recursive import inverse_dynamics
 from generator.robot import load_robot, parse_robot
@@ -37,7 +38,7 @@ def test_recursive_dynamics_is_the_exact_model(name):
     for scale in (1.0, 1.2):
         f = ca.Function("id", [q, qd, qdd], [inverse_dynamics(m.robot, q, qd, qdd, scale)])
         theta = m.theta.copy()
-        theta[10 * (n - 1) : 10 * n] *= scale
+        theta[last_link(n)] *= scale
         s = m.symbolic
         ref = np.array(ca.Function("t", [s.q, s.qd, s.qdd, s.theta], [s.tau - s.B @ s.qd]).map(40)(Q.T, QD.T, QDD.T, theta)).T
         got = np.array(f.map(40)(Q.T, QD.T, QDD.T)).T
