@@ -221,6 +221,57 @@ def test_estimates_envelope_holds_the_true_parameters_and_the_lyapunov_radius():
         assert np.all(S >= lo) and np.all(S <= hi)
 
 
+def test_exact_adaptive_estimates_envelope_is_the_payload_set_plus_one_radius():
+    """The exact-adaptive law's fixed-point envelope of theta_hat (fixed.theta_envelope, written to report.json) is
+    the true parameters over the payload set, each widened by one Lyapunov radius r. The true parameters are
+    found independently of theta's index arithmetic: by name (the last link's ten, LINK_PARAMS suffixed with n)
+    scaled by c, and confirmed against the plant's own recursion (Newton-Euler) at that payload. puma560_3: its
+    armatures and frictions are nonzero (bartoszewicz3's are zero, so a slice that scaled them too was invisible)."""
+    import casadi as ca
+    from conftest import random_states
+
+    from generator.control import make_gains
+    from generator.control.factory import make_law
+    from generator.dynamics import LINK_PARAMS
+    from generator.generate import render
+    from generator.recursive import inverse_dynamics
+
+    m = generator.exact_model("puma560_3")
+    traj = generator.load_trajectory("puma560_3_default")
+    g = make_gains(m.n, dt=0.002)
+    law = make_law("exact-adaptive", m, g, traj)
+    low, high = g.payload_range
+    last = np.isin(m.theta_names, [f"{p}{m.n}" for p in LINK_PARAMS])
+    assert last.sum() == len(LINK_PARAMS)
+    assert np.any(m.theta[~last][-2 * m.n:] != 0)  # the armatures and frictions a wrong slice would scale
+    Q, QD, QDD = random_states(m.robot, 40, 5)
+    q, qd, qdd = (ca.SX.sym(k, m.n) for k in ("q", "qd", "qdd"))
+    true = {}
+    for c in (low, high):
+        th = np.where(last, c * m.theta, m.theta)
+        rnea = np.array(ca.Function("id", [q, qd, qdd], [inverse_dynamics(m.robot, q, qd, qdd, c)]).map(40)(Q.T, QD.T, QDD.T)).T
+        got = np.einsum("kij,j->ki", m.Y(Q, QD, QDD), th) - QD @ m.B.T  # the recursion has no viscous friction
+        # two evaluations of the same torques, a few hundred operations each: rounding ~1e-14 of the largest,
+        # so 1e-12 of it; a scaled armature (0.58 kg m^2 at up to 2x the acceleration limit) would be far outside
+        assert np.abs(got - rnea).max() <= 1e-12 * np.abs(rnea).max(), c
+        true[c] = th
+    T = np.array(list(true.values()))
+    gen = render(law, "exact-adaptive", "q", None, traj)
+    lo, hi = (np.array(v) for v in gen.report["fixed"]["envelope"]["theta"])
+    # alpha is affine in the scale, so the parameters over [low, high] span exactly the two ends
+    spread = T.max(axis=0) - T.min(axis=0)
+    room = (hi - lo) - spread  # 2 r on every entry
+    r = room[0] / 2
+    # lo = min - r and hi = max + r: four roundings, each within eps of the largest magnitude (8 eps: twice that)
+    tol = 8 * np.finfo(float).eps * max(np.abs(T).max(), r)
+    assert np.all(np.abs(room - 2 * r) <= tol), (room - 2 * r)
+    assert np.all(np.abs(0.5 * (lo + hi) - 0.5 * (T.max(axis=0) + T.min(axis=0))) <= tol)
+    # r is the Lyapunov radius: V(0) holds at least the estimates' own term at the worse payload end (Eq. 47)
+    P = np.linalg.inv(law.Ptheta_inv)
+    term = max(0.5 * float((law.initial_state() - th) @ P @ (law.initial_state() - th)) for th in T)
+    assert r >= np.sqrt(2 * term / np.linalg.eigvalsh(0.5 * (P + P.T)).min()) > 0
+
+
 def test_error_bound_grows_with_coarser_inputs():
     """The propagated bound is the formats' doing: dropping input precision raises it (and never lowers it)."""
     from generator.control import make_gains
