@@ -21,7 +21,7 @@ from .controller import TABLES, Built, build
 from .errors import InputError
 from .fixed import FixedPrinter, analyse, envelope, lut_error, quantise
 from .ir import KINDS
-from .printer import Printer, literal
+from .printer import Printer
 from .report import environment
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,30}")
@@ -121,7 +121,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         ftheta = fixed.plan.input_frac.get("theta", 0)
         theta0 = [f"INT32_C({quantise(v, ftheta)})," for v in built.state_init]
     else:
-        theta0 = [literal(v, scalar) + "," for v in built.state_init]
+        theta0 = [printer.constant(v) + "," for v in built.state_init]
     members = [f"{real} theta[{ntheta}]; /* the adaptive estimates */"] if ntheta else []
     if fixed is not None:
         members.append("uint32_t saturation; /* set to 1 when a value saturated (outside the envelope); the caller clears it */")

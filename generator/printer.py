@@ -1,8 +1,15 @@
 """C printer: IR instructions to C99 statements, in double or float.
 
 One C operation per IR operation, so that the counts of `ir.Program.ops` are
-what the compiled step executes (an instrumented build checks it). Float code
-is float all the way: `sinf`/`cosf`/`fabsf`..., `f`-suffixed literals.
+what the compiled step executes (an instrumented build checks it).
+
+The statements are the same text for both scalars: every constant is
+`P_LIT(d)` (d the double's round-trip digits, cast to P_real) and every libm
+call `P_sin(x)`, `P_cos(x)`, ..., macros that follow P_real (`macros`). The
+scalar only sets P_real's default in the header, and -DP_REAL=float (or double)
+selects the other: a float build is float all the way (each constant rounded
+once to float, as --scalar float's own build rounds it; `sinf`, `cosf`, ...), so
+a double controller built with -DP_REAL=float is the float controller.
 """
 from __future__ import annotations
 
@@ -14,6 +21,8 @@ from .ir import Basis, Instr, Operand, Product, Program
 
 _CALLS = {"sqrt": "sqrt", "sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "pow": "pow",
           "atan2": "atan2", "atan": "atan", "fabs": "fabs", "fmin": "fmin", "fmax": "fmax"}
+# the parameters of each libm macro
+_ARGS = {c: "x, y" if c in ("pow", "atan2", "fmin", "fmax") else "x" for c in _CALLS}
 _INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/"}
 _CMP = {"lt": "<", "le": "<=", "eq": "==", "ne": "!="}
 # Statements per C function. gcc's optimisation of one straight-line function grows faster
@@ -84,9 +93,40 @@ class Printer:
         if trig not in ("libm", "lut"):
             raise ValueError(f"printer: trig = {trig!r}: expected 'libm' or 'lut'")
         self.scalar, self.real, self.names, self.trig, self.prefix = scalar, real, names, trig, prefix
-        self.suffix = "f" if scalar == "float" else ""
         self._slot: dict[int, int] = {}  # temporary -> its place in the parts' array (a split step)
         self._local: set[int] | None = None  # the temporaries of the part being printed
+
+    @property
+    def macro(self) -> str:
+        return self.prefix.upper()
+
+    def constant(self, value: float) -> str:
+        """A constant in P_real: the double's round-trip digits through P_LIT (a cast, so a float build rounds once)."""
+        literal(value, self.scalar)  # refuses what the scalar cannot hold (inf, nan; float overflow)
+        return f"{self.macro}_LIT({literal(value, 'double').removeprefix('(').removesuffix(')')})"
+
+    def call(self, op: str, args: list[str]) -> str:
+        return f"{self.macro}_{_CALLS[op]}({', '.join(args)})"
+
+    def _calls(self, program: Program) -> list[str]:
+        """The libm functions the printed step calls (sin and cos not, with the sine table)."""
+        lut = ("sin", "cos") if self.trig == "lut" else ()
+        return sorted({op for op in _trig_calls(program) if op in _CALLS and op not in lut}, key=list(_CALLS).index)
+
+    def macros(self, program: Program) -> list[str]:
+        """P_LIT and the libm macros of the calls the step makes, in the type P_real is (the header's default, or
+        -DP_REAL). P_REAL_IS tells float from the rest by token pasting (C99 has no _Generic): a type other than
+        float or double, such as verify's counting class, takes the double names (it overloads them)."""
+        M, calls = self.macro, self._calls(program)
+        lines = [f"/* constants and libm calls in the type of {self.real} ({M}_REAL, default {self.scalar}) */",
+                 f"#define {M}_LIT(x) (({self.real})(x))"]
+        if calls:
+            lines += [f"#define {M}_REAL_IS_float 1", f"#define {M}_REAL_IS_double 2",
+                      f"#define {M}_REAL_IS_(t) {M}_REAL_IS_##t", f"#define {M}_REAL_IS(t) {M}_REAL_IS_(t)",
+                      f"#if {M}_REAL_IS({M}_REAL) == 1",
+                      *[f"#define {M}_{c}({_ARGS[c]}) {c}f({_ARGS[c]})" for c in calls], "#else",
+                      *[f"#define {M}_{c}({_ARGS[c]}) {c}({_ARGS[c]})" for c in calls], "#endif"]
+        return lines
 
     def operand(self, o: Operand) -> str:
         if o.kind == "t":
@@ -95,7 +135,7 @@ class Printer:
             return f"t{o.ref}"
         if o.kind == "in":
             return f"{self.names.get(o.ref, o.ref)}[{o.index}]"  # not named: a stage's local array
-        return literal(o.ref, self.scalar)
+        return self.constant(o.ref)
 
     def expression(self, ins: Instr) -> str:
         a = [self.operand(x) for x in ins.args]
@@ -109,20 +149,21 @@ class Printer:
         if op == "sq":
             return f"{a[0]} * {a[0]}"
         if op == "inv":
-            return f"{literal(1.0, self.scalar)} / {a[0]}"
+            return f"{self.constant(1.0)} / {a[0]}"
         if op in ("sin", "cos") and self.trig == "lut":
-            quarter = literal(0.25 if op == "cos" else 0.0, self.scalar)
+            quarter = self.constant(0.25 if op == "cos" else 0.0)
             return f"{self.prefix}_lut({a[0]}, {quarter})"
         if op in _CALLS:
-            return f"{_CALLS[op]}{self.suffix}({', '.join(a)})"
+            return self.call(op, a)
         if op in _CMP:
             return f"({self.real})({a[0]} {_CMP[op]} {a[1]})"
         if op == "sign":
-            return f"({self.real})(({a[0]} > {literal(0.0, self.scalar)}) - ({a[0]} < {literal(0.0, self.scalar)}))"
+            zero = self.constant(0.0)
+            return f"({self.real})(({a[0]} > {zero}) - ({a[0]} < {zero}))"
         if op == "not":
-            return f"({self.real})({a[0]} == {literal(0.0, self.scalar)})"
+            return f"({self.real})({a[0]} == {self.constant(0.0)})"
         if op == "if_else_zero":
-            return f"({a[0]} != {literal(0.0, self.scalar)} ? {a[1]} : {literal(0.0, self.scalar)})"
+            return f"({a[0]} != {self.constant(0.0)} ? {a[1]} : {self.constant(0.0)})"
         raise NotImplementedError(f"printer: no C form for {op}")
 
     def body(self, program: Program) -> list[str]:
@@ -213,9 +254,10 @@ class Printer:
         return ["math.h"]
 
     def helpers(self, program: Program) -> list[str]:
-        """The sine table and its interpolation (when trig = "lut" and the step has sin or cos), then the
-        table stages' tables and functions."""
-        return self._lut(program) + [line for st in program.stages for line in self._stage(st)]
+        """The constant and libm macros, the sine table and its interpolation (when trig = "lut" and the step
+        has sin or cos), then the table stages' tables and functions."""
+        rest = self._lut(program) + [line for st in program.stages for line in self._stage(st)]
+        return self.macros(program) + ([""] if rest else []) + rest
 
     def _table(self, name: str, ctype: str, items: list[str], per_row: int = 8) -> list[str]:
         rows = [", ".join(items[i:i + per_row]) + "," for i in range(0, len(items), per_row)]
@@ -229,12 +271,12 @@ class Printer:
 
     def _stage(self, st: Basis | Product) -> list[str]:
         """A table stage: its constant tables, then a static function that fills its array in loops."""
-        P, real, S = self.prefix, self.real, self.scalar
+        P, real = self.prefix, self.real
         if isinstance(st, Product):
             R = st.size
             lines = [f"/* {st.name} = a constant sparse matrix ({R} rows, {len(st.value)} nonzeros) times {st.source} */",
                      *self._index(f"{st.name}_start", st.start), *self._index(f"{st.name}_col", st.col),
-                     *self._table(f"{st.name}_value", S, [literal(v, S) for v in st.value], 4), "",
+                     *self._table(f"{st.name}_value", real, [self.constant(v) for v in st.value], 4), "",
                      f"static void {P}_{st.name}(const {real} {st.source}[], {real} {st.name}[])", "{",
                      "    unsigned long r, i;", f"    for (r = 0u; r < {R}u; ++r) {{",
                      f"        {real} acc = {P}_{st.name}_value[{P}_{st.name}_start[r]] * {st.source}[{P}_{st.name}_col[{P}_{st.name}_start[r]]];",
@@ -249,7 +291,7 @@ class Printer:
         if st.monomials:
             lines += [*self._index(f"{x}_entry", [e for e, _ in st.monomials]),
                       *self._index(f"{x}_power", [p for _, pw in st.monomials for p in pw])]
-        one, zero = literal(1.0, S), literal(0.0, S)
+        one, zero = self.constant(1.0), self.constant(0.0)
         lines += ["", f"static void {P}_{x}(const {real} {y}[], {real} {x}[])", "{"]
         if J:
             lines.append(f"    {real} jc[{2 * J}], js[{2 * J}];")
@@ -281,23 +323,23 @@ class Printer:
         from .fixed import lut_error
 
         B, values = _sine_table()
-        P, S = self.prefix, self.scalar
-        table = [literal(float(v), S) for v in values]
-        rows = [", ".join(table[i:i + 6]) + "," for i in range(0, len(table), 6)]
-        one, zero = literal(1.0, S), literal(0.0, S)
-        bound = lut_error(B) + (1e-6 if S == "float" else 1e-12)
+        P, S = self.prefix, self.real
+        table = [self.constant(float(v)) for v in values]
+        rows = [", ".join(table[i:i + 4]) + "," for i in range(0, len(table), 4)]
+        one, zero = self.constant(1.0), self.constant(0.0)
         return [
-            f"/* sin over one turn, {2**B + 1} entries: |interpolated - sin| <= {bound:.3g} */",
+            f"/* sin over one turn, {2**B + 1} entries: |interpolated - sin| <= {lut_error(B) + 1e-12:.3g} in double, "
+            f"{lut_error(B) + 1e-6:.3g} in float */",
             f"static const {S} {P}_sin_table[{2**B + 1}] = {{", *[f"    {r}" for r in rows], "};", "",
             "/* sin(x + 2 pi quarter) by linear interpolation in the table (quarter = 1/4 gives cos) */",
             f"static {S} {P}_lut({S} x, {S} quarter)",
             "{",
-            f"    const {S} turns = x * {literal(1 / (2 * np.pi), S)} + quarter;",
+            f"    const {S} turns = x * {self.constant(1 / (2 * np.pi))} + quarter;",
             f"    {S} frac = turns - ({S})(long)turns;",
             f"    {S} pos;",
             "    unsigned long i;",
             f"    if (frac < {zero}) {{", f"        frac += {one};", "    }",
-            f"    pos = frac * {literal(float(2**B), S)};",
+            f"    pos = frac * {self.constant(float(2**B))};",
             "    i = (unsigned long)pos;",
             f"    if (i > {2**B - 1}ul) {{", f"        i = {2**B - 1}ul;", "    }",
             f"    return {P}_sin_table[i] + ({P}_sin_table[i + 1ul] - {P}_sin_table[i]) * (pos - ({S})i);",

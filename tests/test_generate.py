@@ -9,7 +9,7 @@ import pytest
 from conftest import ROBOTS, ROOT
 
 import generator
-from firmware_sim.cbuild import CController
+from firmware_sim.cbuild import STRICT, CController
 from firmware_sim.verify import check_compilers, check_op_count, verify
 from generator import ir
 from generator.control import make_gains
@@ -77,7 +77,15 @@ def test_generated_c_follows_the_rules(generated):
     kinds = {line.split()[-2] for line in subprocess.run(["nm", obj], capture_output=True, text=True).stdout.splitlines() if line.strip()}
     assert not kinds & set("BbDdCcGgSs"), kinds
     if scalar == "float":
-        assert "double" not in c and "sin(" not in c.replace("sinf(", "") and "cos(" not in c.replace("cosf(", "")
+        # float all the way: the strict build (-Wdouble-promotion: no implicit float -> double) has no diagnostic,
+        # and the object calls only libm's float functions
+        r = subprocess.run(["gcc", *STRICT, "-O2", "-c", str(out / f"{gen.prefix}.c"), "-o", obj + ".strict.o"],
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, r.stderr
+        nm = subprocess.run(["nm", "-u", obj + ".strict.o"], capture_output=True, text=True, check=True).stdout
+        undefined = {line.split()[-1] for line in nm.splitlines() if line.strip()}
+        # gcc fuses a sinf and a cosf of one angle into sincosf
+        assert undefined & {"sinf", "cosf", "sincosf"} and not undefined & {"sin", "cos", "sincos", "fabs", "sqrt"}, undefined
     assert f"zeta = {gen.report['zeta']}" in h and gen.report["digest"] in h and "operations per step" in h
     report = json.loads((out / "report.json").read_text())
     for key in ("robot", "n", "p", "zeta", "law", "scalar", "prefix", "dt", "gains", "selected", "bounds", "ops", "ops_exact"):
@@ -297,8 +305,8 @@ def test_a_table_form_controller_verifies(robot, scalar, tmp_path):
     write(gen, out)
     src = (out / f"{gen.prefix}.c").read_text()
     assert gen.report["form"] == "basis-table" and gen.report["tables"] == "always"
-    assert f"static const {scalar} {gen.prefix}_alpha_value[" in src and f"{gen.prefix}_phi(q, phi);" in src
-    assert not any(f"cos{'f' if scalar == 'float' else ''}(t" in line for line in src.splitlines())  # no combination's cos
+    assert f"static const {gen.prefix}_real {gen.prefix}_alpha_value[" in src and f"{gen.prefix}_phi(q, phi);" in src
+    assert not any(f"{gen.prefix.upper()}_cos(t" in line for line in src.splitlines())  # no combination's cos
     if robot == "rp":  # no shipped trajectory to close the loop on: the C against the law, and the strict compiles
         assert all(c.passed is not False for c in check_compilers(out, gen.prefix)) and check_op_count(out, gen.report).passed
         _c_equals_law(CController(out, gen.prefix), law, m, 6)
