@@ -101,3 +101,21 @@ def test_double_controller_built_as_float_is_the_float_controller(arm, built, ca
     assert t.passed is True, t.detail
     loop = check_closed_loop(over, law, traj, m, "float", trig)
     assert loop.passed is True, loop.detail
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="needs arm-none-eabi-gcc (.ci/run installs it)")
+@pytest.mark.parametrize("case", CASES)
+def test_override_to_float_needs_no_double_runtime_on_a_cortex_m4(built, case, tmp_path):
+    """On the single-precision FPU the override is meant for, the double controller built with -DP_REAL=float
+    references no soft-float double helper (__aeabi_d*) and no double libm function: every constant was
+    rounded at compile time."""
+    from firmware_sim.verify import ARM
+
+    _, dirs, prefix = built[case]
+    obj = tmp_path / "m4.o"
+    r = subprocess.run(["arm-none-eabi-gcc", *ARM, *STRICT, f"-D{prefix.upper()}_REAL=float", "-c",
+                        str(dirs["double"] / f"{prefix}.c"), "-o", str(obj)], capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr, r.stderr
+    nm = subprocess.run(["arm-none-eabi-nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout
+    undefined = {line.split()[-1] for line in nm.splitlines() if line.strip()}
+    assert not {u for u in undefined if u.startswith("__aeabi_d")} and not DOUBLE_LIBM & undefined, undefined

@@ -10,6 +10,7 @@ import math
 import pytest
 
 import generator.prune
+from generator.control import factory
 from firmware_sim.verify import regenerated
 from generator.cli import main
 
@@ -24,22 +25,30 @@ SCALARS = ("double", "float")
 def pruned(tmp_path_factory):
     """{(pick, scalar): directory} of `zetagen generate puma560 --law robust <pick> --scalar <scalar>`, run in-process.
 
-    The four runs prune the same robot, trajectory and gains, so the front is computed once:
-    `prune.candidates` is memoised by its arguments' identity-free key for the module's runs
-    (the memo returns the very result the first run computed; nothing else is replaced).
+    The four runs prune the same robot, trajectory and gains, so the front is computed once, and the
+    double and the float run of a pick build the same law: during the runs `prune.candidates` and
+    `factory.make_law` are memoised by their arguments (a memo returns the very result the first
+    call computed; nothing else is replaced). The tests' rebuilds run after, unmemoised.
     """
-    real = generator.prune.candidates
-    memo = {}
+    fronts, laws = {}, {}
+    real_front, real_law = generator.prune.candidates, factory.make_law
 
-    def once(m, traj, g, law, zeta, **kw):
-        key = (m.robot.digest, traj.name, law, zeta, g.dt, kw.get("boundary_layer"), kw.get("per_coefficient"))
-        if key not in memo:
-            memo[key] = real(m, traj, g, law, zeta, **kw)
-        return memo[key]
+    def front_once(m, traj, g, law, zeta, **kw):
+        key = (m.robot.digest, traj.name, law, zeta, g.dt, tuple(sorted(kw.items())))
+        if key not in fronts:
+            fronts[key] = real_front(m, traj, g, law, zeta, **kw)
+        return fronts[key]
+
+    def law_once(name, m, g, traj, zeta=None, **kw):
+        key = (name, m.robot.digest, traj.name, zeta, g.dt, tuple(sorted(kw.items())))
+        if key not in laws:
+            laws[key] = real_law(name, m, g, traj, zeta, **kw)
+        return laws[key]
 
     out = {}
     mp = pytest.MonkeyPatch()
-    mp.setattr(generator.prune, "candidates", once)
+    mp.setattr(generator.prune, "candidates", front_once)
+    mp.setattr(factory, "make_law", law_once)
     try:
         for pick, flags in PICKS.items():
             for scalar in SCALARS:
@@ -50,7 +59,7 @@ def pruned(tmp_path_factory):
                 out[pick, scalar] = d
     finally:
         mp.undo()
-    assert len(memo) == 1  # the four runs shared one front
+    assert len(fronts) == 1 and len(laws) == len(PICKS)  # one front, one law per pick
     return out
 
 
