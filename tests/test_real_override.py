@@ -8,7 +8,6 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import ROOT  # noqa: F401  (puts tests/ on the path for the shared helpers)
 
 import generator
 from firmware_sim.cbuild import STRICT, CController
