@@ -46,7 +46,7 @@ COS, OUTER, FIXED, FIXED_LOCAL = 400.0, 80.0, 512.0, 16384.0
 SHARED, FACTOR = 150.0, 1024
 SMALL = 2**18  # multiply-adds: see `_product`
 TOL = 0.02  # a cell is split while its bound exceeds (1 + TOL) times the largest value found
-TUBE_TOL = 0.1  # the same over the tube of Eq. 10, whose n + 1 dimensions cost more cells
+CELL_TOL = 0.15  # the same over the tube of Eq. 10 and the box, whose n + 1 and n dimensions cost more cells
 # work per search call, in basis-function evaluations (a cell costs its row's functions), before the
 # bound is taken as it stands: ~10 s here on two busy cores, 10^6 cells of a PUMA 560 coefficient
 BUDGET = 40_000_000
@@ -879,7 +879,8 @@ class BoxMax(_Search):
             rows = np.arange(len(used))
             lo, hi = np.tile(self.lo, (len(rows), 1)), np.tile(self.hi, (len(rows), 1))
             f = found[used].copy()
-            bound[used] = np.maximum(_branch_and_bound(self.basis, dkb, self.jets, _BoxCells(self.m.n), rows, lo, hi, f), f)
+            bound[used] = np.maximum(_branch_and_bound(self.basis, dkb, self.jets, _BoxCells(self.m.n), rows, lo, hi, f,
+                                                       tol=CELL_TOL), f)
             found[used] = f
         return Maxima(found, bound)
 
@@ -982,7 +983,7 @@ class TubeMax(_Search):
         hi = np.hstack([np.tile(edges[1:], R)[:, None], np.ones((len(rows), n))])
         f = found[used].copy()
         bound[used] = np.maximum(_branch_and_bound(self.basis, dkb, self.jets, _TubeCells(trajectory, shape), rows, lo, hi, f,
-                                                   feasible, linear, tol=TUBE_TOL), f)
+                                                   feasible, linear, tol=CELL_TOL), f)
         found[used] = f
         return Maxima(found, bound)
 

@@ -94,7 +94,7 @@ def test_simplify_uses_the_widest_bounds_it_was_asked_for(case):
     assert np.allclose(s.bounds["C"], h @ m.robot.velocity_limits)  # Eq. 30
     assert np.allclose(s.bounds["B"], 0.2 * np.abs(m.B))
     # the payload set holds the nominal scale, so its maximum is at least the tube's; each bound sits
-    # up to search.TUBE_TOL above its own maximum, so the proved payload bound is compared with what
+    # up to search.CELL_TOL above its own maximum, so the proved payload bound is compared with what
     # the tube search found (a value the error takes), not with the tube's bound
     assert np.all(s.bounds["payload"] >= s.bounds["Dalpha_found"] - ROUND * np.abs(m.K).max())
     assert np.all(s.bounds["payload"] >= s.bounds["payload_found"]) and np.all(s.bounds["Dalpha"] >= s.bounds["Dalpha_found"])

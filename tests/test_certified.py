@@ -73,7 +73,7 @@ def test_known_maximum_on_the_box():
     dk[0, names.index("cos(q2)")], dk[0, names.index("cos(q3 + q5)")] = 0.7, 0.3
     mx = search.BoxMax(m).both(dk)
     assert mx.bound[0] >= 1.0 >= mx.found[0] > 0.99
-    assert mx.bound[0] <= (1.0 + search.TOL) * mx.found[0] + SLACK
+    assert mx.bound[0] <= (1.0 + search.CELL_TOL) * mx.found[0] + SLACK
 
 
 def test_known_maximum_in_the_tube():
@@ -87,7 +87,7 @@ def test_known_maximum_in_the_tube():
     dk[0, list(m.basis).index("cos(q2)")] = -2.5
     mx = search.TubeMax(m, traj, E.shape).both(dk)
     assert mx.bound[0] >= 2.5 >= mx.found[0] > 2.5 * 0.999
-    assert mx.bound[0] <= (1.0 + search.TUBE_TOL) * 2.5 + SLACK
+    assert mx.bound[0] <= (1.0 + search.CELL_TOL) * 2.5 + SLACK
 
 
 def test_eq9_bound_covers_fresh_times(case):
@@ -109,7 +109,7 @@ def test_tube_bound_covers_fresh_points(case):
     E = bounds.error_set(m, traj.sample(0.0)[0], 0.2)
     mx = bounds._search(s, E).both(dk)
     assert np.all(mx.bound >= mx.found)
-    assert np.all(mx.bound <= (1.0 + search.TUBE_TOL) * mx.found + SLACK)
+    assert np.all(mx.bound <= (1.0 + search.CELL_TOL) * mx.found + SLACK)
     rng = np.random.default_rng(8)
     top = np.zeros(len(dk))
     for _ in range(20):
