@@ -48,8 +48,9 @@ SMALL = 2**18  # multiply-adds: see `_product`
 TOL = 0.02  # a cell is split while its bound exceeds (1 + TOL) times the largest value found
 CELL_TOL = 0.15  # the same over the tube of Eq. 10 and the box, whose n + 1 and n dimensions cost more cells
 # work per search call, in basis-function evaluations (a cell costs its row's functions), before the
-# bound is taken as it stands: ~10 s here on two busy cores, 10^6 cells of a PUMA 560 coefficient
-BUDGET = 40_000_000
+# bound is taken as it stands: ~5 s here on a busy machine, ~4 10^5 cells of the PUMA 560 coefficients
+BUDGET = 15_000_000
+BATCH = 1 / 32  # the share of the budget a round of the best-first split may take
 
 
 @dataclass(frozen=True)
@@ -203,29 +204,24 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
 
 
 def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget, ub) -> np.ndarray:
-    """`_branch_and_bound` on rows without duplicates; ub (C,) the cells' bounds known so far."""
+    """`_branch_and_bound` on rows without duplicates; ub (C,) the cells' bounds known so far.
+
+    Best first: the open cells (bound above (1 + tol) found) wait in a pool, and each round
+    halves those whose bound is the largest against their row's found value, as many as
+    BATCH of the budget allows; so a spent budget leaves the bound as low as its work could.
+    """
     work = np.count_nonzero(dk, axis=1)
     g, H = jets.of(dk)
     T3 = jets.cubic(dk)
     reach = float(np.abs(basis.freq).sum(axis=1).max() * max(1.0, float(np.max(cells.reach(0.5 * (hi - lo))[0]))))
     rnd = jets.rounding(dk, reach)
     out = np.zeros(len(found))
-    spent, last = 0, False
-    while len(rows):
-        cost = work[rows]
-        if spent + int(cost.sum()) > budget:
-            # the cells with the largest bounds first (they make the result); the rest stand as they are
-            order = np.argsort(-ub, kind="stable")
-            take = np.sort(order[np.cumsum(cost[order]) <= budget - spent])
-            rest = np.setdiff1d(np.arange(len(rows)), take)
-            np.maximum.at(out, rows[rest], ub[rest])
-            rows, lo, hi, ub, last = rows[take], lo[take], hi[take], ub[take], True
-            if not len(rows):
-                break
+
+    def evaluate(rows, lo, hi, ub):
+        """The cells' bounds (Taylor's, or their parent's if smaller: both cover them) and split weights."""
         x, w = 0.5 * (lo + hi), 0.5 * (hi - lo)
         q, J, acc = cells.at(x)
         e, dq, d2q = _Starts(basis, dk, rows).derivatives(q)
-        spent += int(work[rows].sum())
         np.maximum.at(found, rows, np.abs(e))
         de = dq if J is None else (dq[:, None, :] @ J)[:, 0]
         W, Z, Y = cells.reach(w)
@@ -240,29 +236,52 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
                 d2e[:, 0, 0] += np.einsum("ki,ki->k", dq, acc)  # time coordinates first: q'' along t
             quad = 0.5 * w * (np.abs(d2e) @ w[:, :, None])[:, :, 0]
             tail = (WTW + 3.0 * np.einsum("ki,ki->k", HW, Z) + np.einsum("ki,ki->k", g[rows], Y)) / 6.0
-        # a cell's bound: Taylor's, or its parent's if that is smaller (both cover it)
-        ub = np.minimum(ub, (np.abs(e) + first.sum(axis=1) if linear is None else linear(x, w, e, de)) + quad.sum(axis=1)
-                        + tail + rnd[rows])
-        open_ = ub > (1.0 + tol) * found[rows]
-        np.maximum.at(out, rows[~open_], ub[~open_])
-        if not open_.any():
-            break
-        if last:  # the budget is spent: the bound as it stands
-            np.maximum.at(out, rows[open_], ub[open_])
-            break
+        linear_part = np.abs(e) + first.sum(axis=1) if linear is None else linear(x, w, e, de)
         wide = w * cells.scale
         share = first + quad + tail[:, None] * wide / np.maximum(wide.sum(axis=1, keepdims=True), np.finfo(float).tiny)
-        rows, lo, hi, w, ub = rows[open_], lo[open_], hi[open_], w[open_], ub[open_]
-        d = np.argmax(share[open_], axis=1)
+        return np.minimum(ub, linear_part + quad.sum(axis=1) + tail + rnd[rows]), np.argmax(share, axis=1)
+
+    def retire(rows, ub):
+        """Record the cells that need no split; the mask of those that do."""
+        open_ = ub > (1.0 + tol) * found[rows]
+        np.maximum.at(out, rows[~open_], ub[~open_])
+        return open_
+
+    spent = int(work[rows].sum())
+    if spent > budget:  # not even one look at every cell: the bounds they came with
+        np.maximum.at(out, rows, ub)
+        return out
+    ub, axis = evaluate(rows, lo, hi, ub)
+    keep = retire(rows, ub)
+    pool = [rows[keep], lo[keep], hi[keep], ub[keep], axis[keep]]
+    while len(pool[0]):
+        prow, plo, phi_, pub, pax = pool
+        keep = retire(prow, pub)  # found may have risen since they were bounded
+        prow, plo, phi_, pub, pax = prow[keep], plo[keep], phi_[keep], pub[keep], pax[keep]
+        if not len(prow):
+            break
+        order = np.argsort(-pub / np.maximum(found[prow], np.finfo(float).tiny), kind="stable")
+        room = min(budget - spent, max(BATCH * budget, 2 * int(work[prow[order[0]]])))
+        take = order[np.cumsum(2 * work[prow[order]]) <= room]
+        if not len(take):
+            break
+        rest = np.setdiff1d(np.arange(len(prow)), take)
+        rows, lo, hi, ub, d = prow[take], plo[take], phi_[take], pub[take], pax[take]
         k = np.arange(len(rows))
-        mid = lo[k, d] + w[k, d]
+        mid = 0.5 * (lo[k, d] + hi[k, d])
         lo2, hi1 = lo.copy(), hi.copy()
         hi1[k, d] = mid
         lo2[k, d] = mid
         rows, lo, hi, ub = np.concatenate([rows, rows]), np.vstack([lo, lo2]), np.vstack([hi1, hi]), np.concatenate([ub, ub])
         if feasible is not None:
-            keep = feasible(lo, hi)
-            rows, lo, hi, ub = rows[keep], lo[keep], hi[keep], ub[keep]
+            inside = feasible(lo, hi)
+            rows, lo, hi, ub = rows[inside], lo[inside], hi[inside], ub[inside]
+        spent += int(work[rows].sum())
+        ub, axis = evaluate(rows, lo, hi, ub)
+        keep = retire(rows, ub)
+        pool = [np.concatenate([prow[rest], rows[keep]]), np.vstack([plo[rest], lo[keep]]), np.vstack([phi_[rest], hi[keep]]),
+                np.concatenate([pub[rest], ub[keep]]), np.concatenate([pax[rest], axis[keep]])]
+    np.maximum.at(out, pool[0], pool[3])  # what the budget left open stands as bounded
     return out
 
 
