@@ -45,9 +45,11 @@ def gain_matrix(name: str, value, n: int) -> np.ndarray:
 class ErrorSet:
     """E_q = {q_e : 1/2 q_e^T P_qq q_e <= V_max} (Eq. 42); angles in rad (m for prismatic joints)."""
 
-    V_max: float  # Eq. 41
+    V_max: float  # Eq. 41, with the adaptive laws' parameter term when they have one (Eq. 48)
     Pqq: np.ndarray  # (n, n)
     margin: float  # Eq. 43: (V_max - 1/2 qe0^T P_qq qe0) / (1/2 qe0^T P_qq qe0), should be << 1
+    V_theta: float = 0.0  # the largest 1/2 theta~(0)^T P_theta theta~(0) over the payload set (0: no estimates)
+    payload: tuple[float, float] | None = None  # the last-link mass scales D(q(0)) was taken over (None: nominal)
 
     @property
     def shape(self) -> np.ndarray:
@@ -60,8 +62,15 @@ class ErrorSet:
         """(n,) the largest |q_e,i| in E_q: sqrt(2 V_max (P_qq^-1)_ii)."""
         return np.sqrt(2.0 * self.V_max * np.diag(np.linalg.inv(self.Pqq)))
 
+    def beyond_limits(self, q_lo: np.ndarray, q_hi: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        """(n,) how far (rad or m, >= 0) the tube q_r(t) + E_q reaches past each joint's limits, for a
+        reference within [q_lo, q_hi] (n,) and limits (n, 2): zero where it stays inside."""
+        lim = np.asarray(limits, dtype=float)
+        return np.maximum(0.0, np.maximum(lim[:, 0] - (np.asarray(q_lo) - self.radius), (np.asarray(q_hi) + self.radius) - lim[:, 1]))
 
-def error_set(s_or_model, q0: np.ndarray, qe0, qde0=0.0, Pqq=4.0, Omega=1.0) -> ErrorSet:
+
+def error_set(s_or_model, q0: np.ndarray, qe0, qde0=0.0, Pqq=4.0, Omega=1.0, payload: tuple[float, float] | None = None,
+              theta_errors: np.ndarray | None = None, Ptheta=None) -> ErrorSet:
     """E_q from the initial-error bounds |q_e(0)| <= qe0, |qd_e(0)| <= qde0 and the gains (Eqs. 41-43).
 
     q0 (n,) the desired initial position q_r(0); qe0, qde0 a number or (n,).
@@ -70,6 +79,15 @@ def error_set(s_or_model, q0: np.ndarray, qe0, qde0=0.0, Pqq=4.0, Omega=1.0) -> 
     fixed D, so its maximum over the box of initial errors is at a vertex; D is
     evaluated at each vertex's own position q_r(0) + q_e(0). The defaults are the
     paper's P_qq = 4I, Omega = I.
+
+    payload (low, high): the plant's last link at any mass scale in the set; V uses the
+    plant's own D, which is affine in the scale, so V(0) is largest at low or at high.
+    theta_errors (2, d): an adaptive law's initial parameter error theta~(0) = theta_hat(0) -
+    theta at the scales low and high, with Ptheta (d, d) its gain. The adaptive laws'
+    Lyapunov function adds 1/2 theta~^T P_theta theta~ (Eq. 48), so Eq. 41's V_max must carry
+    it too (Section 3.3); theta is affine in the scale (the model is linear in its
+    parameters, and so is the re-estimation), so the term is convex in it and, with the
+    D part, largest at one of the two ends: V_max is the larger end's sum.
     """
     m = getattr(s_or_model, "model", s_or_model)
     n = m.n
@@ -82,17 +100,33 @@ def error_set(s_or_model, q0: np.ndarray, qe0, qde0=0.0, Pqq=4.0, Omega=1.0) -> 
         raise ValueError(f"error_set: initial error bounds must be >= 0, got {qe0.tolist()} and {qde0.tolist()}")
     if n > 8:
         raise ValueError(f"error_set: {n} joints: the vertex search handles at most 8")
+    if payload is not None:
+        _check_payload(*payload)
+    scales = (1.0,) if payload is None else (float(payload[0]), float(payload[1]))
+    V_theta = np.zeros(len(scales))
+    if theta_errors is not None:
+        if payload is None or Ptheta is None:
+            raise ValueError("error_set: theta_errors needs the payload set they were taken at and Ptheta")
+        te = np.asarray(theta_errors, dtype=float)
+        Pt = gain_matrix("Ptheta", Ptheta, te.shape[-1]) if te.ndim == 2 else None
+        if te.ndim != 2 or te.shape[0] != 2:
+            raise ValueError(f"error_set: theta_errors has shape {te.shape}; expected (2, d): at the payload set's low and high ends")
+        V_theta = 0.5 * np.einsum("ci,ij,cj->c", te, Pt, te)
     signs = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))
     qe = signs * qe0  # (2^n, n)
-    D = m.D(np.asarray(q0, dtype=float) + qe)  # (2^n, n, n)
+    q = np.asarray(q0, dtype=float) + qe
+    phi = m.phi(q)  # (2^n, p)
     sv = (signs * qde0)[None, :, :] + (qe @ P12.T)[:, None, :]  # (2^n q_e, 2^n qd_e, n)
-    kinetic = np.einsum("aki,aij,akj->ak", sv, D, sv)
     potential = np.einsum("ai,ij,aj->a", qe, P, qe)
-    V = 0.5 * (kinetic + potential[:, None])
-    V_max = float(V.max())
+    totals = []
+    for c, vt in zip(scales, V_theta):
+        D = m.D(q) if c == 1.0 else assemble(m, phi @ (m.K + (c - 1.0) * m.K_last).T)[0]  # (2^n, n, n)
+        kinetic = np.einsum("aki,aij,akj->ak", sv, D, sv)
+        totals.append(float((0.5 * (kinetic + potential[:, None])).max()) + float(vt))
+    V_max = max(totals)
     base = 0.5 * float(qe0 @ P @ qe0)
     margin = (V_max - base) / base if base > 0 else float("inf")
-    return ErrorSet(V_max, P, margin)
+    return ErrorSet(V_max, P, margin, float(V_theta.max()), None if payload is None else scales)
 
 
 def _search(s: Simplified, errors: ErrorSet | None):

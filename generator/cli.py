@@ -130,6 +130,11 @@ def _simulate(args: argparse.Namespace) -> None:
     g = _gains(args, m.n)
     payload = 1.0 if args.payload is None else args.payload
     law = make_law(args.law, m, g, traj, args.zeta, args.initial_error, boundary_layer=args.boundary_layer)
+    from .control.factory import tube_note
+
+    note = tube_note(law, traj, args.initial_error)
+    if note:
+        print(f"zetagen: warning: {note}", file=sys.stderr)
     verdict = check(Plant(m, payload), law, traj, g.dt)
     t_final = args.t_final if args.t_final is not None else float(traj.tf)
     cl, summary = run(args.law, m, g, traj, t_final, zeta=args.zeta, payload=payload, qe0=args.initial_error, law=law)
@@ -249,6 +254,11 @@ def _generate(args: argparse.Namespace) -> None:
             raise InputError("command line", "--dc1", args.dc1, "k (the paper's k I) or alternative (the form below Eq. 40)")
         law = make_law(args.law, m, g, traj, args.zeta, boundary_layer=g.boundary_layer, workspace=args.workspace, dc1=args.dc1)
     if traj is not None:
+        from .control.factory import tube_note
+
+        note = tube_note(law, traj)
+        if note:  # the bounds still hold over that tube; the user should know how wide it is
+            print(f"zetagen: warning: {note}", file=sys.stderr)
         verdict = check(Plant(m), law, traj, g.dt)
         print(verdict.summary(), file=sys.stderr)
         if not verdict.stable and not args.force:

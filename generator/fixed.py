@@ -99,13 +99,13 @@ TUBE_MARGIN = 1.5
 def envelope(law, trajectory, qe0: float = 0.2, qde0: float = 0.0, samples: int = 20001) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Input intervals (lo (n,), hi (n,)) of the verified operating envelope: q within TUBE_MARGIN times E_q's
     radius of the trajectory's range, qd within the velocity limits, the reference within its own range."""
-    from .bounds import error_set
+    from .control.factory import law_error_set
 
     m = law.model if hasattr(law, "model") else law.simplified.model
     t = np.linspace(0.0, float(trajectory.tf), samples)
     qr, qdr, qddr = trajectory.sample(t)
-    g = law.gains
-    radius = TUBE_MARGIN * error_set(m, qr[0], qe0, qde0, g.Pqq, g.Omega).radius
+    errors = law_error_set(law, qr[0], qe0, qde0)  # Eq. 41 with the adaptive laws' parameter term
+    radius = TUBE_MARGIN * errors.radius
     v = m.robot.velocity_limits
     def span(x):  # the sampled extremes, padded by 0.1 % of the span for what lies between samples
         lo, hi = x.min(axis=0), x.max(axis=0)
@@ -116,7 +116,7 @@ def envelope(law, trajectory, qe0: float = 0.2, qde0: float = 0.0, samples: int 
     env = {"q": (qr_lo - radius, qr_hi + radius), "qr": (qr_lo, qr_hi),
            "qd": (np.minimum(-v, qdr_iv[0]), np.maximum(v, qdr_iv[1])), "qdr": qdr_iv, "qddr": span(qddr)}
     if len(law.initial_state()):
-        env["theta"] = theta_envelope(law, error_set(m, qr[0], qe0, qde0, g.Pqq, g.Omega).V_max)
+        env["theta"] = theta_envelope(law, errors.V_max)
     return env
 
 
@@ -125,25 +125,12 @@ def theta_envelope(law, V_max: float) -> tuple[np.ndarray, np.ndarray]:
 
     V = 1/2 s^T D s + 1/2 q_e^T P_qq q_e + 1/2 theta~^T P_theta theta~ does not increase
     (Eqs. 22, 47), so |theta_hat - theta| <= sqrt(2 V(0) / lambda_min(P_theta)), with V(0) at
-    most the Eq. 41 V_max plus the estimates' initial term at the worse end of the payload set.
+    most V_max: Eq. 41 with the estimates' initial term over the payload set (`law_error_set`).
     """
-    from .bounds import _refit, payload_scaled_K
-
-    theta0 = law.initial_state()
     low, high = law.gains.payload_range
-    if hasattr(law, "simplified"):
-        s = law.simplified
-        true = [law.parameters(_refit(s, payload_scaled_K(s, c)), s.model.B) for c in (low, 1.0, high)]
-    else:
-        m = law.model
-        true = []
-        for c in (low, 1.0, high):
-            th = m.theta.copy()
-            th[10 * (m.n - 1):] *= c
-            true.append(th)
+    true = [law.true_parameters(c) for c in (low, 1.0, high)]  # theta is affine in the scale: the ends span it
     P = np.linalg.inv(law.Ptheta_inv)
-    V0 = V_max + max(0.5 * float((theta0 - t) @ P @ (theta0 - t)) for t in true)
-    r = math.sqrt(2.0 * V0 / float(np.linalg.eigvalsh(0.5 * (P + P.T)).min()))
+    r = math.sqrt(2.0 * V_max / float(np.linalg.eigvalsh(0.5 * (P + P.T)).min()))
     T = np.array(true)
     return T.min(axis=0) - r, T.max(axis=0) + r
 

@@ -217,9 +217,19 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
         raise ValueError(f"candidates: law = {law!r}: expected robust, adaptive or simplified")
     zeta = m.p if zeta is None else int(zeta)
     mo = motion(m, trajectory)
-    errors = eqs.error_set(m, trajectory.sample(0.0)[0], qe0, qde0, gains.Pqq, gains.Omega)
+    from .control.factory import error_set_for
+
+    q0 = trajectory.sample(0.0)[0]
+    errors = error_set_for("robust" if law == "adaptive" else law, m, gains, q0, qe0, qde0)
     base = simplify(m, zeta, trajectory, per_coefficient=per_coefficient)
     sig = significance(m, base.K, mo, errors)
+    if law == "adaptive":
+        # Eq. 41's parameter term depends on the kept terms: one E_q wide enough for every candidate
+        # (bounds over a wider tube hold over each narrower one), its structure found without a tube
+        along: dict = {}
+        structures = [prune(base, float(th), sig, memo=along) for th in thresholds]
+        structures += [simplify(m, int(z), trajectory) for z in paper_zetas]
+        errors = max((error_set_for(law, m, gains, q0, qe0, qde0, s=s) for s in structures), key=lambda e: e.V_max)
     out: list[Candidate] = []
     varied = varied_max(base, errors) if law == "robust" else None
 

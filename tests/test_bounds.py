@@ -158,3 +158,143 @@ def test_the_split_evaluation_of_large_bases_is_the_direct_one(monkeypatch):
     scale = np.abs(dk).sum(axis=1).max()
     assert np.allclose(samples.errors(plan, 0, len(q)), direct, rtol=0.0, atol=1e-14 * scale)
     assert np.allclose(search.tube_max(m, traj, m.K, 0.05 * np.eye(m.n), times=51), tube, rtol=1e-12, atol=0.0)
+
+
+# --- Eq. 41 for the adaptive laws (Section 3.3): V_max carries 1/2 theta~(0)^T P_theta theta~(0) ---
+
+G0 = 9.81  # m/s^2, the shipped arm's gravity
+# Table 1, link 3 (bartoszewicz3.toml): mass, first moment along x3, second moments int x^2, y^2, z^2 dm
+M3, MX3, XX3, YY3, ZZ3 = 3.5, -0.3, 0.120, 0.0000563, 0.0000563
+A2, A3 = 0.5, 0.6  # m, the DH lengths of links 2 and 3
+
+
+def _scaled_arm(tmp_path, scale: float):
+    """bartoszewicz3 built afresh with its third link's Table 1 entries times `scale` (not through K_last)."""
+    from pathlib import Path
+
+    text = (Path(generator.__file__).parent / "robots" / "bartoszewicz3.toml").read_text()
+    old = "link = { mass = 3.5, first_moment = [-0.3, 0.0, 0.0], second_moment = [0.120, 0.0000563, 0.0000563] }"
+    assert old in text
+    new = (f"link = {{ mass = {M3 * scale!r}, first_moment = [{MX3 * scale!r}, 0.0, 0.0], "
+           f"second_moment = [{XX3 * scale!r}, {YY3 * scale!r}, {ZZ3 * scale!r}] }}")
+    path = tmp_path / f"arm{scale:g}.toml"
+    path.write_text(text.replace(old, new).replace('name = "bartoszewicz3"', f'name = "arm{scale:g}"'.replace(".", "_")))
+    return generator.exact_model(path, use_cache=False)
+
+
+def _link3_terms() -> dict[tuple[str, str], float]:
+    """Link 3's part of the exact coefficients that the zeta = 2 model keeps whole, by hand (Lagrange-Euler
+    in the plane of joints 2 and 3, x' = x + a3 measured from joint 3): (coefficient, function) -> value."""
+    xx = XX3 + 2 * A3 * MX3 + M3 * A3**2  # int x'^2 dm
+    mx = MX3 + M3 * A3  # int x' dm
+    inertia = xx + YY3  # int (x'^2 + y^2) dm about joint 3's axis
+    b = A2 * mx
+    return {("d22", "1"): M3 * A2**2 + inertia, ("d22", "cos(q3)"): 2 * b, ("d23", "1"): inertia, ("d23", "cos(q3)"): b,
+            ("d33", "1"): inertia, ("h223", "sin(q3)"): -b, ("h233", "sin(q3)"): -b, ("h322", "sin(q3)"): b,
+            ("g2", "cos(q2)"): G0 * M3 * A2, ("g2", "cos(q2 + q3)"): G0 * mx, ("g3", "cos(q2 + q3)"): G0 * mx}
+
+
+def test_adaptive_error_set_adds_the_parameter_term_computed_by_hand(tmp_path):
+    """Eq. 41 + 1/2 theta~^T P_theta theta~ on bartoszewicz3 at zeta = 2, P_theta = I, payload 0.8-1.2: the exact rows'
+    parameter errors by hand from Table 1, the re-estimated rows' from arms rebuilt at 0.8 and 1.2, and V(0) by
+    enumerating the initial-error vertices on those arms' own D."""
+    from generator.control import make_gains
+    from generator.control.adaptive import parameter_pattern
+    from generator.control.factory import error_set_for, make_law
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    q0 = initial_position(traj)
+    s = simplify(m, 2, traj)
+    hand = _link3_terms()
+    arms = {c: _scaled_arm(tmp_path, c) for c in (0.8, 1.2)}
+    pattern = parameter_pattern(s)
+    fits = dict(zip(s.simplified, s.fits))
+    assert {(m.coefficients[r], m.basis[l]) for r, l in pattern if r not in fits} == set(hand)
+    assert not np.any(m.B)  # no friction parameters on this arm
+    V_theta, V_state = {}, {}
+    for c, arm in arms.items():
+        te = []
+        for r, l in pattern:
+            key = (m.coefficients[r], m.basis[l])
+            if key in hand:  # kept whole: theta_hat(0) - theta = (1 - c) x link 3's part
+                te.append((1.0 - c) * hand[key])
+            else:  # re-estimated on its own functions for the plant at c, from the rebuilt arm's coefficients
+                cols = list(fits[r])
+                refit = s.metric.fit(cols, arm.K[r])
+                te.append(s.K[r, l] - refit[cols.index(l)])
+        te = np.array(te)
+        V_theta[c] = 0.5 * float(te @ te)
+        vertices = 0.2 * np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+        sv = vertices / 4.0  # s = P_12 q_e with P_12 = I/4 and no initial velocity error
+        V_state[c] = max(0.5 * (v @ arm.D(q0 + e) @ v + 4.0 * e @ e) for e, v in zip(vertices, sv))
+    # the gravity terms carry most of it: 0.2 x 9.81 x (1.75, 1.8, 1.8) kg m
+    assert 0.5 * 0.04 * G0**2 * (1.75**2 + 2 * 1.8**2) / V_theta[1.2] > 0.95
+    expected = max(V_state[c] + V_theta[c] for c in arms)
+    g = make_gains(3)
+    es = error_set_for("adaptive", m, g, q0, 0.2, 0.0, s=s)
+    # sums of ~20 products of O(20) numbers against a rebuilt model: rounding is ~1e-14 relative
+    assert es.V_max == pytest.approx(expected, rel=1e-11)
+    assert es.V_theta == pytest.approx(max(V_theta.values()), rel=1e-11)
+    assert 18.9 < es.V_theta < 19.1 and es.V_max > 70 * bounds.error_set(m, q0, 0.2).V_max  # the issue's 19 against 0.26
+    assert np.allclose(es.radius, np.sqrt(2 * expected / 4.0), rtol=1e-11)
+    # the law the factory builds carries that E_q and its bounds are taken over it
+    law = make_law("adaptive", m, g, traj, 2)
+    assert law.errors.V_max == es.V_max
+    # P_theta scales the term: P_theta = 0.01 I gives a hundredth of it
+    es_small = error_set_for("adaptive", m, make_gains(3, Ptheta=0.01), q0, 0.2, 0.0, s=s)
+    assert es_small.V_theta == pytest.approx(0.01 * es.V_theta, rel=1e-12)
+
+
+def test_exact_adaptive_parameter_term_by_hand():
+    """The exact law's theta~(0) is (1 - c) times link 3's ten inertial parameters: mass, first moment and the
+    inertia tensor about its frame (Table 1: I_xx = int (y^2 + z^2) dm, ...), armatures and friction untouched."""
+    from generator.control import make_gains
+    from generator.control.factory import error_set_for
+
+    m = generator.exact_model("bartoszewicz3")
+    q0 = initial_position(generator.load_trajectory("bartoszewicz3_default"))
+    tensor = [YY3 + ZZ3, XX3 + ZZ3, XX3 + YY3]  # the off-diagonal products are zero
+    norm2 = M3**2 + MX3**2 + sum(v * v for v in tensor)
+    es = error_set_for("exact-adaptive", m, make_gains(3), q0)
+    assert es.V_theta == pytest.approx(0.5 * 0.2**2 * norm2, rel=1e-12)
+    assert es.V_max == pytest.approx(bounds.error_set(m, q0, 0.2, payload=(0.8, 1.2)).V_max + es.V_theta, rel=1e-12)
+    # on an arm with armatures and friction those stay nominal: the PUMA 560's theta past its last link's ten
+    from generator.control.exact_adaptive import true_parameters
+
+    puma = generator.exact_model("puma560")
+    extra = puma.theta[10 * puma.n :]
+    assert np.count_nonzero(extra) > 0
+    th = true_parameters(puma, 1.2)
+    assert np.array_equal(th[10 * puma.n :], extra) and np.array_equal(th[: 10 * (puma.n - 1)], puma.theta[: 10 * (puma.n - 1)])
+    assert np.array_equal(th[10 * (puma.n - 1) : 10 * puma.n], 1.2 * puma.theta[10 * (puma.n - 1) : 10 * puma.n])
+
+
+def test_payload_error_set_covers_the_heavier_plant(tmp_path):
+    """With a payload set, V(0) is taken on the plant's own D: at the heavy end it is above the nominal V_max."""
+    m = generator.exact_model("bartoszewicz3")
+    q0 = initial_position(generator.load_trajectory("bartoszewicz3_default"))
+    heavy = _scaled_arm(tmp_path, 1.2)
+    es = bounds.error_set(m, q0, 0.2, 0.1, payload=(0.8, 1.2))
+    assert es.V_max == pytest.approx(bounds.error_set(heavy, q0, 0.2, 0.1).V_max, rel=1e-12)
+    assert es.V_max > bounds.error_set(m, q0, 0.2, 0.1).V_max
+    with pytest.raises(ValueError, match="theta_errors needs"):
+        bounds.error_set(m, q0, 0.2, theta_errors=np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"expected \(2, d\)"):
+        bounds.error_set(m, q0, 0.2, payload=(0.8, 1.2), theta_errors=np.zeros(3), Ptheta=1.0)
+
+
+def test_adaptive_tube_leaves_the_joint_limits_and_says_so():
+    """With the paper's P_theta = I the adaptive E_q reaches past bartoszewicz3's +-170 deg: tube_note names it."""
+    from generator.control import make_gains
+    from generator.control.factory import make_law, tube_note
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    law = make_law("adaptive", m, make_gains(3), traj, 2)
+    qr = traj.sample(np.linspace(0, traj.tf, 2001))[0]
+    reach_hi = qr.max(axis=0) + law.errors.radius
+    assert np.any(reach_hi > np.radians(170.0))
+    note = tube_note(law, traj)
+    assert note is not None and "leaves the joint limits" in note and "parameter term" in note
+    assert tube_note(make_law("robust", m, make_gains(3), traj, 2), traj) is None

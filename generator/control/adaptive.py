@@ -29,6 +29,30 @@ def parameter_pattern(s: Simplified) -> list[tuple[int, int]]:
     return out
 
 
+def friction_entries(m) -> list[tuple[int, int]]:
+    """(i, j) of every nonzero friction entry b_ij: one parameter each, after the model terms."""
+    return [(i, j) for i in range(m.n) for j in range(m.n) if m.B[i, j] != 0.0]
+
+
+def parameter_vector(s: Simplified, K: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """theta_ (d,) for coefficients K (r, p) and friction B (n, n), in the order of parameter_pattern and friction_entries."""
+    return np.concatenate([[K[r, l] for r, l in parameter_pattern(s)], [B[i, j] for i, j in friction_entries(s.model)]])
+
+
+def true_parameters(s: Simplified, scale: float) -> np.ndarray:
+    """theta_ (d,) of the plant with its last link at `scale` times its nominal mass: the simplified
+    model re-estimated on its own functions for that plant (what Eq. 44's refit bounds assume), nominal friction."""
+    from ..bounds import _refit, payload_scaled_K
+
+    return parameter_vector(s, _refit(s, payload_scaled_K(s, scale)), s.model.B)
+
+
+def parameter_errors(s: Simplified, low: float, high: float) -> np.ndarray:
+    """(2, d) theta~(0) = theta_hat_(0) - theta_ at the payload set's ends, theta_hat_(0) the nominal estimates."""
+    theta0 = parameter_vector(s, s.K, s.model.B)
+    return np.array([theta0 - true_parameters(s, c) for c in (low, high)])
+
+
 class SimplifiedAdaptiveLaw(SimplifiedLaw):
     """Eq. 46 with the adaptation of Eq. 49 at the controller rate; the state is theta_hat_ (the model terms, then B entries)."""
 
@@ -45,12 +69,16 @@ class SimplifiedAdaptiveLaw(SimplifiedLaw):
         pos = {l: i for i, l in enumerate(used)}
         self._rows = np.array([r for r, _ in self.pattern], dtype=int)
         self._cols = np.array([pos[l] for _, l in self.pattern], dtype=int)
-        self.friction = [(i, j) for i in range(m.n) for j in range(m.n) if m.B[i, j] != 0.0]
+        self.friction = friction_entries(m)
         self.Ptheta_inv = np.linalg.inv(gains.Ptheta(len(self.pattern) + len(self.friction)))
 
     def parameters(self, K: np.ndarray, B: np.ndarray) -> np.ndarray:
         """theta_ for coefficients K (r, p) and friction B (n, n)."""
         return np.concatenate([[K[r, l] for r, l in self.pattern], [B[i, j] for i, j in self.friction]])
+
+    def true_parameters(self, scale: float) -> np.ndarray:
+        """theta_ (d,) of the plant with its last link at `scale` times nominal (see `true_parameters`)."""
+        return true_parameters(self.simplified, scale)
 
     def initial_state(self) -> np.ndarray:
         """theta_hat_(0): the simplified model's nominal estimates and the nominal friction."""

@@ -10,6 +10,14 @@ from .exact import model_terms
 from .gains import Gains
 
 
+def true_parameters(m: ExactModel, scale: float) -> np.ndarray:
+    """theta (10 n + ...,) of the plant with its last link at `scale` times its nominal mass: the last
+    link's ten inertial parameters scaled (as basis.py's K_last), armatures and frictions unchanged."""
+    th = np.array(m.theta, dtype=float)
+    th[10 * (m.n - 1) : 10 * m.n] *= scale
+    return th
+
+
 class ExactAdaptiveLaw:
     """Eq. 21 with the regressor Psi = d(D a + C v + B qd + G)/d theta of the exact model; the state is theta_hat.
 
@@ -27,6 +35,10 @@ class ExactAdaptiveLaw:
         self.theta0 = np.array(m.theta if theta0 is None else theta0, dtype=float)
         self.Ptheta_inv = np.linalg.inv(gains.Ptheta(len(self.theta0)))
         self._K = gains.K
+
+    def true_parameters(self, scale: float) -> np.ndarray:
+        """theta of the plant with its last link at `scale` times nominal (see `true_parameters`)."""
+        return true_parameters(self.model, scale)
 
     def initial_state(self) -> np.ndarray:
         """theta_hat(0): the nominal parameters (or theta0)."""

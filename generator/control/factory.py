@@ -6,7 +6,7 @@ import numpy as np
 from .. import bounds as eqs
 from ..model import ExactModel
 from ..simplify import simplify
-from . import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, SimplifiedLaw
+from . import LAWS, ExactAdaptiveLaw, ExactLaw, Gains, SimplifiedAdaptiveLaw, SimplifiedLaw, adaptive, exact_adaptive
 
 
 def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | None = None, qe0: float = 0.2,
@@ -35,7 +35,7 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     if threshold is not None and workspace:
         raise ValueError("make_law: pruning measures the terms along a trajectory; it has no workspace form")
     zeta = zeta if zeta is not None else (m.p if threshold is not None else default_zeta(m))
-    errors = None if workspace else eqs.error_set(m, trajectory.sample(0.0)[0], qe0, qde0, gains.Pqq, gains.Omega)
+    q0 = None if workspace else trajectory.sample(0.0)[0]
     bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
     where = {"workspace": True} if workspace else {"trajectory": trajectory}
     if threshold is not None:
@@ -43,8 +43,18 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
 
         base = simplify(m, zeta, per_coefficient=per_coefficient, **where)
         mo = motion(m, trajectory)
-        s = prune(base, threshold, significance(m, base.K, mo, errors), errors)
+        # which terms to keep is measured over the tube of the initial state errors (the adaptive
+        # law's parameter term depends on the kept terms, so it comes after)
+        errors = error_set_for("robust" if name == "adaptive" else name, m, gains, q0, qe0, qde0)
+        sig = significance(m, base.K, mo, errors)
+        if name == "adaptive":
+            errors = error_set_for(name, m, gains, q0, qe0, qde0, s=prune(base, threshold, sig))
+        s = prune(base, threshold, sig, errors)
+    elif name == "adaptive":  # its estimates, hence its E_q, are those of the model simplified without E_q
+        s = simplify(m, zeta, per_coefficient=per_coefficient, **where)
+        errors = None if workspace else error_set_for(name, m, gains, q0, qe0, qde0, s=s)
     else:
+        errors = None if workspace else error_set_for(name, m, gains, q0, qe0, qde0)
         s = simplify(m, zeta, errors=errors if name == "simplified" else None, per_coefficient=per_coefficient, **where)
     b = law_bounds(name, s, gains, errors)
     rho_max = None
@@ -57,7 +67,68 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
         rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd)
     elif rho != "state":
         raise ValueError(f"make_law: rho = {rho!r}: expected 'state' or 'constant'")
-    return simplified_law(name, s, gains, b, bl, rho_max, dc1)
+    law = simplified_law(name, s, gains, b, bl, rho_max, dc1)
+    law.errors = errors  # the E_q its bounds hold over (None: the workspace box), for what it covers
+    return law
+
+
+def error_set_for(name: str, m: ExactModel, gains: Gains, q0: np.ndarray, qe0=0.2, qde0=0.0, s=None,
+                  theta0: np.ndarray | None = None) -> eqs.ErrorSet:
+    """E_q (Eqs. 41-43) for the law `name` from the initial errors |q_e(0)| <= qe0, |qd_e(0)| <= qde0 at q_r(0) = q0 (n,).
+
+    exact, simplified: the nominal plant. robust: V(0) over the payload set (the plant's D
+    at every mass scale in gains.payload_range). adaptive, exact-adaptive: the same plus
+    1/2 theta~^T P_theta theta~ (Eq. 48; Section 3.3's extra term in Eq. 41), theta~(0) =
+    theta_hat(0) - theta over the payload set: s (the simplified model, adaptive) gives
+    theta_hat(0) and theta; theta0 overrides the exact-adaptive law's nominal theta_hat(0).
+    """
+    if name not in LAWS:
+        raise ValueError(f"law = {name!r}: expected one of {', '.join(LAWS)}")
+    if name in ("exact", "simplified"):
+        return eqs.error_set(m, q0, qe0, qde0, gains.Pqq, gains.Omega)
+    payload = gains.payload_range
+    if name == "robust":
+        return eqs.error_set(m, q0, qe0, qde0, gains.Pqq, gains.Omega, payload=payload)
+    if name == "adaptive":
+        if s is None:
+            raise ValueError("error_set_for: the adaptive law's parameter term needs its simplified model s")
+        te = adaptive.parameter_errors(s, *payload)
+    else:
+        hat = np.array(m.theta if theta0 is None else theta0, dtype=float)
+        te = np.array([hat - exact_adaptive.true_parameters(m, c) for c in payload])
+    return eqs.error_set(m, q0, qe0, qde0, gains.Pqq, gains.Omega, payload=payload, theta_errors=te,
+                         Ptheta=gains.Ptheta(te.shape[1]))
+
+
+def law_error_set(law, q0: np.ndarray, qe0=0.2, qde0=0.0) -> eqs.ErrorSet:
+    """E_q for a built law (`error_set_for` with its own model, gains and initial estimates)."""
+    s = getattr(law, "simplified", None)
+    m = law.model if s is None else s.model
+    theta0 = law.initial_state() if law.name == "exact-adaptive" else None
+    return error_set_for(law.name, m, law.gains, q0, qe0, qde0, s=s, theta0=theta0)
+
+
+def tube_note(law, trajectory, qe0=0.2, qde0=0.0) -> str | None:
+    """One line when the law's E_q (Eqs. 41-43) is too wide to mean what it should, else None:
+    the tube q_r(t) + E_q past the joint limits, or Eq. 43 (margin << 1) failing."""
+    if trajectory is None:
+        return None
+    errors = getattr(law, "errors", None) or law_error_set(law, trajectory.sample(0.0)[0], qe0, qde0)
+    s = getattr(law, "simplified", None)
+    m = law.model if s is None else s.model
+    qr = trajectory.sample(np.linspace(0.0, float(trajectory.tf), 2001))[0]
+    past = errors.beyond_limits(qr.min(axis=0), qr.max(axis=0), m.robot.position_limits)
+    if not np.any(past > 0) and errors.margin < 1.0:
+        return None
+    where = ", ".join(f"{j + 1} by {past[j]:.3g}" for j in np.flatnonzero(past > 0))
+    parts = [f"{law.name}: E_q (Eqs. 41-43) has V_max = {errors.V_max:.4g}"]
+    if errors.V_theta > 0:
+        parts.append(f" ({errors.V_theta:.4g} of it the parameter term 1/2 theta~^T P_theta theta~ over the payload set)")
+    parts.append(f", |q_e,i| <= {errors.radius.max():.3g} rad, Eq. 43 ratio {errors.margin:.3g} (should be << 1)")
+    if where:
+        parts.append(f"; the tube q_r(t) + E_q leaves the joint limits (joint {where})")
+    parts.append("; the bounds hold over that whole tube" + (": a smaller Ptheta (faster adaptation) shrinks the parameter term" if errors.V_theta > 0 else ""))
+    return "".join(parts)
 
 
 def law_bounds(name: str, s, gains: Gains, errors, varied: np.ndarray | None = None) -> dict:
