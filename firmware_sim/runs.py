@@ -32,6 +32,7 @@ class Summary:
     chattering_per_joint: list
     max_torque: float  # N m
     V_decrease: bool  # V (Eq. 12) ended below where it started
+    max_speed_ratio: float = float("nan")  # max over the run and the joints of |qd_i| / v_i (v the velocity limits, Eq. 30's premise)
 
     def row(self) -> dict:
         return self.__dict__.copy()
@@ -55,9 +56,10 @@ def summarize(name: str, run: ClosedLoop, m: ExactModel, gains: Gains, Ts: float
     tv = np.abs(np.diff(run.tau, axis=0)).sum(axis=0) / duration if len(run.t) > 1 else np.zeros(m.n)
     D = m.D(run.q) if len(run.t) else np.zeros((0, m.n, m.n))
     V = [lyapunov(D[k], gains, run.qe[k], run.qde[k]) for k in range(len(run.t))]
+    speed = float(np.nanmax(np.abs(run.qd) / m.robot.velocity_limits)) if len(run.t) else float("nan")
     return Summary(name, Ts, payload, run.diverged, conv, after, float(worst[last].max()) if len(worst) else float("nan"),
                    float(np.sqrt(np.mean(run.qe**2))) if len(run.t) else float("nan"), float(tv.sum()), tv.tolist(),
-                   float(np.abs(run.tau).max()) if len(run.t) else float("nan"), bool(len(V) > 1 and V[-1] < V[0]))
+                   float(np.abs(run.tau).max()) if len(run.t) else float("nan"), bool(len(V) > 1 and V[-1] < V[0]), speed)
 
 
 def run(name: str, m: ExactModel, gains: Gains, trajectory, t_final: float, zeta: int | None = None, payload: float = 1.0,

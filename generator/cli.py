@@ -183,7 +183,7 @@ def _paper(args: argparse.Namespace) -> None:
         tmp.write_text(markdown(result, prefix))
         tmp.replace(doc)
     for c in result["claims"]:
-        print(f"{'yes' if c['holds'] else 'NO ':<4} {c['claim']} [{c['where']}]: {c['measured']}")
+        print(f"{c['verdict']}: {c['claim']} [{c['where']}]: {c['measured']}")
     print(f"figures, data and reproduction.md in {out}")
 
 
