@@ -6,8 +6,9 @@ shipped default trajectory (held at its end after t_f), last-link mass 0.8 to
 1.2 of nominal for the robust and adaptive runs (the figures show 1.2). Nothing
 is tuned: where the 10 ms loop is unstable, the same runs are also shown at the
 largest sampling period the sampled-data check predicts stable for all four
-laws, labelled as such; and a last set shows what gains it takes to converge
-in the paper's 1.5 s.
+laws and payloads, labelled as such; and a last set (P_12 = 4I) shows what gains it
+takes to converge in the paper's 1.5 s. Each claim is judged at every period and
+gain set, with the choices it rests on stated beside it (`choices`).
 """
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ from .sampled import check, stability_limit
 ROBOT = "bartoszewicz3"
 PAPER_TS = 0.01
 INITIAL_ERROR = 0.2  # rad on every joint (Section 4); runs.run's default
+PLANT_STEP = 0.001  # s, the RK4 step (min with T_s)
 FIGURE_LAWS = (("exact", 1.0), ("simplified", 1.0), ("robust", 1.2), ("adaptive", 1.2))
 TABLE_EXTRA = (("robust", 0.8), ("adaptive", 0.8))
 # boundary-layer widths tried (rad/s, on s = qd_e + P12 q_e): the smallest the sampled-data check accepts is used
@@ -97,7 +99,7 @@ def _period(out: Path, tag: str, m, traj, gains_kw: dict, Ts: float, t_final: fl
     for name, payload, eps in cases:
         law = make_law(name, m, g, traj, zeta, INITIAL_ERROR, boundary_layer=eps)
         c = check(Plant(m, payload), law, traj, Ts, points=21)
-        cl, summ = run(name, m, g, traj, t_final, zeta=zeta, payload=payload, qe0=INITIAL_ERROR, law=law)
+        cl, summ = run(name, m, g, traj, t_final, zeta=zeta, payload=payload, qe0=INITIAL_ERROR, h=PLANT_STEP, law=law)
         key = f"{name}@{payload:g}" + ("" if eps is None else f"+bl{eps:g}")
         runs[key] = cl
         row = summ.row()
@@ -105,7 +107,7 @@ def _period(out: Path, tag: str, m, traj, gains_kw: dict, Ts: float, t_final: fl
                     "fast": c.fast, "decay_rate": decay_rate(cl), "estimate_error_left": estimate_error_left(law, cl, payload)})
         rows.append(row)
         _write_csv(out / f"{tag}_{key.replace('@', '_').replace('+', '_')}.csv", cl)
-    label = f"T_s = {_ms(Ts)}" + {"stable": " (largest stable)", "fine": " (fine sampling)"}.get(tag.rstrip("0123456789.ms"), "")
+    label = f"T_s = {_ms(Ts)}" + {"stable": " (largest stable)", "fine": " (fine sampling)", "fast": ", P_12 = 4I"}.get(tag.rstrip("0123456789.ms"), "")
     figs = {}
     ex, si, ro, ad = runs["exact@1"], runs["simplified@1"], runs["robust@1.2"], runs["adaptive@1.2"]
     figs["fig2"] = f"{tag}_fig2.png"
@@ -281,8 +283,9 @@ def reproduce(out: Path, t_final: float = 25.0, zeta: int | None = None) -> dict
         limits = {}
         for gains_name, gkw in (("paper", paper_gains), ("fast", fast_gains)):
             g = make_gains(m.n, dt=PAPER_TS, **gkw)
+            # every run of the table, so that "largest stable" holds for the 0.8x runs too
             limits[gains_name] = {f"{name}@{pl:g}": stability_limit(Plant(m, pl), make_law(name, m, g, traj, zeta, INITIAL_ERROR), traj, points=11)
-                                  for name, pl in FIGURE_LAWS}
+                                  for name, pl in FIGURE_LAWS + TABLE_EXTRA}
         periods = [_period(tmp, "ts10ms", m, traj, paper_gains, PAPER_TS, t_final, zeta)]
         stable = math.floor(min(limits["paper"].values()) * 1e3) / 1e3
         if stable < PAPER_TS and stable > 0:
@@ -295,7 +298,7 @@ def reproduce(out: Path, t_final: float = 25.0, zeta: int | None = None) -> dict
         slow_pred = -(P12 - Pqq / K)
         assessed = periods + ([extra] if extra else [])
         result = {"robot": ROBOT, "trajectory": traj.name, "zeta": zeta, "t_final": t_final, "converged_below": CONVERGED,
-                  "about_1_5_s": ABOUT_1_5_S, "initial_error": INITIAL_ERROR, "figure_payload": FIGURE_LAWS[2][1], "K": K, "P12": P12,
+                  "about_1_5_s": ABOUT_1_5_S, "initial_error": INITIAL_ERROR, "plant_step": PLANT_STEP, "figure_payload": FIGURE_LAWS[2][1], "K": K, "P12": P12,
                   "paper_gains": paper_gains, "fast_gains": fast_gains, "limits": limits, "periods": periods,
                   "fast": extra, "slow_predicted": slow_pred,
                   "claims": _claims(assessed, slow_pred, periods[1] if len(periods) > 1 else None),
@@ -414,9 +417,17 @@ def explanations(result: dict) -> list[str]:
     fast = result.get("fast")
     if fast:
         rows = {k: _row(fast, k) for k in ("exact@1", "simplified@1", "robust@1.2", "adaptive@1.2")}
-        out.append(f"**With P12 = 4I (Omega = 16I)**, {fast['label']}: " + ", ".join(f"{k.split('@')[0]} {_conv(r)}" for k, r in rows.items())
+        out.append(f"**With P12 = 4I (Omega = 16I)**, at {_ms(fast['Ts'])}: " + ", ".join(f"{k.split('@')[0]} {_conv(r)}" for k, r in rows.items())
                    + f". Convergence within {result['about_1_5_s']:g} s for exact and simplified: "
                    f"{converges_within([rows['exact@1'], rows['simplified@1']], result['about_1_5_s'])}.")
+    surprises = [f"{r['run']} at {p['label']} (spectral radius {r['spectral_radius']:.4f}, max |qd_i|/v_i {r['max_speed_ratio']:.3g})"
+                 for p in result["periods"] + ([fast] if fast else []) for r in p["rows"]
+                 if r["diverged"] and r["spectral_radius"] < 1.0]
+    if surprises:
+        out.append("**Diverged although the linearised check predicts a stable loop**: " + "; ".join(surprises) + ". The "
+                   "check linearises the loop without its sign terms; their amplitude grows with the bounds (the adaptive "
+                   "law's ΔD and k over its E_q with the parameter term, above), and at a coarse T_s they act for a "
+                   "whole period.")
     fine = next((p for p in result["periods"] if "fine" in p["label"]), None)
     if fine is not None and stable is not None:
         rf, rs = _row(fine, "robust@1.2"), _row(stable, "robust@1.2")

@@ -281,3 +281,22 @@ def test_slotine_li_law_decreases_V(arm):
     law = make_law("exact", m, g, traj, coriolis="slotine-li")
     cl, _ = run("exact", m, g, traj, 2.0, law=law)
     assert np.all(np.diff(V_of(m, g, cl)) < 0)
+
+
+def test_adaptive_tube_warning_on_the_command_line():
+    """`zetagen simulate --law adaptive` with the paper's P_theta = I says on stderr that E_q (Eq. 41 with the
+    parameter term) leaves the joint limits; the exact law's E_q stays inside and draws no such line."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    def zetagen(*args):
+        return subprocess.run([sys.executable, "-m", "generator", *args], cwd=ROOT, capture_output=True, text=True)
+
+    out = zetagen("simulate", "bartoszewicz3", "--law", "adaptive", "--zeta", "2", "--dt", "0.002", "--t-final", "0.05")
+    assert out.returncode == 0, out.stderr
+    line = next(l for l in out.stderr.splitlines() if "E_q" in l)
+    assert "parameter term" in line and "leaves the joint limits" in line and "Eq. 43 ratio" in line
+    quiet = zetagen("simulate", "bartoszewicz3", "--law", "exact", "--dt", "0.002", "--t-final", "0.05")
+    assert quiet.returncode == 0 and "E_q" not in quiet.stderr, quiet.stderr
