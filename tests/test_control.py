@@ -300,3 +300,41 @@ def test_adaptive_tube_warning_on_the_command_line():
     assert "parameter term" in line and "leaves the joint limits" in line and "Eq. 43 ratio" in line
     quiet = zetagen("simulate", "bartoszewicz3", "--law", "exact", "--dt", "0.002", "--t-final", "0.05")
     assert quiet.returncode == 0 and "E_q" not in quiet.stderr, quiet.stderr
+
+
+@pytest.mark.parametrize("robot, name", [("bartoszewicz3", "adaptive"), ("bartoszewicz3", "exact-adaptive"),
+                                         ("puma560", "exact-adaptive")])
+def test_estimates_envelope_is_the_lyapunov_ball_of_the_adaptive_V_max(robot, name):
+    """The fixed-point envelope of the estimates is [min theta - r, max theta + r] over the payload set with
+    r = sqrt(2 V_max / lambda_min(P_theta)), V_max Eq. 41 with the parameter term (Eq. 48: V_1 does not grow);
+    theta at the ends from the plant's parameters directly: the last link's ten scaled, the rest nominal."""
+    from generator.control.factory import law_error_set
+    from generator.fixed import envelope
+
+    m = generator.exact_model(robot)
+    traj = generator.load_trajectory(generator.default_trajectory(robot), m.robot)
+    g = make_gains(m.n, dt=0.002, Ptheta=0.5)
+    law = make_law(name, m, g, traj, 2 if robot == "bartoszewicz3" else None)
+    es = law_error_set(law, traj.sample(0.0)[0])
+    assert es.V_theta > 0 and es.V_max > es.V_theta
+    lo, hi = envelope(law, traj)["theta"]
+    r = np.sqrt(2 * es.V_max / 0.5)
+    if name == "exact-adaptive":
+        last = slice(10 * (m.n - 1), 10 * m.n)
+        ends = np.tile(m.theta, (2, 1))
+        ends[0, last] *= 0.8
+        ends[1, last] *= 1.2
+        # the initial error by hand: 0.2 of the last link's ten parameters, P_theta = 0.5 I
+        assert es.V_theta == pytest.approx(0.5 * 0.5 * 0.2**2 * float(m.theta[last] @ m.theta[last]), rel=1e-12)
+    else:
+        ends = np.array([law.true_parameters(c) for c in (0.8, 1.2)])
+    # min/max of the same numbers, then one addition of r (~1) to values of ~20: a few ulps
+    assert np.allclose(lo, ends.min(axis=0) - r, rtol=0, atol=1e-13 * (1 + np.abs(ends).max()))
+    assert np.allclose(hi, ends.max(axis=0) + r, rtol=0, atol=1e-13 * (1 + np.abs(ends).max()))
+    # and the q envelope is the adaptive tube's (TUBE_MARGIN times its radius past the reference's range)
+    from generator.fixed import TUBE_MARGIN
+
+    q_lo, q_hi = envelope(law, traj)["q"]
+    qr = traj.sample(np.linspace(0.0, float(traj.tf), 20001))[0]
+    assert np.all(q_lo <= qr.min(axis=0) - TUBE_MARGIN * es.radius + 1e-9)
+    assert np.all(q_hi >= qr.max(axis=0) + TUBE_MARGIN * es.radius - 1e-9)
