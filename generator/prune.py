@@ -206,8 +206,9 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
     pruned (`prune`), the law's bounds are computed on it (robust: Eq. 44 over the
     payload set; adaptive: the same, re-estimated), and the law is built in each
     rho form and lowered to the IR: its operation count is the objective. The
-    torque-error bound is the nominal model's (Eq. 10 over the E_q of the initial
-    errors qe0, qde0). paper_zetas adds the paper's unpruned selections for comparison.
+    torque-error bound is the nominal model's (Eq. 10 over the law's E_q from the
+    initial errors qe0, qde0: `control.factory.error_set_for`, with Eq. 41's parameter
+    term for the adaptive law). paper_zetas adds the paper's unpruned selections for comparison.
     """
     from .control.factory import law_bounds, simplified_law, varied_max
     from .controller import build
@@ -223,22 +224,16 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
     errors = error_set_for("robust" if law == "adaptive" else law, m, gains, q0, qe0, qde0)
     base = simplify(m, zeta, trajectory, per_coefficient=per_coefficient)
     sig = significance(m, base.K, mo, errors)
-    if law == "adaptive":
-        # Eq. 41's parameter term depends on the kept terms: one E_q wide enough for every candidate
-        # (bounds over a wider tube hold over each narrower one), its structure found without a tube
-        along: dict = {}
-        structures = [prune(base, float(th), sig, memo=along) for th in thresholds]
-        structures += [simplify(m, int(z), trajectory) for z in paper_zetas]
-        errors = max((error_set_for(law, m, gains, q0, qe0, qde0, s=s) for s in structures), key=lambda e: e.V_max)
     out: list[Candidate] = []
     varied = varied_max(base, errors) if law == "robust" else None
 
-    def add(s, threshold, forms):
+    def add(s, threshold, forms, errors):
         b = law_bounds(law, s, gains, errors, varied)
         tb = torque_bound(m, s.bounds["Dalpha"], mo)
         for rho in forms:
             rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd, mo.qdd) if rho == "constant" else None
             lw = simplified_law(law, s, gains, b, boundary_layer, rho_max)
+            lw.errors = errors
             built = build(lw)
             ops = dict(built.program.ops(), cycles=built.program.cycles())
             out.append(Candidate(threshold, rho, s.zeta, lw, built.form, ops, tb, float((tb / mo.peak).max()),
@@ -246,11 +241,19 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
             if say:
                 say(out[-1].describe())
 
-    memo: dict = {}
+    # the adaptive law's E_q carries Eq. 41's parameter term, which depends on the kept terms: each
+    # candidate's own (as make_law builds it), its structure found first without a tube; the searches
+    # are shared between candidates with the same E_q
+    memos: dict = {}
+    along: dict = {}
     for th in thresholds:
-        add(prune(base, float(th), sig, errors, memo=memo), float(th), rho_forms)
+        es = errors
+        if law == "adaptive":
+            es = error_set_for(law, m, gains, q0, qe0, qde0, s=prune(base, float(th), sig, memo=along))
+        add(prune(base, float(th), sig, es, memo=memos.setdefault(es.V_max, {})), float(th), rho_forms, es)
     for z in paper_zetas:
-        add(simplify(m, int(z), trajectory, errors=errors), None, ("state",))
+        es = errors if law != "adaptive" else error_set_for(law, m, gains, q0, qe0, qde0, s=simplify(m, int(z), trajectory))
+        add(simplify(m, int(z), trajectory, errors=es), None, ("state",), es)
     return mo, out
 
 

@@ -338,3 +338,22 @@ def test_estimates_envelope_is_the_lyapunov_ball_of_the_adaptive_V_max(robot, na
     qr = traj.sample(np.linspace(0.0, float(traj.tf), 20001))[0]
     assert np.all(q_lo <= qr.min(axis=0) - TUBE_MARGIN * es.radius + 1e-9)
     assert np.all(q_hi >= qr.max(axis=0) + TUBE_MARGIN * es.radius - 1e-9)
+
+
+def test_pruned_adaptive_candidates_are_the_laws_make_law_rebuilds():
+    """Each pruned adaptive candidate carries its own E_q (the parameter term of its kept terms), so the law
+    `generate --budget` emits is the one make_law (and verify's rebuild from report.json) builds: same bounds."""
+    from generator.control.factory import law_error_set
+    from generator.prune import candidates
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    g = make_gains(3, dt=0.002)
+    _, cands = candidates(m, traj, g, "adaptive", thresholds=(0.1, 0.02), rho_forms=("state",))
+    for c in cands:
+        again = make_law("adaptive", m, g, traj, threshold=c.threshold)
+        assert c.law.errors.V_max == again.errors.V_max == law_error_set(again, traj.sample(0.0)[0]).V_max
+        assert c.law.errors.V_theta > 0
+        for k in ("dD", "dC", "dG", "dB"):
+            assert np.array_equal(getattr(c.law, k), getattr(again, k)), (c.threshold, k)
+        assert np.array_equal(c.law.initial_state(), again.initial_state())

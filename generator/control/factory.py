@@ -110,7 +110,7 @@ def law_error_set(law, q0: np.ndarray, qe0=0.2, qde0=0.0) -> eqs.ErrorSet:
 
 def tube_note(law, trajectory, qe0=0.2, qde0=0.0) -> str | None:
     """One line when the law's E_q (Eqs. 41-43) is too wide to mean what it should, else None:
-    the tube q_r(t) + E_q past the joint limits, or Eq. 43 (margin << 1) failing."""
+    the tube q_r(t) + E_q past the joint limits, or Eq. 43 failing (its ratio, meant to be << 1, at 1 or more)."""
     if trajectory is None:
         return None
     errors = getattr(law, "errors", None) or law_error_set(law, trajectory.sample(0.0)[0], qe0, qde0)
@@ -120,14 +120,14 @@ def tube_note(law, trajectory, qe0=0.2, qde0=0.0) -> str | None:
     past = errors.beyond_limits(qr.min(axis=0), qr.max(axis=0), m.robot.position_limits)
     if not np.any(past > 0) and errors.margin < 1.0:
         return None
-    where = ", ".join(f"{j + 1} by {past[j]:.3g}" for j in np.flatnonzero(past > 0))
+    where = ", ".join(f"{j + 1} by {past[j]:.3g} rad" for j in np.flatnonzero(past > 0))
     parts = [f"{law.name}: E_q (Eqs. 41-43) has V_max = {errors.V_max:.4g}"]
     if errors.V_theta > 0:
         parts.append(f" ({errors.V_theta:.4g} of it the parameter term 1/2 theta~^T P_theta theta~ over the payload set)")
     parts.append(f", |q_e,i| <= {errors.radius.max():.3g} rad, Eq. 43 ratio {errors.margin:.3g} (should be << 1)")
     if where:
         parts.append(f"; the tube q_r(t) + E_q leaves the joint limits (joint {where})")
-    parts.append("; the bounds hold over that whole tube" + (": a smaller Ptheta (faster adaptation) shrinks the parameter term" if errors.V_theta > 0 else ""))
+    parts.append("; the law's bounds are taken over that whole tube" + (": a smaller Ptheta (faster adaptation) shrinks the parameter term" if errors.V_theta > 0 else ""))
     return "".join(parts)
 
 
