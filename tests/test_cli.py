@@ -164,7 +164,10 @@ def test_paper_writes_figures_data_and_the_table(tmp_path):
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["limits"]["paper"]["exact@1"] < 0.01  # 10 ms is past the limit for this arm
     doc = (tmp_path / "repro.md").read_text()
-    assert "](paper/ts10ms_fig2.png)" in doc and "| claim | where | measured | holds |" in doc
+    assert "](paper/ts10ms_fig2.png)" in doc and "| claim | where | measured | verdict |" in doc
+    # every claim has one of the four verdicts, and the choices behind them stand next to the table
+    assert {c["verdict"] for c in summary["claims"]} <= {"yes", "no", "neither converged", "not assessed (a run diverged)"}
+    assert "### What the verdicts rest on" in doc and "**Velocity limits**" in doc and "**The adaptive law's E_q**" in doc
 
 
 def test_demo_runs_the_whole_job(tmp_path):
