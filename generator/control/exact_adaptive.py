@@ -4,10 +4,19 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..dynamics import last_link
 from ..model import ExactModel
 from .common import check_inputs, tracking
 from .exact import model_terms
 from .gains import Gains
+
+
+def true_parameters(m: ExactModel, scale: float) -> np.ndarray:
+    """theta (10 n + ...,) of the plant with its last link at `scale` times its nominal mass: the last
+    link's ten inertial parameters scaled (as basis.py's K_last), armatures and frictions unchanged."""
+    th = np.array(m.theta, dtype=float)
+    th[last_link(m.n)] *= scale
+    return th
 
 
 class ExactAdaptiveLaw:
@@ -27,6 +36,10 @@ class ExactAdaptiveLaw:
         self.theta0 = np.array(m.theta if theta0 is None else theta0, dtype=float)
         self.Ptheta_inv = np.linalg.inv(gains.Ptheta(len(self.theta0)))
         self._K = gains.K
+
+    def true_parameters(self, scale: float) -> np.ndarray:
+        """theta of the plant with its last link at `scale` times nominal (see `true_parameters`)."""
+        return true_parameters(self.model, scale)
 
     def initial_state(self) -> np.ndarray:
         """theta_hat(0): the nominal parameters (or theta0)."""
