@@ -174,7 +174,7 @@ def test_double_sine_table_verifies_against_the_same_table(tmp_path, tables):
 
     d = tmp_path / "d"
     r = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--trig", "lut", "--tables", tables,
-                "--dt", "0.004", "--out", str(d))
+                "--dt", "0.003", "--out", str(d))
     assert r.returncode == 0, r.stderr
     checks = {c.name: c for c in verify(d)}
     assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}

@@ -30,7 +30,7 @@ def arm():
 def generated(request, arm, tmp_path_factory):
     m, traj = arm
     name, scalar = request.param
-    law = make_law(name, m, make_gains(3, dt=0.004), traj, zeta=2)
+    law = make_law(name, m, make_gains(3, dt=0.003), traj, zeta=2)
     gen = render(law, name, scalar, None, traj, exact_ops(law))
     out = tmp_path_factory.mktemp(f"{name}_{scalar}")
     write(gen, out)
@@ -105,7 +105,7 @@ def test_regeneration_is_byte_identical(generated):
     code = ("import hashlib, json, generator; from generator.control import make_gains; "
             "from generator.control.factory import make_law; from generator.generate import exact_ops, render; "
             "m = generator.exact_model('bartoszewicz3'); traj = generator.load_trajectory('bartoszewicz3_default'); "
-            f"law = make_law({gen.report['law']!r}, m, make_gains(3, dt=0.004), traj, zeta=2); "
+            f"law = make_law({gen.report['law']!r}, m, make_gains(3, dt=0.003), traj, zeta=2); "
             f"gen = render(law, {gen.report['law']!r}, {scalar!r}, None, traj, exact_ops(law)); "
             "print(json.dumps({k: hashlib.sha256(v.encode()).hexdigest() for k, v in gen.files.items()}))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONHASHSEED="1"))
@@ -164,7 +164,7 @@ def test_float_closed_loop_follows_the_double_law(arm, tmp_path):
     from firmware_sim.plant import Plant
 
     m, traj = arm
-    law = make_law("exact", m, make_gains(3, dt=0.004), traj)
+    law = make_law("exact", m, make_gains(3, dt=0.003), traj)
     gen = render(law, "exact", "float", None, traj, exact_ops(law))
     write(gen, tmp_path)
     c = CController(tmp_path, gen.prefix, "float")
@@ -204,7 +204,7 @@ def test_cli_generate_and_verify(tmp_path):
     def zetagen(*args):
         return subprocess.run(["python3", "-m", "generator", *args], cwd=ROOT, capture_output=True, text=True)
 
-    out = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.004", "--prefix", "arm2", "--out", str(tmp_path / "g"))
+    out = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.003", "--prefix", "arm2", "--out", str(tmp_path / "g"))
     assert out.returncode == 0, out.stderr
     assert {p.name for p in (tmp_path / "g").iterdir()} == {"arm2.h", "arm2.c", "arm2.mk", "arm2.cmake", "report.json"}
     v = zetagen("verify", str(tmp_path / "g"))
@@ -270,7 +270,7 @@ def test_a_long_step_split_into_parts_computes_the_same(arm, name, scalar, tmp_p
     from generator import printer
 
     m, traj = arm
-    law = make_law(name, m, make_gains(3, dt=0.004), traj, zeta=2)
+    law = make_law(name, m, make_gains(3, dt=0.003), traj, zeta=2)
     whole = render(law, name, scalar, None, traj, exact_ops(law))
     write(whole, tmp_path / "whole")
     monkeypatch.setattr(printer, "SEGMENT", 37)
@@ -368,7 +368,7 @@ def test_tables_auto_takes_the_table_form_above_TABLE(arm, monkeypatch):
     from generator import controller
 
     m, traj = arm
-    law = make_law("robust", m, make_gains(3, dt=0.004), traj, zeta=2)
+    law = make_law("robust", m, make_gains(3, dt=0.003), traj, zeta=2)
     nnz = int(np.count_nonzero(law.simplified.K[:, law.simplified.used_functions()]))
     monkeypatch.setattr(controller, "TABLE", nnz)
     assert build(law).form in ("basis-direct", "basis-recurrence")
@@ -382,7 +382,7 @@ def test_cli_tables_errors(tmp_path, args, field):
     import sys
 
     r = subprocess.run([sys.executable, "-m", "generator", "generate", "bartoszewicz3", "--law", "robust", "--zeta", "2",
-                        "--dt", "0.004", *args, "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
+                        "--dt", "0.003", *args, "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr and not (tmp_path / "o").exists()
 
 
@@ -392,7 +392,7 @@ def test_a_split_table_form_step_computes_the_same(arm, tmp_path, monkeypatch):
     from generator import printer
 
     m, traj = arm
-    law = make_law("robust", m, make_gains(3, dt=0.004), traj, zeta=2)
+    law = make_law("robust", m, make_gains(3, dt=0.003), traj, zeta=2)
     whole = render(law, "robust", "double", None, traj, exact_ops(law), tables="always")
     write(whole, tmp_path / "whole")
     monkeypatch.setattr(printer, "SEGMENT", 37)

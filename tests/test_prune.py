@@ -43,7 +43,7 @@ def bart_candidates():
 
 def test_pruned_bounds_hold_at_fresh_points(case):
     """At 1e5 fresh points of the trajectory (and of its tube E_q) no coefficient error exceeds its
-    certified maximum, and the torque error at the reference's velocities stays within the torque bound."""
+    proved bound, and the torque error at the reference's velocities stays within the torque bound."""
     m, traj, g, errors, base, mo, sig = case
     rng = np.random.default_rng(42)
     N = 100_000
@@ -61,13 +61,13 @@ def test_pruned_bounds_hold_at_fresh_points(case):
         if th == 0.2:  # the largest threshold drops terms on both robots (13 of 28 and 11 of 1198 stay)
             assert np.count_nonzero(kept) < np.count_nonzero(m.K)
         dK = m.K - s.K
-        # the searches refine sampled peaks; what they report is a maximum they reached, so a fresh
-        # point may only tie it (1e-9 relative, rounding)
+        # proved bounds: a fresh point may only reach them within the rounding of evaluating it (1e-9 relative)
         on_traj = np.abs(m.phi(qr) @ dK.T).max(axis=0)
         assert np.all(on_traj <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12)
         in_tube = np.abs(m.phi(q_tube) @ dK.T).max(axis=0)
         assert np.all(in_tube <= s.bounds["Dalpha"] * (1 + 1e-9) + 1e-12)
-        assert np.all(s.bounds["Dalpha"] >= s.bounds["alpha"] * (1 - 1e-9))
+        # the tube holds the trajectory: its bound is above what was found along it
+        assert np.all(s.bounds["Dalpha"] >= s.bounds["alpha_found"] * (1 - 1e-9))
         tb = P.torque_bound(m, s.bounds["Dalpha"], mo)
         # the torque error of the pruned model: its coefficients against the exact ones, through Eq. 1
         D, h, G = generator.model.assemble(m, m.phi(q_tube) @ dK.T)

@@ -277,7 +277,7 @@ def test_the_large_basis_form_selects_the_same(name, workspace, monkeypatch):
 
     Tolerances: the compressed factor holds every function to 1e-12 of its norm, so the Gram matrix
     is right to ~1e-12, and the least-squares estimates to that times their conditioning (measured
-    <= 1.7e-11 of max |K|); the Eq. 9 maxima follow the estimates (measured <= 4e-10 relative).
+    <= 1.7e-11 of max |K|); the Eq. 9 maxima found follow the estimates (measured <= 4e-10 relative).
     """
     import sys
 
@@ -294,4 +294,10 @@ def test_the_large_basis_form_selects_the_same(name, workspace, monkeypatch):
     for a, b in zip(small, large):
         assert a.selected == b.selected and a.simplified == b.simplified
         assert np.abs(a.K - b.K).max() <= 1e-9 * np.abs(m.K).max()
-        assert np.allclose(a.bounds["alpha"], b.bounds["alpha"], rtol=1e-7, atol=1e-12 * np.abs(m.K).max())
+        # the maxima the two forms' searches find agree; their proofs differ (the large form's Hermite
+        # error along the trajectory, the cells' stopping point), so each proved bound is compared with
+        # what the other form found: both are above the same maximum
+        atol = 1e-12 * np.abs(m.K).max()
+        assert np.allclose(a.bounds["alpha_found"], b.bounds["alpha_found"], rtol=1e-7, atol=atol)
+        assert np.all(a.bounds["alpha"] >= b.bounds["alpha_found"] * (1 - 1e-7) - atol)
+        assert np.all(b.bounds["alpha"] >= a.bounds["alpha_found"] * (1 - 1e-7) - atol)

@@ -38,7 +38,7 @@ def path_without(tmp_path, *hidden: str) -> str:
 @pytest.fixture(scope="module")
 def robust(tmp_path_factory):
     d = tmp_path_factory.mktemp("robust")
-    r = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.004", "--out", str(d))
+    r = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.003", "--out", str(d))
     assert r.returncode == 0, r.stderr
     return d
 
