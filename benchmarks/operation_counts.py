@@ -1,6 +1,10 @@
-"""Generate docs/operation-counts.md (and docs/operation-counts.png): the zeta sweeps of bartoszewicz3 and puma560.
+"""Generate docs/operation-counts.md (and docs/operation-counts.png, docs/pruning-puma560.png): the zeta sweeps
+of planar2, bartoszewicz3, puma560, the UR5 and the Panda, the fixed-point and on-target counts, and the pruning.
 
-    python benchmarks/operation_counts.py        # rewrites docs/operation-counts.md and the plot
+    python benchmarks/operation_counts.py        # rewrites the whole page and the plots
+
+`robot_section(name)` and `fixed_rows(names)` are what tests/test_docs.py recomputes for the small
+robots and compares with the committed page (the page holds no timing inside them).
 
 For each zeta, the simplified law (Eq. 34 with the Eq. 9 bounds) is lowered to
 the IR and its operations per control step counted by kind; it is then run in
@@ -14,6 +18,7 @@ from __future__ import annotations
 import os
 import platform
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,7 +36,7 @@ from generator.control import make_gains  # noqa: E402
 from generator.controller import TABLE  # noqa: E402
 from generator.ir import KINDS  # noqa: E402
 
-ROBOTS = ("bartoszewicz3", "puma560", "ur5", "panda")
+ROBOTS = ("planar2", "bartoszewicz3", "puma560", "ur5", "panda")
 # the imported arms' light wrists need gains scaled to their inertia and the Delta C_1 form below Eq. 40 (docs/examples)
 GAINS_FILE = {"ur5": ROOT / "docs" / "examples" / "ur5_gains.toml", "panda": ROOT / "docs" / "examples" / "panda_gains.toml"}
 DC1 = {"ur5": "alternative", "panda": "alternative"}
@@ -49,14 +54,6 @@ def gains_for(name: str, n: int):
         return make_gains(n, g.W, g.Pqq, g.Omega, g.ptheta_spec, DT, g.boundary_layer, g.payload_range, g.source)
     return make_gains(n, dt=DT)
 DT = 0.002
-
-
-def build_count(m) -> dict:
-    from generator.control import ExactLaw
-    from generator.controller import build
-
-    b = build(ExactLaw(m, gains_for(m.robot.name, m.n), "slotine-li"))
-    return dict(b.program.ops(), cycles=b.program.cycles())
 
 
 def regrouping_gain(m) -> tuple[int, int]:
@@ -87,6 +84,29 @@ def table(result: dict) -> list[str]:
     if top is not None:
         lines.append(f"\nFrom ζ = {top} on nothing is simplified: the simplified law is the exact model in basis form.")
     return lines
+
+
+def sweep_for(name: str) -> dict:
+    """ops_sweep of the robot along its default trajectory, at the zetas the page shows."""
+    m = generator.exact_model(name)
+    traj = generator.load_trajectory(generator.default_trajectory(name))
+    zetas = ZETAS.get(name)
+    if zetas is not None:
+        from generator.control.factory import default_zeta
+
+        zetas = sorted(set(zetas) | {default_zeta(m)})
+    return ops_sweep(m, traj, gains_for(name, m.n), zetas=zetas, say=lambda s: print(name, s, flush=True),
+                     dc1=DC1.get(name, "k"), all_candidates=True)
+
+
+def robot_section(name: str, res: dict | None = None) -> list[str]:
+    """The page's section of one robot: the emitted exact law (its count and its own closed loop) and the zeta table."""
+    res = sweep_for(name) if res is None else res
+    e = res["exact"]
+    return [f"## {name}", "",
+            f"Exact law (Eq. 16), as `zetagen generate --law exact` emits it: **{e['ops']['total']} operations** "
+            f"({e['form']}; candidates: " + ", ".join(f"{k} {v['total']}" for k, v in e["candidates"].items())
+            + f"), RMS q_e {e['rms_error']:.4g} rad in closed loop with that same law.", ""] + table(res) + [""]
 
 
 def pruning_section() -> list[str]:
@@ -120,7 +140,8 @@ def pruning_section() -> list[str]:
              "![operations against bound and tracking](pruning-puma560.png)", "",
              "| | operations | certified torque error (worst joint, % of peak) | RMS q_e from 0.2 rad (rad) | RMS q_e from rest (rad) |",
              "|---|---|---|---|---|",
-             f"| exact law (Eq. 16, {ex['form']}) | {ex['ops']['total']} | 0 | {ex['rms']:.4g} | {ex['rms_from_rest']:.3g} |"]
+             f"| exact law (Eq. 16, {ex['form']}, the emitted one, counted and run in closed loop) | {ex['ops']['total']} | 0 | "
+             f"{ex['rms']:.4g} | {ex['rms_from_rest']:.3g} |"]
     for label, c in (("smallest bound within 300 operations (`--max-ops 300`)", small),
                      ("cheapest with certified bound <= 1 % of each joint's peak torque (`--budget 1%`)", one)):
         lines.append(f"| {label}: pruned at {c.threshold:g}, {c.terms} terms, rho {c.rho} | {c.ops['total']} | "
@@ -134,7 +155,7 @@ def pruning_section() -> list[str]:
     return lines
 
 
-def embedded_controllers():
+def embedded_controllers(names=("bartoszewicz3", "puma560")):
     """(robot, label, model, trajectory, law) of the controllers the fixed-point and target tables measure."""
     from generator.control.factory import make_law
     from generator.controller import cheapest_exact
@@ -145,22 +166,32 @@ def embedded_controllers():
             ("puma560", "exact", lambda m, g, t: cheapest_exact(m, g)[0]),
             ("puma560", "robust, pruned at 0.3 %, constant rho",
              lambda m, g, t: make_law("robust", m, g, t, threshold=0.003, rho="constant"))):
+        if name not in names:
+            continue
         m = generator.exact_model(name)
         traj = generator.load_trajectory(generator.default_trajectory(name))
         yield name, label, m, traj, law_of(m, make_gains(m.n, dt=DT), traj)
 
 
-def fixed_section() -> list[str]:
-    """Operation counts of the fixed-point builds (--scalar q): integer operations per step by kind."""
+def fixed_rows(names=("bartoszewicz3", "puma560")) -> list[str]:
+    """The fixed-point table's rows of the named robots' controllers."""
     from generator.fixed import FIXED_KINDS
     from generator.generate import render
 
     rows = []
-    for name, label, m, traj, law in embedded_controllers():
+    for name, label, m, traj, law in embedded_controllers(names):
         gen = render(law, "exact" if label == "exact" else "robust", "q", None, traj)
         fx = gen.report["fixed"]
         rows.append(f"| {name} | {label} | {gen.report['ops']['total']} | " + " | ".join(str(fx["ops"][k]) for k in FIXED_KINDS)
                     + f" | {fx['ops']['total']} | {max(fx['error_bound']['tau']):.2g} |")
+    return rows
+
+
+def fixed_section() -> list[str]:
+    """Operation counts of the fixed-point builds (--scalar q): integer operations per step by kind."""
+    from generator.fixed import FIXED_KINDS
+
+    rows = fixed_rows()
     return ["## Fixed-point builds (`--scalar q`)", "",
             "Integer operations per step of the same laws as int32 fixed point ([fixed-point.md](fixed-point.md)): `mul` "
             "32×32→64-bit products (the phase and the interpolation of each sine included), `shift` alignments and rounding "
@@ -210,25 +241,35 @@ def target_section() -> list[str]:
             "|" + "---|" * (len(cols) + 3)] + rows + [""]
 
 
-def main() -> int:
-    results = {}
-    for name in ROBOTS:
-        m = generator.exact_model(name)
-        traj = generator.load_trajectory(generator.default_trajectory(name))
-        zetas = ZETAS.get(name)
-        if zetas is not None:
-            from generator.control.factory import default_zeta
+def panda_figures(res: dict) -> dict:
+    """The figures the page quotes about the Panda: p, d11's terms, where its simplified laws diverge, and how large
+    the trajectory fits' coefficients grow at the default zeta against the exact model's."""
+    from generator.control.factory import default_zeta
+    from generator.simplify import simplify
 
-            zetas = sorted(set(zetas) | {default_zeta(m)})
-        results[name] = ops_sweep(m, traj, gains_for(name, m.n), zetas=zetas, say=lambda s: print(name, s, flush=True),
-                                  dc1=DC1.get(name, "k"))
+    m = generator.exact_model("panda")
+    counts = np.count_nonzero(m.K, axis=1)
+    zeta = default_zeta(m)
+    s = simplify(m, zeta, generator.load_trajectory(generator.default_trajectory("panda"), m.robot))
+    diverged = [r["zeta"] for r in res["rows"] if not np.isfinite(r["rms_error"])]
+    return {"p": m.p, "d11": int(counts[m.coefficients.index("d11")]), "zeta": zeta,
+            "diverge_from": min(diverged) if diverged and all(np.isinf(r["rms_error"]) for r in res["rows"] if r["zeta"] >= min(diverged)) else None,
+            "largest_fit": float(np.abs(s.K).max()), "largest_exact": float(np.abs(m.K).max()),
+            "exact_ops": res["exact"]["ops"]["total"], "default_ops": next(r["ops"]["total"] for r in res["rows"] if r["zeta"] == zeta)}
+
+
+def main() -> int:
+    from firmware_sim.pareto import AKB_EXPLICIT, AKB_EXPLICIT_ADD, AKB_EXPLICIT_MUL, AKB_SIMPLIFIED
+    from generator.ir import CYCLES
+
+    t_start = time.perf_counter()
+    results = {name: sweep_for(name) for name in ROBOTS}
     fig, ax = plt.subplots(figsize=(7, 4))
-    regrouped = {}
     for name, res in results.items():
         z = [r["zeta"] for r in res["rows"]]
         ax.plot(z, [r["ops"]["total"] for r in res["rows"]], label=f"{name}, simplified law")
         ax.axhline(res["exact"]["ops"]["total"], linestyle="--", linewidth=0.8, color=ax.lines[-1].get_color(), label=f"{name}, exact law")
-    ax.axhline(1165, color="grey", linewidth=0.6, label="Armstrong et al. 1986, explicit PUMA model (dynamics only)")
+    ax.axhline(AKB_EXPLICIT, color="grey", linewidth=0.6, label="Armstrong et al. 1986, explicit PUMA model (dynamics only)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("ζ")
@@ -236,13 +277,17 @@ def main() -> int:
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(ROOT / "docs" / "operation-counts.png", dpi=110)
+    pf = panda_figures(results["panda"])
+    weights = ", ".join(f"{k} {v}" for k, v in CYCLES.items())
+    diverge = (f"Along its trajectory the Panda's simplified laws diverge from ζ = {pf['diverge_from']} on (RMS inf)"
+               if pf["diverge_from"] is not None else "Along its trajectory some of the Panda's simplified laws diverge (RMS inf)")
     out = ["# Operation counts", "",
            "Generated by `python benchmarks/operation_counts.py` (do not edit by hand).", "",
            f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}. Operations per control "
            "step of the generated C, counted from the IR (an instrumented build checks that the compiled step executes exactly "
            "these): `add` additions and subtractions (and negations), `mul`, `div`, `sqrt`, `sin`, `cos`, `call` other libm "
            "calls, `cmp` comparisons, sign (2 each) and abs. \"est. cycles\" weighs them for a Cortex-M4F (`generator.ir.CYCLES`: "
-           "add/mul 1, div/sqrt 14, sin/cos 40, other calls 60, cmp 2) and is what picks between the candidate forms "
+           f"{weights}) and is what picks between the candidate forms "
            "(direct cos/sin of each joint combination, or angle-sum recurrences on the single joints; above "
            f"{TABLE} nonzero "
            "coefficients, the same recurrences and alpha = K phi as loops over constant tables, `basis-table`: "
@@ -251,36 +296,32 @@ def main() -> int:
            f"(W = 40I, P_qq = 4I, Ω = I), T_s = {DT * 1e3:g} ms, from 0.2 rad initial error, nominal payload, along the robot's "
            "default trajectory (the UR5 and the Panda, imported from their URDFs: the gains of `docs/examples/ur5_gains.toml` "
            "and `docs/examples/panda_gains.toml`, the paper's scaled by the inertia matrix, and the Delta C_1 form below "
-           "Eq. 40, since their light wrists make the paper's gains and k I unstable at any T_s >= 1 ms). The Panda at a few "
-           "ζ only: its basis has 13257 functions and d11 alone 6129 terms, so the basis form costs hundreds of thousands of "
-           "operations at the default ζ, against about two thousand for the exact law's recursion (its robust controller at "
-           "that ζ over the workspace, generated and verified: docs/panda.md). Along its trajectory the "
-           "Panda's simplified laws diverge from ζ = 16 on (RMS inf): fitted on a 5 s curve through a 7-dimensional box, the "
-           "estimates combine functions that are nearly dependent along it (at the default ζ, coefficients up to 66 against 1.1 in the exact "
+           "Eq. 40, since their light wrists make the paper's gains and k I unstable at any T_s >= 1 ms). The exact law is "
+           "the one `zetagen generate --law exact` emits (the cheapest of its candidate forms), and its count and its "
+           "closed loop are of that same law. The Panda at a few "
+           f"ζ only: its basis has {pf['p']} functions and d11 alone {pf['d11']} terms, so the basis form costs "
+           f"{pf['default_ops']} operations at the default ζ = {pf['zeta']}, against {pf['exact_ops']} for the exact law's "
+           "recursion (its robust controller at that ζ over the workspace, generated and verified: docs/panda.md). "
+           f"{diverge}: fitted on a 5 s curve through a 7-dimensional box, the "
+           "estimates combine functions that are nearly dependent along it (at the default ζ, coefficients up to "
+           f"{pf['largest_fit']:.2g} against {pf['largest_exact']:.2g} in the exact "
            "model), exact on the curve and wrong off it, where the loop starts 0.2 rad away; the workspace simplification "
            "does not do this (docs/simplify.md, large bases). "
            "Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
            "![operations against ζ](operation-counts.png)", ""]
-    from generator.controller import cheapest_exact
-
     regrouped = {}
     for name, res in results.items():
-        m = generator.exact_model(name)
-        regrouped[name] = regrouping_gain(m)
-        law, b = cheapest_exact(m, gains_for(name, m.n))
-        res["exact"].update(form=b.form, ops=b.program.ops(), cycles=b.program.cycles(),
-                            candidates=dict(res["exact"]["candidates"], **{"slotine-li": build_count(m)}))
-        e = res["exact"]
-        out += [f"## {name}", "",
-                f"Exact law (Eq. 16): **{e['ops']['total']} operations** ({e['form']}; candidates: "
-                + ", ".join(f"{k} {v['total']}" for k, v in e["candidates"].items()) + f"), RMS q_e {e['rms_error']:.4g} rad.", ""]
-        out += table(res) + [""]
-    out += ["For comparison: Armstrong, Khatib and Burdick (1986) count 1165 operations (739 multiplications, 426 additions) for "
-            "their explicit PUMA 560 model and 305 for its simplified form at a 1 % threshold; those count the dynamics alone, "
+        regrouped[name] = regrouping_gain(generator.exact_model(name))
+        out += robot_section(name, res)
+    out += [f"For comparison: Armstrong, Khatib and Burdick (1986) count {AKB_EXPLICIT} operations ({AKB_EXPLICIT_MUL} "
+            f"multiplications, {AKB_EXPLICIT_ADD} additions) for "
+            f"their explicit PUMA 560 model and {AKB_SIMPLIFIED} for its simplified form at a 1 % threshold; those count the "
+            "dynamics alone, "
             "ours the whole control law (with friction and rotor inertia). The exact-law candidates are the Lagrange–Euler "
             "expressions, the basis form (direct or by angle-sum recurrences), Newton–Euler recursions with the Christoffel "
-            "C(q, qd) v by automatic differentiation, and the one-pass modified recursion of Slotine and Li (a different "
-            "factorisation of C with the same torques and Ddot - 2C skew-symmetric); the cheapest in estimated cycles is emitted. "
+            "C(q, qd) v by automatic differentiation, and the one-pass modified recursion of Slotine and Li (whose "
+            "factorisation of C is, measured column by column, the Christoffel C: docs/performance.md); the cheapest in "
+            "estimated cycles is emitted. "
             "Both recursions run on the regrouped (base) inertial parameters of Khalil and Kleinfinger "
             "(`generator.recursive.base_bodies`): matter on a joint axis moves to the link before it and the first link keeps "
             "only what its torque sees, which leaves the torques unchanged and drops multiplications by constants: "
@@ -288,7 +329,7 @@ def main() -> int:
                         for k, (a, b) in regrouped.items()) + "."]
     out += [""] + fixed_section() + target_section() + pruning_section()
     (ROOT / "docs" / "operation-counts.md").write_text("\n".join(out) + "\n")
-    print("wrote docs/operation-counts.md, docs/operation-counts.png and docs/pruning-puma560.png")
+    print(f"wrote docs/operation-counts.md, docs/operation-counts.png and docs/pruning-puma560.png in {time.perf_counter() - t_start:.0f} s")
     return 0
 
 

@@ -44,11 +44,12 @@ from generator.control.exact import model_terms  # noqa: E402
 from generator.control.factory import default_zeta, make_law  # noqa: E402
 from generator.controller import build, cheapest_exact  # noqa: E402
 from generator.generate import render, write  # noqa: E402
+from firmware_sim.pareto import AKB_EXPLICIT, AKB_RECURSIVE, AKB_SIMPLIFIED  # noqa: E402
 
 ROBOTS = ("bartoszewicz3", "puma560_3", "puma560")
 DT = 0.002
 # Armstrong, Khatib and Burdick (1986), the PUMA 560: operations of the dynamics alone
-PUBLISHED = (("recursive Newton-Euler", 1560), ("explicit model", 1165), ("1 %-significance simplified model", 305))
+PUBLISHED = (("recursive Newton-Euler", AKB_RECURSIVE), ("explicit model", AKB_EXPLICIT), ("1 %-significance simplified model", AKB_SIMPLIFIED))
 CFLAGS = ["-O2", "-std=c99"]
 
 _LOOP = """

@@ -4,21 +4,31 @@ For every zeta the simplified law (Eq. 34 with the Eq. 9 bounds of the
 trajectory simplification) is lowered to the IR and counted, and run in closed
 loop against the nominal plant from 0.2 rad initial error. Zetas past the
 largest term count give the exact model, so they repeat the last row.
+
+The exact law is the one `zetagen generate --law exact` emits (`controller.cheapest_exact`:
+the Christoffel or the Slotine-Li form, whichever lowers to fewer estimated cycles), and its
+count and its closed loop are both of that law.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from generator.control import ExactLaw, SimplifiedLaw
-from generator.controller import build
+from generator.controller import build, cheapest_exact
 from generator.simplify import sweep
 
 from .loop import simulate
 from .plant import Plant
 
 
-def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None, dc1: str = "k") -> dict:
-    """{"rows": [...], "exact": {...}}: per zeta the ops (by kind), cycles, largest bound, RMS and final max |q_e|."""
+def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None, dc1: str = "k",
+              all_candidates: bool = False) -> dict:
+    """{"rows": [...], "exact": {...}}: per zeta the ops (by kind), cycles, largest bound, RMS and final max |q_e|.
+
+    "exact" is the emitted exact law (what `generate --law exact` writes): its form, ops, cycles,
+    the candidates of its own factorisation of C and its closed loop. all_candidates: also build
+    the other factorisation, so that "candidates" lists every form both were lowered to (the
+    Christoffel build of a large arm takes as long as the emitted one)."""
     zetas = list(range(1, m.p + 1)) if zetas is None else list(zetas)
     t_final = float(traj.tf) if t_final is None else t_final
     h = gains.dt / max(1, int(round(gains.dt / 0.001)))
@@ -48,9 +58,12 @@ def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None
             cache = row
         if say:
             say(f"zeta {s.zeta}: {row['ops']['total']} operations, bound {row['largest_bound']:.3g}, RMS q_e {rms:.4g} rad")
-    ex = ExactLaw(m, gains)
-    b = build(ex)
+    ex, b = cheapest_exact(m, gains)
+    candidates = dict(b.candidates)
+    if all_candidates:
+        other = "christoffel" if ex.coriolis == "slotine-li" else "slotine-li"
+        candidates.update(build(ExactLaw(m, gains, other)).candidates)
     rms, last = closed_loop(ex)
-    exact = {"form": b.form, "ops": b.program.ops(), "cycles": b.program.cycles(), "candidates": b.candidates,
-             "rms_error": rms, "max_error_last_second": last}
+    exact = {"form": b.form, "coriolis": ex.coriolis, "ops": b.program.ops(), "cycles": b.program.cycles(),
+             "candidates": candidates, "rms_error": rms, "max_error_last_second": last}
     return {"robot": m.robot.name, "trajectory": traj.name, "dt": gains.dt, "t_final": t_final, "rows": rows, "exact": exact}

@@ -22,8 +22,11 @@ from generator.prune import candidates, front
 from .loop import simulate
 from .plant import Plant
 
-# Armstrong, Khatib and Burdick (1986): the explicit PUMA 560 model and its 1 %-significance simplification
-AKB_EXPLICIT, AKB_SIMPLIFIED = 1165, 305
+# Armstrong, Khatib and Burdick (1986), published counts for the PUMA 560 (dynamics only): the explicit
+# model (739 multiplications and 426 additions), its 1 %-significance simplification, and their
+# recursive Newton-Euler formulation. Cited, not computed: every page quotes them from here.
+AKB_EXPLICIT_MUL, AKB_EXPLICIT_ADD = 739, 426
+AKB_EXPLICIT, AKB_SIMPLIFIED, AKB_RECURSIVE = AKB_EXPLICIT_MUL + AKB_EXPLICIT_ADD, 305, 1560
 
 
 def paper_zetas(m) -> list[int]:
@@ -115,7 +118,7 @@ def plot(result: dict, path: Path) -> None:
                 label="front")
         ax.axvline(ex["ops"]["total"], color="C2", linestyle="--", linewidth=0.8, label=f"exact law ({ex['ops']['total']})")
         if result["robot"].startswith("puma560"):
-            ax.axvline(AKB_SIMPLIFIED, color="grey", linestyle=":", linewidth=0.8, label="Armstrong et al. 305 (dynamics only)")
+            ax.axvline(AKB_SIMPLIFIED, color="grey", linestyle=":", linewidth=0.8, label=f"Armstrong et al. {AKB_SIMPLIFIED} (dynamics only)")
         if key == "rms_from_rest":
             ax.axhline(ex["rms_from_rest"], color="C2", linewidth=0.8, label="exact law RMS")
         ax.set_xscale("log")

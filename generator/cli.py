@@ -391,9 +391,17 @@ def _ops(args: argparse.Namespace) -> None:
     m = exact_model(args.robot)
     if not args.zeta_sweep:
         raise InputError("command line", "--zeta-sweep", "(missing)", "--zeta-sweep (the only mode so far)")
+    zetas = None
+    if args.zetas is not None:
+        try:
+            zetas = sorted({int(z) for z in args.zetas.split(",")})
+        except ValueError:
+            zetas = []
+        if not zetas or not all(1 <= z <= m.p for z in zetas):
+            raise InputError("command line", "--zetas", args.zetas, f"comma-separated integers in 1..{m.p} (p for {m.robot.name})")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
-    result = ops_sweep(m, traj, g)
+    result = ops_sweep(m, traj, g, zetas=zetas)
     if args.json:
         sys.stdout.write(json.dumps(result, indent=2, default=float) + "\n")
         return
@@ -405,7 +413,8 @@ def _ops(args: argparse.Namespace) -> None:
         print(f"{r['zeta']:>4} " + " ".join(f"{o[k]:>5}" for k in KINDS) + f"  {o['total']:>5}  {r['largest_bound']:<9.3g}  "
               f"{r['rms_error']:<8.4g}  {r['max_error_last_second']:.4g}")
     e = result["exact"]
-    print(f"exact law ({e['form']}): {e['ops']['total']} operations, RMS q_e {e['rms_error']:.4g} rad")
+    # the law `generate --law exact` emits (controller.cheapest_exact), counted and run in closed loop
+    print(f"exact law, as generate --law exact emits it ({e['form']}): {e['ops']['total']} operations, RMS q_e {e['rms_error']:.4g} rad")
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -493,6 +502,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
     s.add_argument("--zeta-sweep", action="store_true", help="every zeta from 1 to p")
+    s.add_argument("--zetas", help="with --zeta-sweep: only these zetas, comma-separated (default: 1..p)")
     s.add_argument("--gains", help="a gains TOML file")
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--json", action="store_true", help="print the sweep as JSON")
