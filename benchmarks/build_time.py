@@ -102,13 +102,14 @@ def panda_block() -> str:
     built = urdf_scale.run(urdf_scale.MODEL.format(limit=urdf_scale.LIMIT_BYTES, root=str(ROOT), arm="panda"))
     if "error" in built:
         raise RuntimeError(f"the Panda's cold build: {built['error']}")
-    widest = np.abs(m.K).max(axis=0)  # each function's largest coefficient
+    rows = [i for i, c in enumerate(m.coefficients) if c.startswith("d")]
+    widest = np.abs(m.K[rows]).max(axis=0)  # each function's largest coefficient in D
     above = int(np.count_nonzero(widest > 1e-5 * widest.max()))
     revolute = sum(j.kind == "revolute" for j in m.robot.joints) - 1  # D does not depend on q1
     return ("The Panda's basis is that of a general 7-joint arm: its URDF gives every link a full inertia tensor and "
             f"centre-of-mass offset, so D reaches nearly every combination of q2..q7 with |f_j| <= 2 (5^{revolute} = "
-            f"{5 ** revolute} at most; {m.p} carry a coefficient above the rounding level, and {above} above 1e-5 of the "
-            f"largest). It builds in {built['seconds']:.1f} s and {built['rss_mb']:.0f} MB (cold cache, a fresh process); "
+            f"{5 ** revolute} at most; {m.p} carry a coefficient above the rounding level, and {above} a coefficient of D above "
+            f"1e-5 of D's largest). It builds in {built['seconds']:.1f} s and {built['rss_mb']:.0f} MB (cold cache, a fresh process); "
             f"transforming once per entry of its θ instead would cost {len(m.theta)} times more.\n")
 
 

@@ -47,6 +47,7 @@ from generator.generate import render, write  # noqa: E402
 from firmware_sim.pareto import AKB_EXPLICIT, AKB_RECURSIVE, AKB_SIMPLIFIED  # noqa: E402
 
 ROBOTS = ("bartoszewicz3", "puma560_3", "puma560")
+PIN_STATES, CORIOLIS_STATES, LOOP_STEPS = 1000, 100, 997  # random states of the Pinocchio checks, steps of the C loops
 DT = 0.002
 # Armstrong, Khatib and Burdick (1986), the PUMA 560: operations of the dynamics alone
 PUBLISHED = (("recursive Newton-Euler", AKB_RECURSIVE), ("explicit model", AKB_EXPLICIT), ("1 %-significance simplified model", AKB_SIMPLIFIED))
@@ -197,6 +198,32 @@ def pinocchio_check(m, gains, states: int = 1000) -> tuple[float, float]:
     return worst / scale, 1e6 * spent / states
 
 
+def slotine_li_coriolis(m, states: int = 100) -> float:
+    """max |C~ - C_pin| / max |C_pin|: the Slotine-Li recursion's C~ (q, qd), column by column, against Pinocchio's Coriolis matrix.
+
+    Column j is the recursion's response to v = e_j minus its value at v = 0 (with a = 0: the model is
+    affine in v), so the comparison needs nothing of zetagen's own Christoffel C."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    import pinocchio as pin
+    from pinocchio_ref import pinocchio_model
+
+    from generator.recursive import slotine_li_terms
+
+    q, qd, a, v = (ca.SX.sym(k, m.n) for k in ("q", "qd", "a", "v"))
+    f = ca.Function("sl", [q, qd, a, v], [slotine_li_terms(m.robot, m.B, q, qd, a, v)])
+    pm = pinocchio_model(m.robot)
+    data = pm.createData()
+    rng = np.random.default_rng(2)
+    lim, zero, worst = m.robot.position_limits, np.zeros(m.n), 0.0
+    for _ in range(states):
+        x, xd = rng.uniform(lim[:, 0], lim[:, 1]), rng.uniform(-1, 1, m.n) * m.robot.velocity_limits
+        base = np.asarray(f(x, xd, zero, zero)).ravel()
+        Ct = np.column_stack([np.asarray(f(x, xd, zero, e)).ravel() - base for e in np.eye(m.n)])
+        Cp = pin.computeCoriolisMatrix(pm, data, x, xd)
+        worst = max(worst, float(np.abs(Ct - Cp).max() / np.abs(Cp).max()))
+    return worst
+
+
 def zeta_points(m) -> list[int]:
     top = int(np.count_nonzero(m.K, axis=1).max())
     return sorted({z for z in (1, 2, 3, 4, 6, 8, 11, 16, 22, 32) if z < top} | {default_zeta(m), top})
@@ -211,7 +238,7 @@ def measure(name: str, work: Path, say=print) -> dict:
 
     def add(label, exe, fn, ops, kind):
         rows.append({"label": label, "kind": kind, "ops": ops["total"], "instructions": instructions(exe, fn),
-                     "ns": nanoseconds(exe), "checksum": run_outputs(exe, 997)})
+                     "ns": nanoseconds(exe), "checksum": run_outputs(exe, LOOP_STEPS)})
         say(f"{name}: {label}: {ops['total']} operations, {rows[-1]['instructions']:.0f} instructions, {rows[-1]['ns']:.0f} ns")
 
     for cse in (False, True):
@@ -241,19 +268,24 @@ def measure(name: str, work: Path, say=print) -> dict:
         b = build(lw, "zg_step")
         exe, fn = bench_zetagen(lw, "robust", n, work / name / "pruned", b, b.program.ops())
         add("zetagen robust law, pruned at 1 % of peak torque (constant rho)", exe, fn, b.program.ops(), "pruned")
-    # the same law three ways must sum to the same torques over the loop's states
-    same = [x for x in rows if x["kind"] == "casadi" or x["kind"] == "zetagen-christoffel"
-            or (x["kind"] == "zetagen" and law.coriolis == "christoffel")]
+    # the same law three ways must sum to the same torques over the loop's states (the emitted form too:
+    # the Slotine-Li C~ is the Christoffel C, measured below)
+    same = [x for x in rows if x["kind"] in ("casadi", "zetagen-christoffel", "zetagen")]
     spread = max(abs(x["checksum"] - same[0]["checksum"]) for x in same) / max(abs(same[0]["checksum"]), 1e-300)
     if spread > 1e-9:
         raise RuntimeError(f"{name}: the C controllers of the same law disagree ({spread:.2e} relative)")
-    rel, us = pinocchio_check(m, g)
+    rel, us = pinocchio_check(m, g, PIN_STATES)
     say(f"{name}: Pinocchio agrees to {rel:.2e} of the largest torque; {us:.1f} us per call from Python")
+    ctilde = slotine_li_coriolis(m, CORIOLIS_STATES)
+    say(f"{name}: the Slotine-Li C~ is Pinocchio's C to {ctilde:.1e} of its largest entry")
     return {"robot": name, "n": n, "p": m.p, "rows": rows, "sweep": sweep, "pinocchio": {"relative": rel, "us": us},
-            "demo_zeta": z0, "agreement": spread}
+            "demo_zeta": z0, "agreement": spread, "slotine_li_vs_pinocchio_C": ctilde, "emitted": built.form}
 
 
 def markdown(results: list[dict], took: float) -> str:
+    import pinocchio
+
+    pin_version = pinocchio.__version__
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -274,8 +306,10 @@ def markdown(results: list[dict], took: float) -> str:
            "the same expressions zetagen starts from. Instructions are x86-64 instructions per step inside the step "
            "function (callgrind, `--toggle-collect`, sin/cos included); ns per step from a C timing loop (the fastest of 7 "
            "runs of 0.2 s, including a new state each step). Ratios are to the CasADi controller without `cse` of the same run. "
-           "zetagen's emitted exact controller may use the Slotine–Li factorisation of C (the same torques along the "
-           "motion, a different C(q, qd) v for v ≠ qd); the Christoffel row is the same law as CasADi's term for term.", ""]
+           "zetagen's emitted exact controller may use the one-pass recursion of Slotine and Li instead of the Christoffel "
+           "C by automatic differentiation; its C~(q, qd), measured column by column against Pinocchio's "
+           f"`computeCoriolisMatrix` at {CORIOLIS_STATES} random states, is the Christoffel C to rounding (per robot below), "
+           "so every zetagen and CasADi row is the same law, factored differently.", ""]
     for r in results:
         base = r["rows"][0]
         out += [f"## {r['robot']} (n = {r['n']}, p = {r['p']})", "",
@@ -285,14 +319,15 @@ def markdown(results: list[dict], took: float) -> str:
             out.append(f"| {row['label']} | {row['ops']} | {row['instructions']:.0f} | {row['ns']:.0f} | "
                        f"{row['instructions'] / base['instructions']:.3g} | {row['ns'] / base['ns']:.3g} |")
         pin_ = r["pinocchio"]
-        out.append(f"| Pinocchio 3 from Python: CRBA, Coriolis matrix, RNEA for G (includes the Python calls) | – | – | "
+        out.append(f"| Pinocchio {pin_version} from Python: CRBA, Coriolis matrix, RNEA for G (includes the Python calls) | – | – | "
                    f"{1e3 * pin_['us']:.0f} | – | {1e3 * pin_['us'] / base['ns']:.3g} |")
         if r["robot"] == "puma560":
             for label, ops in PUBLISHED:
                 out.append(f"| Armstrong, Khatib and Burdick 1986, {label} (dynamics only) | {ops} | – | – | – | – |")
         out += ["", f"Pinocchio's torque of the same law equals zetagen's reference law to {pin_['relative']:.1e} of the "
-                f"largest torque over 1000 random states; the compiled CasADi and zetagen controllers of the Christoffel law "
-                f"sum to the same torques over 997 loop steps to {r['agreement']:.1e}.", "",
+                f"largest torque over {PIN_STATES} random states; the Slotine–Li C~ equals Pinocchio's C to "
+                f"{r['slotine_li_vs_pinocchio_C']:.1e} of its largest entry; the compiled CasADi and zetagen controllers "
+                f"sum to the same torques over {LOOP_STEPS} loop steps to {r['agreement']:.1e}.", "",
                 "Simplified law (Eq. 34, Eq. 10 bounds) against ζ:", "",
                 "| ζ | operations | instructions | ns per step | instructions / CasADi's |", "|---|---|---|---|---|"]
         for s in r["sweep"]:
