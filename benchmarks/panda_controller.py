@@ -86,8 +86,9 @@ def main() -> None:
         "the exact model and its basis: benchmarks/urdf_scale.py and [model.md](model.md).", "",
         "## The controller at the demo's ζ", "",
         f"The demo's rules: ζ = half the largest term count = **{zeta}**, the robust law (Eq. 34 with the Eq. 44 bounds over",
-        "0.8–1.2 of the last link's mass), and the largest of 10, 5, 2, 1 ms the sampled-data check finds stable. The",
-        "simplification is over the workspace: along the 5 s trajectory the fits at this ζ combine functions that are",
+        f"{g0.payload_range[0]:g}–{g0.payload_range[1]:g} of the last link's mass), and the largest of "
+        + ", ".join(f"{d * 1e3:g}" for d in PERIODS) + " ms the sampled-data check finds stable. The",
+        f"simplification is over the workspace: along the {traj.tf:g} s trajectory the fits at this ζ combine functions that are",
         "nearly dependent on the curve and the loop diverges off it ([simplify.md](simplify.md)). Gains:",
         "`docs/examples/panda_gains.toml` (the paper's scaled by D(q_r(0))), with the ΔC_1 form below Eq. 40.", "",
         "| sampling period | spectral radius of the sampled loop | stable |", "|---|---|---|",

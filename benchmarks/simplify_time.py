@@ -12,7 +12,7 @@ benchmarks/build_time.py's job), each case the median of --repeat runs:
 
     python benchmarks/simplify_time.py [--repeat 3] [--json] [--no-write]
 
-Blocks (benchmarks/docgen.py): `timing`, `zeta-tables`, `monotone`, `payload`, `error-set`, and
+Blocks (benchmarks/docgen.py): `timing`, `zeta-tables`, `monotone`, `payload`, `error-set`, `large`, and
 with --panda `panda` (about 3 minutes: the Panda's sweep and its two simplifications).
 `zeta_table(name)` is what tests/test_docs.py recomputes for the small robots.
 """
@@ -169,6 +169,18 @@ def error_set_block() -> str:
     return text + "\n"
 
 
+def large_block() -> str:
+    """What the p x p forms would cost on the Panda: the factor's size and a Gram-Schmidt step's operations."""
+    from generator.metric import LARGE
+
+    m = generator.exact_model("panda")
+    r = len(m.coefficients)
+    steps = f"{r * m.p**2:.2g}".replace("e+", "e")
+    return ("The forms above keep a p x p factor and run each Gram–Schmidt step on all of it: for the\n"
+            f"Panda that is {8 * m.p**2 / 1e9:.2g} GB and r p^2 = {steps} operations per step. Above `metric.LARGE` = {LARGE}\n"
+            "functions the simplifier keeps the same algorithm in forms that scale:\n")
+
+
 PANDA_SWEEP_TARGET = 10.0  # s, the full sweep of the Panda's trajectory simplification
 
 
@@ -219,7 +231,7 @@ def main() -> int:
         f"| puma560, workspace ζ = {zeta_ws} with bounds over the box | {t_ws:.2f} s | ≤ {TARGETS['workspace']:g} s |"]) + "\n"
     tables = "\n".join(zeta_table(name, res if name == "puma560" else None) for name in TABLES)
     blocks = {"timing": timing, "zeta-tables": tables, "monotone": monotone_block(res), "payload": payload_block(),
-              "error-set": error_set_block()}
+              "error-set": error_set_block(), "large": large_block()}
     if args.panda:
         blocks["panda"] = panda_block()
     if args.no_write:

@@ -53,9 +53,10 @@ def test_model_figures_are_current():
         assert row + "\n" in block, f"docs/model.md: stale row {row}; run python benchmarks/build_time.py"
 
 
-# Pages without a computed figure: their numbers are inputs (file formats, flags, examples of
-# syntax) or the code's own constants, not measurements.
-WRITTEN_BY_HAND = {"robot-format.md", "trajectory-format.md", "cli.md"}
+# Pages without a computed figure: their numbers are inputs (file formats, compiler flags, examples
+# of syntax) or the code's own settings (check tolerances), not measurements; c-api.md points to
+# panda.md and operation-counts.md for the table form's counts.
+WRITTEN_BY_HAND = {"robot-format.md", "trajectory-format.md", "cli.md", "c-api.md"}
 
 
 @pytest.mark.parametrize("page", sorted(p.name for p in DOCS.glob("*.md")))
