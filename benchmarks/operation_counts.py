@@ -276,9 +276,11 @@ def panda_figures(res: dict) -> dict:
     zeta = default_zeta(m)
     s = simplify(m, zeta, generator.load_trajectory(generator.default_trajectory("panda"), m.robot))
     diverged = [r["zeta"] for r in res["rows"] if not np.isfinite(r["rms_error"])]
+    rows = list(s.simplified)
     return {"p": m.p, "d11": int(counts[m.coefficients.index("d11")]), "zeta": zeta,
             "diverge_from": min(diverged) if diverged and all(np.isinf(r["rms_error"]) for r in res["rows"] if r["zeta"] >= min(diverged)) else None,
-            "largest_fit": float(np.abs(s.K).max()), "largest_exact": float(np.abs(m.K).max()),
+            # over the simplified coefficients: their estimates' largest coefficient against the exact model's
+            "largest_fit": float(np.abs(s.K[rows]).max()), "largest_exact": float(np.abs(m.K[rows]).max()),
             "exact_ops": res["exact"]["ops"]["total"], "default_ops": next(r["ops"]["total"] for r in res["rows"] if r["zeta"] == zeta)}
 
 
@@ -327,8 +329,8 @@ def main() -> int:
            f"{pf['default_ops']} operations at the default ζ = {pf['zeta']}, against {pf['exact_ops']} for the exact law's "
            "recursion (its robust controller at that ζ over the workspace, generated and verified: docs/panda.md). "
            f"{diverge}: fitted on a 5 s curve through a 7-dimensional box, the "
-           "estimates combine functions that are nearly dependent along it (at the default ζ, coefficients up to "
-           f"{pf['largest_fit']:.2g} against {pf['largest_exact']:.2g} in the exact "
+           "estimates combine functions that are nearly dependent along it (at the default ζ, the simplified coefficients' "
+           f"estimates have coefficients up to {pf['largest_fit']:.2g} against {pf['largest_exact']:.2g} in the exact "
            "model), exact on the curve and wrong off it, where the loop starts 0.2 rad away; the workspace simplification "
            "does not do this (docs/simplify.md, large bases). "
            "Use `zetagen ops ROBOT --zeta-sweep` for your own arm and trajectory.", "",
