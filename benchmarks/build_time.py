@@ -127,7 +127,8 @@ def main() -> None:
                f"Python {platform.python_version()}")
     print(f"machine: {machine}")
     print(f"{'robot':<16}{'cold build s':>14}{'cold process s':>16}{'warm build s':>14}{'warm process s':>16}")
-    timing = [f"Machine: {machine}; a fresh process per run, the median of {args.repeat}.", "",
+    timing = [f"Machine: {machine}; a fresh process per run, the median of {args.repeat}. 1-minute load average at the start: "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (above the core count, the times include waiting for other processes).", "",
               "| robot | cold build (s) | cold process (s) | warm build (s) | warm process (s) |", "|---|---|---|---|---|"]
     for name in args.robots:
         cold, warm = [], []

@@ -59,11 +59,11 @@ def _rms(run) -> float:
     return float("inf") if run.diverged else float(np.sqrt(np.mean(run.qe**2)))
 
 
-def rows(names=("bartoszewicz3", "puma560")) -> list[str]:
-    """The table's rows for the controllers of the named robots."""
+def rows(names=("bartoszewicz3", "puma560"), laws=None) -> list[str]:
+    """The table's rows for the controllers of the named robots (only those laws, as generate names them, if given)."""
     out = []
     for name, law_name, label, law_of in CONTROLLERS:
-        if name not in names:
+        if name not in names or (laws is not None and law_name not in laws):
             continue
         m = generator.exact_model(name)
         traj = generator.load_trajectory(generator.default_trajectory(name), m.robot)

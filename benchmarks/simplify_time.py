@@ -225,7 +225,8 @@ def main() -> int:
     if args.json:
         print(json.dumps(report, indent=2))
     timing = "\n".join([
-        f"Machine: {machine}; exact model already cached, the median of {args.repeat} runs.", "",
+        f"Machine: {machine}; exact model already cached, the median of {args.repeat} runs. 1-minute load average at the end: "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (above the core count, the times include waiting for other processes).", "",
         "| | time | target |", "|---|---|---|",
         f"| puma560 (p = {m.p}), trajectory sweep ζ = 1..{m.p} with Eq. 9 bounds | {t_sweep:.2f} s | ≤ {TARGETS['sweep']:g} s |",
         f"| puma560, workspace ζ = {zeta_ws} with bounds over the box | {t_ws:.2f} s | ≤ {TARGETS['workspace']:g} s |"]) + "\n"

@@ -17,7 +17,7 @@ from conftest import ROOT
 
 sys.path.insert(0, str(ROOT))
 
-from benchmarks import build_time, operation_counts, simplify_time  # noqa: E402
+from benchmarks import build_time, fixed_point, operation_counts, simplify_time  # noqa: E402
 from benchmarks.docgen import read_block  # noqa: E402
 
 DOCS = ROOT / "docs"
@@ -45,6 +45,15 @@ def test_operation_counts_fixed_point_rows_are_current():
 def test_simplify_zeta_table_is_current(name):
     assert simplify_time.zeta_table(name) in read_block("simplify.md", "zeta-tables"), \
         f"docs/simplify.md: the {name} table is stale; run python benchmarks/simplify_time.py"
+
+
+def test_fixed_point_rows_are_current():
+    # bartoszewicz3's exact and robust controllers (its exact-adaptive one, 9842 operations, takes minutes to compile)
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("arm-none-eabi-gcc not installed: the Cortex-M3 text size cannot be measured")
+    block = read_block("fixed-point.md", "figures")
+    for row in fixed_point.rows(("bartoszewicz3",), laws=("exact", "robust")):
+        assert row + "\n" in block, f"docs/fixed-point.md: stale row {row}; run python benchmarks/fixed_point.py"
 
 
 def test_model_figures_are_current():
