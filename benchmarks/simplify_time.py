@@ -201,8 +201,8 @@ def panda_block() -> str:
             f"({sw['rss_mb'] / 1024:.2f} GB) against a {PANDA_SWEEP_TARGET:g} s target; simplification at the default ζ = "
             f"{tr['zeta']} takes {tr['seconds']:.1f} s along the trajectory ({tr['rss_mb'] / 1024:.2f} GB) and {wk['seconds']:.1f} s "
             f"over the workspace ({wk['rss_mb'] / 1024:.2f} GB; {wk['zeta']} Gram-row steps over a {p} x {p} Gram matrix). "
-            "These are with numpy's huge-page advice off (`generator.memory`): this machine's kernel compacts memory "
-            "synchronously for advised regions, which made the same runs slower, most of the difference in system time.\n")
+            "These are with numpy's huge-page advice off (`generator.memory`; this machine's kernel compacts memory "
+            "synchronously for advised regions).\n")
 
 
 def main() -> int:
