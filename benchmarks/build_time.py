@@ -84,7 +84,7 @@ def structure_block() -> str:
     sets = {c: "{" + ", ".join(m.basis[l] for l in np.flatnonzero(m.K[i])) + "}" for i, c in enumerate(m.coefficients)}
     shown = [c for c in m.coefficients if c[0] in "dg"]
     m3 = generator.exact_model("puma560_3")
-    return (f"For `bartoszewicz3` (the structure NOTES.md derives): " + ", ".join(f"{c} = {sets[c]}" for c in shown)
+    return ("For `bartoszewicz3` (the structure NOTES.md derives): " + ", ".join(f"{c} = {sets[c]}" for c in shown)
             + "; the h_ijk are the derivatives of the d's.\n\n"
             f"For puma560_3 the paper quotes p = 17 for its PUMA parameter set; with the Corke & Armstrong-Hélouvry "
             f"parameters (several products of inertia and centre-of-mass offsets are zero) {m3.p} functions carry "
