@@ -304,7 +304,7 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
     est = prob.estimates(chain, per_coefficient)
     out: dict[int, Simplified] = {}
     found: dict = {}  # the Eq. 9 errors found for estimates already searched (zetas past a run's end share them)
-    proved: dict = {}  # the Eq. 9 Maxima of the estimates of a requested zeta, by their error coefficients
+    proved: dict = {}  # row of error coefficients (bytes) -> its Eq. 9 (found, bound), for the requested zetas
     prev: dict[int, tuple] = {}  # row -> (fit, estimate, error) at zeta - 1
     for z in chain:
         rows, sel, values, per, token = est[z]
@@ -314,7 +314,13 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
         err = np.zeros(len(m.coefficients))
         if len(rows):
             if token not in found:
-                found[token] = prob.search.found(m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values))  # Eq. 9
+                dk = m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values)  # Eq. 9
+                if z in zetas and not monotone:  # these estimates are the ones kept: search and prove at once
+                    mx = prob.search.both(dk)
+                    proved.update({row.tobytes(): (f, b) for row, f, b in zip(dk, mx.found, mx.bound)})
+                    found[token] = mx.found
+                else:
+                    found[token] = prob.search.found(dk)
             err[rows] = found[token]
         if monotone:
             # An estimate of zeta - 1 that uses only functions still selected is a
@@ -334,10 +340,13 @@ def _run(prob: _Problem, zetas: list[int], per_coefficient: bool, monotone: bool
         bound, low = np.zeros(len(m.coefficients)), np.zeros(len(m.coefficients))
         if len(rows):
             dk = m.K[rows] - _with_estimates(np.zeros((len(rows), m.p)), range(len(rows)), fit, values)
-            key = dk.tobytes()
-            if key not in proved:
-                proved[key] = prob.search.both(dk)  # Eq. 9, proved
-            low[rows], bound[rows] = proved[key].found, proved[key].bound
+            keys = [row.tobytes() for row in dk]
+            new = [i for i, key in enumerate(keys) if key not in proved]
+            if new:  # Eq. 9, proved, for the rows no earlier zeta had (the searches take rows independently)
+                mx = prob.search.both(dk[new])
+                proved.update({keys[i]: (f, b) for i, f, b in zip(new, mx.found, mx.bound)})
+            low[rows] = [proved[key][0] for key in keys]
+            bound[rows] = [proved[key][1] for key in keys]
         out[z] = Simplified(m, z, prob.metric.domain, tuple(int(u) for u in sel), tuple(int(r) for r in rows), tuple(values),
                             prob.metric.omega[rows], per, tuple(fit), prob.metric, prob.trajectory,
                             {"alpha": bound, "alpha_found": low}, prob.search)

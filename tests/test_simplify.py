@@ -286,6 +286,8 @@ def test_the_large_basis_form_selects_the_same(name, workspace, monkeypatch):
     m = generator.exact_model(name)
     traj = None if workspace else generator.load_trajectory(generator.default_trajectory(name))
     zetas = list(range(1, 9))
+    # the proofs' cells are not what this compares: a smaller budget leaves the bounds looser, still proved
+    monkeypatch.setattr(sys.modules["generator.search"], "BUDGET", 10**6)
     small = sweep(m, traj, workspace=workspace, zetas=zetas)
     monkeypatch.setattr(metric_module, "LARGE", 0)
     monkeypatch.setattr(simplify_module, "LARGE", 0)
