@@ -219,9 +219,11 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
                      bodies: list[Body] | None = None) -> ca.SX:
     """D(q) a + C~(q, qd) v + B qd + G(q) in one modified recursion (the form of Slotine and Li's adaptive controller).
 
-    C~ is not the Christoffel C of Eq. 1 but another factorisation of the same
-    Coriolis and centrifugal torques (C~ qd = C qd) for which Ddot - 2 C~ is
-    skew-symmetric too, so the Lyapunov argument of Eqs. 15-19 holds unchanged.
+    C~ v, with B(V) = 1/2 [V x* M + M (V x) - bar(M V)] below, is the Christoffel C of
+    Eq. 1 times v: measured column by column against Pinocchio's computeCoriolisMatrix,
+    to ~1e-14 of its largest entry on every shipped arm (benchmarks/peers.py,
+    docs/performance.md). Ddot - 2 C~ is skew-symmetric, so the Lyapunov argument of
+    Eqs. 15-19 holds unchanged.
     Per body, in spatial (body-frame) terms with velocity V = (w, u), the
     reference velocity V_r = J v and acceleration A_r = J a + Jdot v:
         V_r,i = X_i V_r,i-1 + S_i v_i,   A_r,i = X_i A_r,i-1 + S_i a_i + V_r,i x S_i qd_i,

@@ -24,9 +24,9 @@ def model_terms(m: ExactModel, theta=None) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, 
 class ExactLaw:
     """tau = D(q)(qdd_r - P12 qd_e) + C(q, qd)(qd_r - P12 q_e) + B qd + G(q) - (W + Pqq Omega^-1 Pqq) s + Pqq q_e (Eq. 16).
 
-    coriolis: "christoffel" for the C of Eq. 1, or "slotine-li" for the factorisation of
-    the modified Newton-Euler recursion (`recursive.slotine_li_terms`): the same
-    torques along the motion (C qd is the same), and Ddot - 2C skew-symmetric in both.
+    coriolis: "christoffel" for the C of Eq. 1 from its Christoffel symbols, or "slotine-li"
+    for the same C v computed by the modified Newton-Euler recursion
+    (`recursive.slotine_li_terms`, measured equal to Pinocchio's C column by column).
     """
 
     name = "exact"
