@@ -79,7 +79,7 @@ def page(rows: list[dict], command: str) -> str:
         "own proved bounds (`Trajectory.sup`: Bernstein coefficients of each quintic piece, harmonic",
         "amplitudes of a Fourier series). Cells whose bound exceeds (1 + tol) found are halved, with",
         f"tol = {search.TOL:g} along the trajectory and {search.CELL_TOL:g} over the tube and the box,",
-        f"until none does or {search.BUDGET:.3g} basis-function evaluations are spent; then the bound",
+        f"until none does or {search.BUDGET:.3g} basis-function evaluations ({search.TUBE_BUDGET:.3g} over the tube) are spent; then the bound",
         "stands as it is, looser but still proved, and never above the triangle inequality sum_l |c_l|.",
         "",
         f"Measured on {machine}; times are the median of the runs, the machine shared with other work.",

@@ -50,6 +50,7 @@ CELL_TOL = 0.15  # the same over the tube of Eq. 10 and the box, whose n + 1 and
 # work per search call, in basis-function evaluations (a cell costs its row's functions), before the
 # bound is taken as it stands: ~5 s here on a busy machine, ~4 10^5 cells of the PUMA 560 coefficients
 BUDGET = 15_000_000
+TUBE_BUDGET = 40_000_000  # the tube's: its n + 1 dimensions need more cells to reach CELL_TOL (the PUMA 560 tube reaches it at 4e7, not at 1.5e7)
 BATCH = 1 / 32  # the share of the budget a round of the best-first split may take
 
 
@@ -163,7 +164,7 @@ def _forms(rows: np.ndarray, W: np.ndarray, H: np.ndarray, T3: np.ndarray | None
 
 def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells, rows: np.ndarray, lo: np.ndarray,
                       hi: np.ndarray, found: np.ndarray, feasible=None, linear=None, tol: float | None = None,
-                      budget: int | None = None, ub: np.ndarray | None = None) -> np.ndarray:
+                      budget: int | None = None, ub: np.ndarray | None = None, contains=None) -> np.ndarray:
     """Proved upper bounds (R,) of max |e_row| over the cells [lo, hi] (C, d), cell c belonging to rows[c].
 
     e_row(q) = dk[row] . phi(q) (dk (R, p) in the basis order), q = q(x) as `cells` maps it.
@@ -180,7 +181,8 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
     never above the triangle inequality sum_l |c_l| max |phi_l|).
     found (R,) is raised in place to the centre values. feasible(lo, hi) -> (C,) bool
     drops the cells outside the domain; linear(x, w, e, de) -> (K,) replaces the bound
-    |e| + |grad e| . w over the cell's part of the domain. ub (C,): bounds the cells already
+    |e| + |grad e| . w over the cell's part of the domain; contains(x) -> (K,) bool says which
+    centres lie in the domain (only their values raise found). ub (C,): bounds the cells already
     have (default: the triangle inequality's). A row without cells gets 0.
     """
     tol = TOL if tol is None else tol
@@ -197,13 +199,13 @@ def _branch_and_bound(basis: "_Basis", dk: np.ndarray, jets: Jets, cells: _Cells
         cells_ = np.unique(np.hstack([inverse[rows][:, None], lo, hi, ub[:, None]]), axis=0)
         d = lo.shape[1]
         out = _branch_and_bound(basis, dk, jets, cells, cells_[:, 0].astype(int), cells_[:, 1 : 1 + d],
-                                cells_[:, 1 + d : 1 + 2 * d], low, feasible, linear, tol, budget, cells_[:, -1])
+                                cells_[:, 1 + d : 1 + 2 * d], low, feasible, linear, tol, budget, cells_[:, -1], contains)
         np.maximum(found, low[inverse], out=found)
         return out[inverse]
-    return _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget, ub)
+    return _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget, ub, contains)
 
 
-def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget, ub) -> np.ndarray:
+def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, tol, budget, ub, contains) -> np.ndarray:
     """`_branch_and_bound` on rows without duplicates; ub (C,) the cells' bounds known so far.
 
     Best first: the open cells (bound above (1 + tol) found) wait in a pool, and each round
@@ -222,7 +224,8 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
         x, w = 0.5 * (lo + hi), 0.5 * (hi - lo)
         q, J, acc = cells.at(x)
         e, dq, d2q = _Starts(basis, dk, rows).derivatives(q)
-        np.maximum.at(found, rows, np.abs(e))
+        held = slice(None) if contains is None else contains(x)  # a centre outside the domain is no value it takes
+        np.maximum.at(found, rows[held], np.abs(e[held]))
         de = dq if J is None else (dq[:, None, :] @ J)[:, 0]
         W, Z, Y = cells.reach(w)
         HW, WTW = _forms(rows, W, H, T3)
@@ -1002,7 +1005,8 @@ class TubeMax(_Search):
         hi = np.hstack([np.tile(edges[1:], R)[:, None], np.ones((len(rows), n))])
         f = found[used].copy()
         bound[used] = np.maximum(_branch_and_bound(self.basis, dkb, self.jets, _TubeCells(trajectory, shape), rows, lo, hi, f,
-                                                   feasible, linear, tol=CELL_TOL), f)
+                                                   feasible, linear, tol=CELL_TOL, budget=TUBE_BUDGET,
+                                                   contains=lambda x: np.einsum("ki,ki->k", x[:, 1:], x[:, 1:]) <= 1.0), f)
         found[used] = f
         return Maxima(found, bound)
 
