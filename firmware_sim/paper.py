@@ -152,27 +152,26 @@ def converges_within(runs: list[dict], limit: float) -> str:
     return YES if all(converged(r) and r["converged_at"] <= limit for r in runs) else NO
 
 
-def converges_faster(a: dict, b: dict) -> str:
-    """Verdict on "a converges faster than b", judged on the time to enter and stay within CONVERGED."""
+def _compare(a: dict, b: dict, better: bool) -> str:
+    """Verdict on "a beats b": neither converged, a loop that converges beats one that does not, else `better`."""
     if not converged(a) and not converged(b):
         return NEITHER
     if not converged(b):
         return YES
     if not converged(a):
         return NO
-    return YES if a["converged_at"] < b["converged_at"] else NO
+    return YES if better else NO
+
+
+def converges_faster(a: dict, b: dict) -> str:
+    """Verdict on "a converges faster than b", judged on the time to enter and stay within CONVERGED."""
+    return _compare(a, b, converged(a) and converged(b) and a["converged_at"] < b["converged_at"])
 
 
 def tracks_as_well(a: dict, b: dict, rel: float = 1e-4) -> str:
     """Verdict on "a tracks as well as or better than b": both converged, a's RMS error at most b's
     (rel: relative slack for two loops that differ in rounding only); a loop that converges beats one that does not."""
-    if not converged(a) and not converged(b):
-        return NEITHER
-    if not converged(b):
-        return YES
-    if not converged(a):
-        return NO
-    return YES if a["rms_error"] <= b["rms_error"] * (1.0 + rel) else NO
+    return _compare(a, b, converged(a) and converged(b) and a["rms_error"] <= b["rms_error"] * (1.0 + rel))
 
 
 def _bounded(a: dict, b: dict) -> str | None:
