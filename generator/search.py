@@ -24,6 +24,9 @@ samples |e| <= the larger end + h^2/8 max |e''|).
 """
 from __future__ import annotations
 
+import hashlib
+import sys
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +55,12 @@ CELL_TOL = 0.15  # the same over the tube of Eq. 10 and the box, whose n + 1 and
 BUDGET = 15_000_000
 TUBE_BUDGET = 40_000_000  # the tube's: its n + 1 dimensions need more cells to reach CELL_TOL (the PUMA 560 tube reaches it at 4e7, not at 1.5e7)
 BATCH = 1 / 32  # the share of the budget a round of the best-first split may take
+# Results kept per process, keyed by the content of everything a search's result depends on
+# (its class, its basis, trajectory, box or tube, its parameters, the constants above and dK):
+# generate's robust and adaptive laws, verify's rebuild and a sweep's candidates ask for the same
+# proofs again. Entries are two (r,) arrays; 0 turns the memo off.
+MEMO = 256
+_MEMO: "OrderedDict[bytes, Maxima]" = OrderedDict()
 
 
 @dataclass(frozen=True)
@@ -66,10 +75,55 @@ class Maxima:
     bound: np.ndarray
 
 
-class _Search:
-    """A maximum search: `both(dk)` gives its Maxima, calling it gives the proved bound (r,)."""
+def _digest(*parts) -> bytes:
+    """A content hash of numbers, strings and arrays (their dtype, shape and bytes)."""
+    h = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            h.update(f"{part.dtype}{part.shape}".encode())
+            h.update(np.ascontiguousarray(part).tobytes())
+        else:
+            h.update(repr(part).encode())
+        h.update(b"|")
+    return h.digest()
 
-    def both(self, dk: np.ndarray) -> Maxima:  # pragma: no cover - every search defines it
+
+def _constants() -> tuple:
+    """The module's tuning constants as they stand (tests and users may set them)."""
+    mod = sys.modules[__name__]
+    return tuple(getattr(mod, k) for k in ("BLOCK", "CACHE", "COS", "OUTER", "FIXED", "FIXED_LOCAL", "SHARED", "FACTOR",
+                                           "SMALL", "TOL", "CELL_TOL", "BUDGET", "TUBE_BUDGET", "BATCH"))
+
+
+def _basis_key(basis: "_Basis") -> bytes:
+    return _digest(basis.order, basis.freq, basis.powers, basis.is_sin)
+
+
+class _Search:
+    """A maximum search: `both(dk)` gives its Maxima, calling it gives the proved bound (r,).
+
+    A search defines `_both` and `key` (bytes: a hash of everything `_both`'s result depends
+    on besides dk); `both` memoises by it.
+    """
+
+    key: bytes
+
+    def both(self, dk: np.ndarray) -> Maxima:
+        dk = np.atleast_2d(np.asarray(dk, dtype=float))
+        if MEMO <= 0:
+            return self._both(dk)
+        k = _digest(type(self).__name__, self.key, _constants(), dk)
+        hit = _MEMO.get(k)
+        if hit is None:
+            hit = self._both(dk)
+            _MEMO[k] = Maxima(hit.found.copy(), hit.bound.copy())
+            while len(_MEMO) > MEMO:
+                _MEMO.popitem(last=False)
+        else:
+            _MEMO.move_to_end(k)
+        return Maxima(hit.found.copy(), hit.bound.copy())
+
+    def _both(self, dk: np.ndarray) -> Maxima:  # pragma: no cover - every search defines it
         raise NotImplementedError
 
     def found(self, dk: np.ndarray) -> np.ndarray:
@@ -105,8 +159,16 @@ class _AlongCells(_Cells):
         self.sup = [trajectory.sup(k) for k in (1, 2, 3)]
         self.scale = np.array([self.sup[0].sum()])
 
+    def sample(self, t: np.ndarray):
+        """q_r, qd_r, qdd_r (K, n) at the times t (K,), each distinct time evaluated once: cells split in
+        (t, u) share their centres' times, and a Fourier trajectory costs more than its lookup."""
+        u, inverse = np.unique(t, return_inverse=True)
+        if len(u) == len(t):
+            return self.trajectory.sample(t)
+        return tuple(a[inverse.ravel()] for a in self.trajectory.sample(u))
+
     def at(self, x):
-        q, qd, qdd = self.trajectory.sample(x[:, 0])
+        q, qd, qdd = self.sample(x[:, 0])
         return q, qd[:, :, None], qdd
 
     def reach(self, w):
@@ -136,7 +198,7 @@ class _TubeCells(_AlongCells):
         self.scale = np.concatenate([self.scale, self.absA.sum(axis=0)])
 
     def at(self, x):
-        qr, qdr, qddr = self.trajectory.sample(x[:, 0])
+        qr, qdr, qddr = self.sample(x[:, 0])
         J = np.concatenate([qdr[:, :, None], np.broadcast_to(self.A, (len(x),) + self.A.shape)], axis=2)
         return qr + x[:, 1:] @ self.A.T, J, qddr
 
@@ -268,7 +330,8 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
         take = order[np.cumsum(2 * work[prow[order]]) <= room]
         if not len(take):
             break
-        rest = np.setdiff1d(np.arange(len(prow)), take)
+        rest = np.ones(len(prow), dtype=bool)  # the pool's cells not split this round, in their order
+        rest[take] = False
         rows, lo, hi, ub, d = prow[take], plo[take], phi_[take], pub[take], pax[take]
         k = np.arange(len(rows))
         mid = 0.5 * (lo[k, d] + hi[k, d])
@@ -614,8 +677,9 @@ class TrajectoryMax(_Search):
         self.basis = _Basis(m.decomposition.terms)
         self.samples = _Samples(self.basis, trajectory.sample(self.t)[0])
         self.jets = Jets(self.basis.freq, self.basis.powers, trajectory.sup(0))
+        self.key = _digest(_basis_key(self.basis), trajectory.digest, samples, refine)
 
-    def both(self, dk: np.ndarray) -> Maxima:
+    def _both(self, dk: np.ndarray) -> Maxima:
         r = np.atleast_2d(dk).shape[0]
         found, bound = np.zeros(r), np.zeros(r)
         dk, used = self.basis.take(dk)
@@ -752,6 +816,7 @@ class SubspaceTrajectoryMax(_Search):
         self.rho_rate = float(rho_rate.max()) * (1.0 + m.p * eps) + (2 * k + 2) * eps * rate
         self.basis = _Basis(terms)
         self.jets = Jets(self.basis.freq, self.basis.powers, trajectory.sup(0))
+        self.key = _digest(_basis_key(self.basis), trajectory.digest, samples, np.asarray(R, dtype=float))
         # |d^4/dt^4 T(k . q_r(t))| <= a^4 + 6 a^2 b + 3 b^2 + 4 a c + d, with a, b, c, d = |k| . the
         # proved bounds of |qd_r|, |qdd_r|, |qddd_r|, |qdddd_r| (the chain rule to fourth order, |T^(j)| <= 1)
         if not self.basis.powers.any():
@@ -760,7 +825,7 @@ class SubspaceTrajectoryMax(_Search):
         else:
             self.fourth = None
 
-    def both(self, dk: np.ndarray) -> Maxima:
+    def _both(self, dk: np.ndarray) -> Maxima:
         dk = np.atleast_2d(dk)
         r = dk.shape[0]
         found, bound = np.zeros(r), np.zeros(r)
@@ -888,12 +953,13 @@ class BoxMax(_Search):
         self.basis = _Basis(m.decomposition.terms)
         self.samples = _Samples(self.basis, pts)
         self.jets = Jets(self.basis.freq, self.basis.powers, np.maximum(np.abs(self.lo), np.abs(self.hi)))
+        self.key = _digest(_basis_key(self.basis), lim, samples, refine)
 
     def found(self, dk: np.ndarray) -> np.ndarray:
         return _max_over_points(self.samples, dk, self.points, lambda x: x, lambda x, starts: starts.derivatives(x),
                                 lambda x: np.clip(x, self.lo, self.hi), self.refine)
 
-    def both(self, dk: np.ndarray) -> Maxima:
+    def _both(self, dk: np.ndarray) -> Maxima:
         found = self.found(dk)
         bound = np.zeros(len(found))
         dkb, used = self.basis.take(dk)
@@ -972,12 +1038,14 @@ class TubeMax(_Search):
         self.basis = _Basis(m.decomposition.terms)
         reach = np.abs(self.shape).sum(axis=1)  # max |A u|_j over the box |u_d| <= 1
         self.jets = Jets(self.basis.freq, self.basis.powers, trajectory.sup(0) + reach)
+        self.key = _digest(_basis_key(self.basis), trajectory.digest, self.shape, times, directions, refine, cells,
+                           b"" if along is None else type(along).__name__.encode() + along.key)
 
     def found(self, dk: np.ndarray) -> np.ndarray:
         found = _tube_search(self.m, self.trajectory, dk, self.shape, self.times, self.directions, self.refine)
         return found if self.along is None else np.maximum(found, self.along.found(dk))
 
-    def both(self, dk: np.ndarray) -> Maxima:
+    def _both(self, dk: np.ndarray) -> Maxima:
         m, trajectory, shape = self.m, self.trajectory, self.shape
         found = self.found(dk)
         bound = np.zeros(len(found))

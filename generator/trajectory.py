@@ -12,9 +12,11 @@ rad/s, rad/s^2.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
@@ -210,6 +212,16 @@ class Trajectory:
             raise ValueError(f"trajectory {self.name}: t = {bad!r} s is outside [0, tf] = [0, {self.tf!r}] s")
         q, qd, qdd = self._curve(flat)
         return (q[0], qd[0], qdd[0]) if ts.ndim == 0 else (q, qd, qdd)
+
+    @cached_property
+    def digest(self) -> bytes:
+        """A hash of the curve this trajectory follows (its kind, tf and the evaluator's numbers), not of its names."""
+        h = hashlib.sha256(f"{self.kind}|{self.n}|{self.tf!r}|{type(self._curve).__name__}".encode())
+        for f in fields(self._curve):
+            a = np.asarray(getattr(self._curve, f.name), dtype=float)
+            h.update(f"|{f.name}{a.shape}".encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.digest()
 
     def sup(self, order: int) -> np.ndarray:
         """(n,) a proved upper bound of max over [0, tf] of |d^order q_j / dt^order| (order 0..4).

@@ -302,3 +302,36 @@ def test_adaptive_tube_leaves_the_joint_limits_and_says_so():
     note = tube_note(law, traj)
     assert note is not None and "leaves the joint limits" in note and "parameter term" in note
     assert tube_note(make_law("robust", m, make_gains(3), traj, 2), traj) is None
+
+
+def test_the_search_memo_is_keyed_by_everything_the_result_depends_on(monkeypatch):
+    """search.MEMO keeps proved maxima per process: a tube of another shape, another trajectory with the
+    same name and another budget must each be computed afresh, and equal what a search without the memo gives."""
+    from dataclasses import replace
+
+    from generator import search
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    dk = np.random.default_rng(5).normal(size=(4, m.p))  # errors whose maxima move with the tube
+    shape = 0.05 * np.eye(m.n)
+    first = search.TubeMax(m, traj, shape, times=51).both(dk)
+    other_traj = replace(traj, _curve=replace(traj._curve, coef=traj._curve.coef * 1.1))
+    # a budget of 10 evaluations cannot look at every cell: the bounds stay the triangle inequality's
+    cases = [(traj, 2.0 * shape, {}), (other_traj, shape, {}), (traj, shape, {"TUBE_BUDGET": 10})]
+    memoised = []
+    for t, a, constants in cases:
+        with monkeypatch.context() as mp:
+            for k, v in constants.items():
+                mp.setattr(search, k, v)
+            memoised.append(search.TubeMax(m, t, a, times=51).both(dk))
+    monkeypatch.setattr(search, "MEMO", 0)
+    for (t, a, constants), got in zip(cases, memoised):
+        with monkeypatch.context() as mp:
+            for k, v in constants.items():
+                mp.setattr(search, k, v)
+            fresh = search.TubeMax(m, t, a, times=51).both(dk)
+        assert np.array_equal(got.bound, fresh.bound) and np.array_equal(got.found, fresh.found)
+        assert not np.array_equal(got.bound, first.bound)
+    again = search.TubeMax(m, traj, shape, times=51).both(dk)  # without the memo: a recomputation equals the first
+    assert np.array_equal(again.bound, first.bound) and np.array_equal(again.found, first.found)
