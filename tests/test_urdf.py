@@ -157,11 +157,14 @@ def test_ur5_pipeline_generates_and_verifies(tmp_path):
     import generator
     from firmware_sim.verify import verify
 
+    from generator.cli import main
+
     m = generator.exact_model("ur5")
     z = max(1, int(np.count_nonzero(m.K, axis=1).max()) // 2)
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "ur5", "--law", "robust", "--zeta", str(z), "--dc1",
-                        "alternative", "--gains", str(ROOT / "docs" / "examples" / "ur5_gains.toml"), "--dt", "0.002",
-                        "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
+    # in-process, so that verify's rebuild from report.json meets the tube bounds generate proved
+    # (generator.search memoises them by the content they depend on: a rebuild that lost an input
+    # would ask for other bounds and differ)
+    assert main(["generate", "ur5", "--law", "robust", "--zeta", str(z), "--dc1", "alternative", "--gains",
+                 str(ROOT / "docs" / "examples" / "ur5_gains.toml"), "--dt", "0.002", "--out", str(tmp_path)]) == 0
     checks = {c.name: c for c in verify(tmp_path)}
     assert all(c.passed is True for c in checks.values()), {k: c.detail for k, c in checks.items()}
