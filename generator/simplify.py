@@ -409,6 +409,14 @@ def simplify(m: ExactModel, zeta: int, trajectory=None, *, workspace: bool = Fal
     return s
 
 
+def selections(m: ExactModel, trajectory=None, *, workspace: bool = False, zetas=None, nodes: int = 4000) -> list[tuple[int, ...]]:
+    """The basis functions the paper's Gram-Schmidt procedure selects for each zeta (default 1..p), in order:
+    what `sweep(..., monotone=False)` gives as `selected`, without the estimates' maximum searches."""
+    zetas = list(range(1, m.p + 1)) if zetas is None else [_check_zeta(m, z) for z in zetas]
+    est = _Problem(m, trajectory, workspace, nodes).estimates(sorted(set(zetas)), False)
+    return [tuple(int(u) for u in est[z][1]) for z in zetas]
+
+
 def sweep(m: ExactModel, trajectory=None, *, workspace: bool = False, per_coefficient: bool = False, zetas=None,
           monotone: bool = True, nodes: int = 4000) -> list[Simplified]:
     """[simplify(m, zeta, ...) for zeta in zetas] (default 1..p), sharing the work between the zetas.

@@ -12,7 +12,7 @@ import generator
 from generator.basis import ROUNDING
 from generator.metric import trajectory_metric, workspace_gram
 from generator.quadrature import gauss_legendre
-from generator.simplify import gram_schmidt, simplify, sweep
+from generator.simplify import gram_schmidt, selections, simplify, sweep
 
 
 def test_two_functions_by_hand():
@@ -96,9 +96,11 @@ def test_zeta_p_reproduces_the_exact_model(case):
 def test_selection_is_stable_in_the_quadrature(case):
     """The selected set does not change between 1e3 and 1e4 nodes, for every zeta (plain paper estimates)."""
     m, traj = case
-    coarse = sweep(m, traj, nodes=1000, monotone=False)
-    fine = sweep(m, traj, nodes=10000, monotone=False)
-    assert [s.selected for s in coarse] == [s.selected for s in fine]
+    coarse = selections(m, traj, nodes=1000)
+    assert coarse == selections(m, traj, nodes=10000)
+    # the selections are the sweep's (which also searches and proves each zeta's bounds; a few zetas)
+    zetas = sorted({1, 2, max(1, m.p // 4), m.p // 2} & set(range(1, m.p + 1)))
+    assert [coarse[z - 1] for z in zetas] == [s.selected for s in sweep(m, traj, nodes=1000, zetas=zetas, monotone=False)]
 
 
 def test_quadrature_is_converged(case):
