@@ -82,15 +82,55 @@ def _simplify(args: argparse.Namespace) -> None:
     sys.stdout.write(simplify_json(s, traj, errors, payload, fu) if args.json else simplify_text(s, traj, errors, payload, fu))
 
 
-def _gains(args: argparse.Namespace, n: int):
+def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
+    """The gains of --gains: a TOML file, `paper` (the paper's printed W = 40I, P_qq = 4I, Omega = I, also
+    what no --gains gives) or `designed` (`control.design` for --dt and --settle along the trajectory)."""
     from .control import load_gains, make_gains
 
-    g = load_gains(args.gains, n) if args.gains else make_gains(n)
+    if args.dt is not None and not args.dt > 0:
+        raise InputError("command line", "--dt", args.dt, "a positive sampling period in s")
+    if args.gains == "designed":
+        if traj is None:
+            raise InputError("command line", "--gains", "designed", "a trajectory to design along (not --workspace)")
+        return _designed(args, m, traj).gains
+    g = load_gains(args.gains, n) if args.gains and args.gains != "paper" else make_gains(n)
     if args.dt is not None:
-        if not args.dt > 0:
-            raise InputError("command line", "--dt", args.dt, "a positive sampling period in s")
         g = make_gains(n, g.W, g.Pqq, g.Omega, g.ptheta_spec, args.dt, g.boundary_layer, g.payload_range, g.source)
     return g
+
+
+def _designed(args: argparse.Namespace, m, traj):
+    from .control.design import design
+
+    settle = getattr(args, "settle", None)
+    settle = 1.0 if settle is None else settle
+    if not 0 < settle < float("inf"):
+        raise InputError("command line", "--settle", settle, "a settling time > 0 in s")
+    if args.dt is not None and not 0 < args.dt < float("inf"):
+        raise InputError("command line", "--dt", args.dt, "a positive sampling period in s")
+    return design(m, traj, 0.01 if args.dt is None else args.dt, settle)
+
+
+def _gains_command(args: argparse.Namespace) -> None:
+    import json
+
+    from firmware_sim.tuning import assess
+
+    from .model import exact_model
+
+    m = exact_model(args.robot)
+    traj = _trajectory_for(m, args.trajectory)
+    d = _designed(args, m, traj)
+    a = assess(m, traj, d, args.law)
+    if args.json:
+        print(json.dumps(a.as_dict(), indent=2))
+    else:
+        print(d.summary())
+        print(a.summary())
+    if args.write:
+        args.write.write_text(a.toml())
+    if not a.passed:
+        raise SystemExit(1)
 
 
 def _trajectory_for(m, name):
@@ -127,7 +167,7 @@ def _simulate(args: argparse.Namespace) -> None:
     if not 0 <= args.initial_error < float("inf"):
         raise InputError("command line", "--initial-error", args.initial_error, "a number >= 0 (rad)")
     traj = _trajectory_for(m, args.trajectory)
-    g = _gains(args, m.n)
+    g = _gains(args, m.n, m, traj)
     payload = 1.0 if args.payload is None else args.payload
     law = make_law(args.law, m, g, traj, args.zeta, args.initial_error, boundary_layer=args.boundary_layer)
     from .control.factory import tube_note
@@ -231,7 +271,7 @@ def _generate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--tables", "always", "auto or never with --scalar q (fixed point is straight-line)")
     prefix = check_prefix(args.prefix) if args.prefix else default_prefix(m.robot.name)
     traj = None if args.workspace else _trajectory_for(m, args.trajectory)
-    g = _gains(args, m.n)
+    g = _gains(args, m.n, m, traj)
     if args.boundary_layer is not None or args.payload_range is not None:
         from .control import make_gains
 
@@ -340,7 +380,7 @@ def _pareto(args: argparse.Namespace) -> None:
     if not args.initial_error >= 0:
         raise InputError("command line", "--initial-error", args.initial_error, "a bound on |q_e(0)| >= 0 in rad")
     traj = _trajectory_for(m, args.trajectory)
-    g = _gains(args, m.n)
+    g = _gains(args, m.n, m, traj)
     thresholds = None
     if args.thresholds is not None:
         try:
@@ -429,7 +469,7 @@ def _ops(args: argparse.Namespace) -> None:
         if not zetas or not all(1 <= z <= m.p for z in zetas):
             raise InputError("command line", "--zetas", args.zetas, f"comma-separated integers in 1..{m.p} (p for {m.robot.name})")
     traj = _trajectory_for(m, args.trajectory)
-    g = _gains(args, m.n)
+    g = _gains(args, m.n, m, traj)
     result = ops_sweep(m, traj, g, zetas=zetas)
     if args.json:
         sys.stdout.write(json.dumps(result, indent=2, default=float) + "\n")
@@ -486,12 +526,22 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")
     s.add_argument("--t-final", type=float, metavar="T", help="seconds to simulate (default: the trajectory's t_f)")
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
-    s.add_argument("--gains", help="a gains TOML file (W, Pqq, Omega, Ptheta, dt, boundary_layer, payload_range)")
+    s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
+    s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
     s.add_argument("--dt", type=float, help="the control sampling period T_s in s (default 0.01)")
     s.add_argument("--initial-error", type=float, default=0.2, help="initial position error on every joint, rad (default 0.2)")
     s.add_argument("--plots", metavar="DIR", help="write PNG plots into DIR")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.set_defaults(run=_simulate)
+    s = sub.add_parser("gains", help="gains designed for a sample period and settling time, checked on the sampled loop")
+    s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
+    s.add_argument("--dt", type=float, required=True, help="the control sampling period T_s in s")
+    s.add_argument("--settle", type=float, help="the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
+    s.add_argument("--law", default="exact", help="the law whose sampled loop is checked: exact (default), robust or adaptive")
+    s.add_argument("--write", type=Path, metavar="FILE", help="also write the gains as a gains TOML file")
+    s.add_argument("--json", action="store_true", help="print the design and its checks as JSON")
+    s.set_defaults(run=_gains_command)
     s = sub.add_parser("generate", help="generate the C controller for a law and zeta, with report.json")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
     s.add_argument("--law", required=True, help="exact, exact-adaptive, robust or adaptive (or simplified)")
@@ -508,7 +558,8 @@ def parser() -> argparse.ArgumentParser:
                    "20000 nonzero coefficients, where unrolled C takes gcc minutes), always, or never")
     s.add_argument("--boundary-layer", type=float, metavar="EPS", help="saturation width replacing sign (rad/s)")
     s.add_argument("--payload-range", type=float, nargs=2, metavar=("LO", "HI"), help="last-link mass scales for Eq. 44")
-    s.add_argument("--gains", help="a gains TOML file")
+    s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
+    s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--prefix", help="C symbol prefix (default: the robot's name)")
     s.add_argument("--force", action="store_true", help="generate even if the sampled loop is predicted unstable")
@@ -526,7 +577,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--initial-error", type=float, default=0.2, help="bound on |q_e(0)| in rad for E_q (default 0.2)")
     s.add_argument("--per-coefficient", action="store_true", help="start from the paper's per-coefficient selection at --zeta")
     s.add_argument("--thresholds", help="comma-separated pruning thresholds, fractions of peak torque (default: 21 from 0.5 to 1e-5)")
-    s.add_argument("--gains", help="a gains TOML file")
+    s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
+    s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
     s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")
     s.add_argument("--out", default="zetagen-pareto", help="folder for pareto.md, pareto.json, pareto.png (default ./zetagen-pareto)")
     s.set_defaults(run=_pareto)
@@ -535,7 +587,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
     s.add_argument("--zeta-sweep", action="store_true", help="every zeta from 1 to p")
     s.add_argument("--zetas", help="with --zeta-sweep: only these zetas, comma-separated (default: 1..p)")
-    s.add_argument("--gains", help="a gains TOML file")
+    s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
+    s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--json", action="store_true", help="print the sweep as JSON")
     s.set_defaults(run=_ops)

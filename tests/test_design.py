@@ -1,0 +1,104 @@
+"""Designed gains (generator.control.design): the margins they claim, checked on the sampled loop and in simulation."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+import generator
+from firmware_sim import sampled
+from firmware_sim.loop import simulate
+from firmware_sim.plant import Plant
+from generator.control import make_gains
+from generator.control.design import design
+from generator.control.factory import make_law
+
+TS = 0.002  # s: the period issue 20 asks every shipped arm to be stable at
+
+
+def test_designed_gains_meet_their_margins_on_every_shipped_arm(model):
+    """At T_s = 2 ms and a 1 s settling time, the exact law on the designed gains, linearised on the plant
+    (firmware_sim.sampled, central differences of the real plant and law, not the design's formulas): stable at
+    T_s and at 2 T_s (the period margin), slow modes at least 0.8 of the -4 1/s asked for (the design puts the
+    slowest configuration's at -4 1/s; 0.8 allows for what the scalar cascade model leaves out: D's coupling and
+    its variation along the motion). From the demo's 0.2 rad initial error the simulated loop settles: max |q_e|
+    over the last second, which starts 2 s (= 8 settling time constants, e^-8 x 0.2 rad = 7e-5 rad) after the
+    reference stops, is below 1e-3 rad; with the paper's gains the same loop is still above 1e-2 rad there (or,
+    on the UR5 at 2 ms, diverges)."""
+    m = model
+    traj = generator.load_trajectory(generator.default_trajectory(m.robot.name))
+    d = design(m, traj, TS, settle=1.0)
+    law = make_law("exact", m, d.gains, traj)
+    plant = Plant(m)
+    at_ts, at_twice = sampled.check(plant, law, traj, TS), sampled.check(plant, law, traj, 2 * TS, h=TS)
+    assert at_ts.stable and at_twice.stable, (at_ts.summary(), at_twice.summary())
+    assert at_ts.slow <= -0.8 * 4.0, at_ts.summary()
+    t_final = float(traj.tf) + 3.0
+    runs = {}
+    for g in (d.gains, make_gains(m.n, dt=TS)):
+        lw = make_law("exact", m, g, traj)
+        run = simulate(plant, lw.step, traj, t_final, TS, 0.001, 0.2, state=lw.initial_state())
+        runs[g.source] = run.diverged, np.abs(run.q - run.qr)[run.t >= run.t[-1] - 1.0].max()
+    assert not runs["designed"][0] and runs["designed"][1] <= 1e-3, runs
+    assert runs["gains"][0] or runs["gains"][1] > 1e-2, runs  # the paper's: not settled (or, on the UR5, diverged)
+
+
+def test_the_design_places_the_cascade_modes_it_states():
+    """A one-joint arm (constant D, so K = omega D exactly and mu_lo = mu_hi = 1): the linearised loop's modes are
+    the roots of x^2 + (2 lambda' + omega) x + lambda' omega, computed here by hand from the design's numbers, to the
+    central differences' accuracy (1e-6 steps: ~1e-6 relative); the slow one is -lambda = -4 1/s."""
+    robot = """
+name = "one"
+gravity = [0.0, -9.81, 0.0]
+viscous_friction = [0.1]
+[[joints]]
+name = "a"
+type = "revolute"
+mdh = { a = 0.0, alpha = 0.0, d = 0.0, theta = 0.0 }
+limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
+link = { mass = 2.0, com = [0.3, 0.0, 0.0], inertia = [0.03, 0.03, 0.05, 0.0, 0.0, 0.0] }
+"""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "one.toml"
+        path.write_text(robot)
+        m = generator.exact_model(str(path))
+    from generator.trajectory import parse_trajectory
+
+    traj = parse_trajectory(b'kind = "quintic"\nwaypoints = [[0.0], [1.0]]\ndurations = [2.0]\n', "t.toml", "t", "toml")
+    d = design(m, traj, TS, settle=1.0)
+    assert d.spread[0] == pytest.approx(1.0, rel=1e-12) and d.spread[1] == pytest.approx(1.0, rel=1e-12)
+    lam, omega = d.placed, d.fast
+    expected = np.sort(np.roots([1.0, 2 * lam + omega, lam * omega]).real)
+    c = sampled.check(Plant(m), make_law("exact", m, d.gains, traj), traj, TS, points=5)
+    assert c.slow == pytest.approx(expected[-1], rel=1e-5) and c.fast == pytest.approx(expected[0], rel=1e-5)
+    assert expected[-1] == pytest.approx(-4.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("args, field", [(["--dt", "-0.002"], "--dt"), (["--dt", "0.002", "--settle", "0"], "--settle"),
+                                         (["--dt", "0.002", "--settle", "nan"], "--settle")])
+def test_bad_design_values_are_one_line_errors(args, field):
+    r = subprocess.run([sys.executable, "-m", "generator", "gains", "bartoszewicz3", *args], cwd=ROOT, capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_gains_command_writes_a_gains_file_that_loads_back(tmp_path):
+    """`zetagen gains --write FILE` gives a gains file that `--gains FILE` reads back to the same matrices."""
+    from generator.control import load_gains
+
+    out = tmp_path / "g.toml"
+    r = subprocess.run([sys.executable, "-m", "generator", "gains", "bartoszewicz3", "--dt", "0.002", "--write", str(out)],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "gains: pass" in r.stdout
+    m = generator.exact_model("bartoszewicz3")
+    d = design(m, generator.load_trajectory("bartoszewicz3_default"), TS)
+    g = load_gains(out, 3)
+    for a, b in ((g.W, d.gains.W), (g.Pqq, d.gains.Pqq), (g.Omega, d.gains.Omega)):
+        assert np.array_equal(a, b)  # repr of every float: read back bit for bit
+    assert g.dt == TS
