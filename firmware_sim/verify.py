@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import generator
+from generator import cache
 from generator.control import make_gains
 from generator.control.factory import make_law
 from generator.errors import InputError
@@ -158,8 +159,10 @@ def load(directory: str | Path) -> tuple[dict, Path]:
 
 
 def rebuild(report: dict):
-    """The law, model and trajectory that report.json was generated from."""
-    m = generator.exact_model(report.get("robot_file") or report["robot"])
+    """The law, model and trajectory that report.json was generated from. The model is built afresh from the
+    robot file, never read from the cache: a wrong cache entry would otherwise be in both the C and what it is
+    compared against (`check_model`)."""
+    m = generator.exact_model(report.get("robot_file") or report["robot"], use_cache=False)
     traj = generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None
     gd = report["gains"]
     g = make_gains(m.n, gd["W"], gd["Pqq"], gd["Omega"], gd["Ptheta"], report["dt"], gd["boundary_layer"], tuple(gd["payload_range"]))
@@ -325,7 +328,7 @@ def sanitized_loop(directory: str) -> None:
     os.environ["LDFLAGS"] = os.environ.get("LDFLAGS", "") + " -fsanitize=address,undefined"
     c = CController(d, report["prefix"], report["scalar"], extra_args=flags)
     # only the plant and the reference are needed here, not the Python law
-    m = generator.exact_model(report.get("robot_file") or report["robot"])
+    m = generator.exact_model(report.get("robot_file") or report["robot"], use_cache=False)
     traj = _loop_trajectory(m, generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None)
     dt = float(report["dt"])
     if traj is None:
@@ -424,6 +427,7 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     checks = []
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
+    checks.append(check_model(report, m))
     checks += check_compilers(d, prefix, scalar)
     host = ["torques", "closed loop"]  # the checks that run the compiled step
     if shutil.which("gcc") is None:  # cffi builds the host controller with the C compiler Python was built with, gcc
@@ -447,6 +451,26 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     checks.append(check_sampled(law, traj, m))
     checks.append(check_closed_loop(c, law, traj, m, scalar, trig))
     return checks
+
+
+def check_model(report: dict, m) -> Check:
+    """The decomposition the C was printed from (report.json's "model", `cache.fingerprint`) is the one built
+    afresh from the robot file, which every other check compares against. A cache entry that differs from the
+    fresh build (the likely way a directory came to differ) is named, and replaced with the fresh build."""
+    fresh = cache.fingerprint(m.decomposition, m.n)
+    recorded = report.get("model")
+    same, cached = cache.compare(m.robot, m.decomposition)
+    if recorded is None:
+        ok, detail = False, "report.json records no model fingerprint (written before zetagen recorded one); generate again"
+    elif recorded == fresh:
+        ok, detail = True, f"the C was printed from the decomposition a fresh build of {m.robot.name} gives (sha256 {fresh[:12]})"
+    else:
+        ok, detail = False, (f"the C was printed from a decomposition (sha256 {str(recorded)[:12]}) other than the one a fresh "
+                             f"build of {m.robot.name} gives ({fresh[:12]})")
+    if same is False:
+        cache.store(m.robot, m.decomposition)
+        detail += f"; {cached}, replaced with the fresh build"
+    return Check("model", ok, detail)
 
 
 def _envelope(report: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -557,7 +581,7 @@ def check_firmware(report: dict, d: Path, target: str) -> list[Check]:
         return out + [not_run(name, "qemu-system-arm") for name in names[1:]]
     if shutil.which("gcc") is None:  # the firmware loop runs against the host build, which cffi builds with gcc
         return out + [not_run(name, "gcc") for name in names[1:]]
-    m = generator.exact_model(report.get("robot_file") or report["robot"])
+    m = generator.exact_model(report.get("robot_file") or report["robot"], use_cache=False)
     traj = _loop_trajectory(m, generator.load_trajectory(report["trajectory"], m.robot) if report["trajectory"] else None)
     host = CController(d, prefix, scalar)
     dt = float(report["dt"])

@@ -133,6 +133,12 @@ def checksum(arrays: dict[str, np.ndarray], entry_key: str) -> str:
     return h.hexdigest()
 
 
+def fingerprint(dec: Decomposition, n: int) -> str:
+    """sha256 of an n-joint decomposition's arrays alone (no key): equal for equal decompositions whatever
+    built them. report.json records it, and `verify` compares it with a fresh build's."""
+    return checksum(arrays(dec, n), "")
+
+
 def arrays(dec: Decomposition, n: int) -> dict[str, np.ndarray]:
     """The decomposition of an n-joint arm as the named arrays of ARRAYS (what an entry stores): powers and freq
     (p, n) int64, trig (p,), coefficients and kinds (r,) str, index (r, 3) int64 padded with -1, K and K_last (r, p)."""
@@ -183,47 +189,49 @@ def _read(p: Path) -> dict[str, np.ndarray]:
         return {name: z[name] for name in z.files}
 
 
-def load(robot: Robot) -> Decomposition | None:
-    """The cached decomposition of `robot`, or None when there is none or it cannot be trusted (then one line on
-    stderr says which file and why; the caller rebuilds and `store` replaces it)."""
+def _entry(robot: Robot) -> tuple[Decomposition | None, str | None]:
+    """(the cached decomposition, None), (None, None) when there is no entry, or (None, what is wrong with it)."""
     p = path(robot)
     try:
         mode = os.stat(p).st_mode
     except FileNotFoundError:
-        return None  # a miss, not a fault
+        return None, None  # a miss, not a fault
     except OSError as e:
-        _report(p, f"cannot be examined ({type(e).__name__}: {e})")
-        return None
+        return None, f"cannot be examined ({type(e).__name__}: {e})"
     if not stat.S_ISREG(mode):
-        _report(p, "is a directory, not a file" if stat.S_ISDIR(mode) else "is not a regular file")
-        return None
+        return None, "is a directory, not a file" if stat.S_ISDIR(mode) else "is not a regular file"
     try:
         z = _read(p)
     # Any failure to read means the entry is not usable, and a cache is never worth a crash: a damaged zip
     # raises BadZipFile, EOFError, zlib.error, ValueError or OSError depending on where the damage lies.
     except Exception as e:  # noqa: BLE001
-        _report(p, f"unreadable ({type(e).__name__}: {e})")
-        return None
+        return None, f"unreadable ({type(e).__name__}: {e})"
     k = key(robot)
     missing = [name for name in (*ARRAYS, "key", "checksum") if name not in z]
     if missing:
-        _report(p, f"missing array(s) {', '.join(missing)}")
-        return None
+        return None, f"missing array(s) {', '.join(missing)}"
     stored_key = str(z["key"]) if z["key"].dtype.kind == "U" and z["key"].shape == () else None
     if stored_key != k:
-        _report(p, f"stale: written for key {stored_key}, expected {k}")
-        return None
-    if str(z["checksum"]) != checksum(z, k):
-        _report(p, "checksum mismatch: its arrays are not what was written")
-        return None
+        return None, f"stale: written for key {stored_key}, expected {k}"
+    if z["checksum"].dtype.kind != "U" or z["checksum"].shape != () or str(z["checksum"]) != checksum(z, k):
+        return None, "checksum mismatch: its arrays are not what was written"
     problem = _layout(z, robot.n)
     if problem:
-        _report(p, problem)
-        return None
+        return None, problem
     terms = tuple(Term(tuple(int(x) for x in pw), tuple(int(x) for x in fr), str(tr)) for pw, fr, tr in zip(z["powers"], z["freq"], z["trig"]))
     kinds = [str(kind) for kind in z["kinds"]]
     indices = tuple((kind, tuple(int(x) for x in row[: _ARITY[kind]])) for kind, row in zip(kinds, z["index"]))
-    return Decomposition(terms=terms, coefficients=tuple(str(c) for c in z["coefficients"]), indices=indices, K=z["K"], K_last=z["K_last"])
+    dec = Decomposition(terms=terms, coefficients=tuple(str(c) for c in z["coefficients"]), indices=indices, K=z["K"], K_last=z["K_last"])
+    return dec, None
+
+
+def load(robot: Robot) -> Decomposition | None:
+    """The cached decomposition of `robot`, or None when there is none or it cannot be trusted (then one line on
+    stderr says which file and why; the caller rebuilds it and `store` replaces the file)."""
+    dec, problem = _entry(robot)
+    if problem:
+        _report(path(robot), problem)
+    return dec
 
 
 def _clear_directory(target: Path) -> None:
@@ -266,9 +274,9 @@ def compare(robot: Robot, fresh: Decomposition) -> tuple[bool | None, str]:
     (whether they are identical, what differs). Identical means the same basis, coefficients and indices and
     bit-identical K and K_last: the build is deterministic, so an honest entry matches exactly."""
     p = path(robot)
-    entry = load(robot)
+    entry, problem = _entry(robot)
     if entry is None:
-        return None, f"no usable cache entry {p}"
+        return None, f"cache entry {p}: {problem}" if problem else f"no cache entry {p}"
     diffs = []
     if entry.terms != fresh.terms:
         diffs.append(f"basis ({len(entry.terms)} functions vs {len(fresh.terms)})")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, cache
 from .control import SimplifiedLaw
 from .controller import TABLES, Built, build
 from .errors import InputError
@@ -150,6 +150,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "selected": [m.basis[l] for l in simplified.selected] if simplified is not None else [],
         "basis_evaluated": basis, "trajectory": _where(trajectory) if trajectory is not None else None,
         "robot_file": _where(m.robot),
+        "model": cache.fingerprint(m.decomposition, m.n),  # which decomposition the C was printed from, for verify
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
         "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
