@@ -202,8 +202,9 @@ def _entry(robot: Robot) -> tuple[Decomposition | None, str | None]:
         return None, "is a directory, not a file" if stat.S_ISDIR(mode) else "is not a regular file"
     try:
         z = _read(p)
-    # Any failure to read means the entry is not usable, and a cache is never worth a crash: a damaged zip
-    # raises BadZipFile, EOFError, zlib.error, ValueError or OSError depending on where the damage lies.
+    # Any failure to read means the entry is not usable, and a cache is never worth a crash. Flipping each bit 0
+    # and truncating at each byte of a bartoszewicz3 entry raised BadZipFile, EOFError, ValueError, OSError,
+    # RuntimeError (a flipped "encrypted" flag) and NotImplementedError (a flipped compression method).
     except Exception as e:  # noqa: BLE001
         return None, f"unreadable ({type(e).__name__}: {e})"
     k = key(robot)
