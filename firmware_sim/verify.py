@@ -7,6 +7,8 @@ step) is not a check: it is listed in `Verification.not_applicable`, with why.
 
 Checks:
 - regenerate: the inputs in report.json give the same bytes again;
+- model: the decomposition the C was printed from (report.json's fingerprint) is a fresh build's from the
+  robot file; the model every check compares against is built afresh, never read from the cache;
 - gcc / clang: -std=c99 -pedantic -Wall -Wextra -Werror -Wconversion -Wdouble-promotion -Wshadow -Wvla;
 - cortex-m4: arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -O2, the
   text/data/bss sizes, and no allocator in the object (nm); for fixed point (cortex-m3) also no
