@@ -2,7 +2,8 @@
 
 The cache lives in $ZETAGEN_CACHE_DIR, else $XDG_CACHE_HOME/zetagen, else
 ~/.cache/zetagen. An entry is one .npz file named by the robot and `key(robot)`,
-a hash of everything the decomposition depends on: the robot file's bytes,
+a hash of everything the decomposition depends on: the robot file's bytes and the
+Robot's values (`key`),
 zetagen's version, the source of every module the build runs through
 (`sources()`, found by following the imports of generator/model.py), the numpy
 and CasADi versions and the cache's format. The file carries that key and a
@@ -22,6 +23,7 @@ every writer writes the same valid file.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import hashlib
 import os
 import shutil
@@ -112,10 +114,36 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
+def _content(value: object, h: "hashlib._Hash") -> None:
+    """Feed a canonical serialisation of a Robot's field values to h: dataclasses field by field, arrays by dtype,
+    shape and bytes, floats to the bit."""
+    if dataclasses.is_dataclass(value):
+        h.update(f"<{type(value).__name__}>".encode())
+        for f in dataclasses.fields(value):
+            if f.name != "source":  # where the file was read from, not what it says
+                h.update(f.name.encode() + b"=")
+                _content(getattr(value, f.name), h)
+    elif isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        h.update(f"[{a.dtype.str}{a.shape}]".encode() + a.tobytes())
+    elif isinstance(value, (tuple, list)):
+        h.update(f"({len(value)}".encode())
+        for v in value:
+            _content(v, h)
+        h.update(b")")
+    elif isinstance(value, float):
+        h.update(value.hex().encode() + b";")
+    else:
+        h.update(f"{type(value).__name__}:{value!r};".encode())
+
+
 def key(robot: Robot) -> str:
-    """sha256 (first 32 hex digits) of the robot file, zetagen's version, its code, numpy's and CasADi's versions
-    (the transforms' rounding is theirs) and the cache format."""
-    parts = [robot.digest, __version__, _code_digest(), np.__version__, casadi.__version__, str(FORMAT)]
+    """sha256 (first 32 hex digits) of the robot file and of the Robot parsed from it (so that a Robot changed in
+    memory with dataclasses.replace, which keeps the file's digest, gets a key of its own), zetagen's version, its
+    code, numpy's and CasADi's versions (the transforms' rounding is theirs) and the cache format."""
+    h = hashlib.sha256()
+    _content(robot, h)
+    parts = [robot.digest, h.hexdigest(), __version__, _code_digest(), np.__version__, casadi.__version__, str(FORMAT)]
     return hashlib.sha256("|".join(parts).encode()).hexdigest()[:32]
 
 

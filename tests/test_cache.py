@@ -205,6 +205,22 @@ def test_stale_key(robot, fresh, capsys):
     assert_rebuilt(robot, fresh, capsys, f"stale: written for key {'0' * 32}, expected {cache.key(robot)}")
 
 
+def test_a_robot_changed_in_memory_gets_its_own_entry(robot, capsys):
+    """dataclasses.replace keeps the file's digest: the key must still tell the changed Robot apart, or the
+    cache would hand it the original's decomposition."""
+    import dataclasses
+
+    entry(robot)
+    heavy = dataclasses.replace(robot, gravity=robot.gravity * 2.0)
+    assert cache.key(heavy) != cache.key(robot) and heavy.digest == robot.digest
+    m = generator.exact_model(heavy)  # through the cache
+    ref = generator.exact_model(heavy, use_cache=False).decomposition
+    assert_same(m.decomposition, ref)
+    rows = [i for i, (kind, _) in enumerate(ref.indices) if kind == "g"]
+    assert not np.array_equal(ref.K[rows], generator.exact_model(robot, use_cache=False).K[rows])  # g_i did change
+    assert capsys.readouterr().err == ""
+
+
 UNREADABLE = """
 import sys
 import generator
