@@ -44,6 +44,7 @@ FORMAT = 3  # bump when the stored layout or the decomposition's meaning changes
 ARRAYS = ("powers", "freq", "trig", "coefficients", "kinds", "index", "K", "K_last")  # the decomposition, in file order
 ROOT = "model.py"  # ExactModel builds the decomposition (and decides its inputs); its imports reach the rest
 _ARITY = {"d": 2, "h": 3, "g": 1}  # indices per coefficient kind: d_ij, h_ijk, g_i
+_KIND = {"i": "integers", "U": "strings", "f": "float64"}  # numpy dtype kinds, as _layout's messages say them
 
 
 def directory() -> Path:
@@ -200,7 +201,7 @@ def _layout(z: dict[str, np.ndarray], n: int) -> str | None:
     for name, (kind, shape) in want.items():
         a = z[name]
         if a.dtype.kind != kind or a.shape != shape or (kind == "f" and a.dtype != np.float64):
-            return f"array {name} is {a.dtype.str} {a.shape}; expected {kind}{'8' if kind == 'f' else ''} {shape}"
+            return f"array {name} is {a.dtype.name} {a.shape}; expected {_KIND[kind]} {shape}"
     if not set(z["trig"].tolist()) <= {"cos", "sin"} or not set(z["kinds"].tolist()) <= set(_ARITY):
         return "trig or kinds holds a value other than cos/sin or d/h/g"
     for name in ("K", "K_last"):

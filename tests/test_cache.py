@@ -167,16 +167,19 @@ def test_missing_array(robot, fresh, capsys, name):
     assert_rebuilt(robot, fresh, capsys, f"missing array(s) {name}")
 
 
-@pytest.mark.parametrize("change, why", [
-    (lambda z: z.update(K=z["K"].astype(np.float32)), "array K is <f4"),
-    (lambda z: z.update(K=np.ascontiguousarray(z["K"].T)), "array K is <f8 (11, 13); expected f8 (13, 11)"),
-    (lambda z: z.update(K_last=z["K_last"][:, :-1]), "array K_last is <f8 (13, 10)"),
-    (lambda z: z.update(powers=z["powers"][:, :2]), "array powers is <i8 (11, 2); expected i (11, 3)"),
-    (lambda z: z.update(index=z["index"].astype(np.float64)), "array index is <f8"),
-    (lambda z: z.update(trig=np.array(["tan"] * len(z["trig"]))), "trig or kinds holds a value"),
-    (lambda z: z["index"].__setitem__((0, 0), 3), "is not a valid"),
+LAYOUT = [
+    (lambda z: z.update(K=z["K"].astype(np.float32)), "array K is float32 (13, 11); expected float64 (13, 11)"),
+    (lambda z: z.update(K=np.ascontiguousarray(z["K"].T)), "array K is float64 (11, 13); expected float64 (13, 11)"),
+    (lambda z: z.update(K_last=z["K_last"][:, :-1]), "array K_last is float64 (13, 10); expected float64 (13, 11)"),
+    (lambda z: z.update(powers=z["powers"][:, :2]), "array powers is int64 (11, 2); expected integers (11, 3)"),
+    (lambda z: z.update(index=z["index"].astype(np.float64)), "array index is float64 (13, 3); expected integers (13, 3)"),
+    (lambda z: z.update(trig=np.array(["tan"] * len(z["trig"]))), "trig or kinds holds a value other than cos/sin or d/h/g"),
+    (lambda z: z["index"].__setitem__((0, 0), 3), "is not a valid d index for 3 joints"),
     (lambda z: z["K"].__setitem__((0, 0), np.nan), "array K has a value that is not finite"),
-])
+]
+
+
+@pytest.mark.parametrize("change, why", LAYOUT, ids=[why for _, why in LAYOUT])
 def test_wrong_dtype_or_shape(robot, fresh, capsys, change, why):
     """Each change, written with its checksum recomputed (so only the layout check can catch it) and without."""
     p = entry(robot)
