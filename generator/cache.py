@@ -24,13 +24,14 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import hashlib
 import os
 import shutil
 import stat
 import sys
 import tempfile
-import functools
+import time
 from pathlib import Path
 
 import casadi
@@ -44,6 +45,7 @@ FORMAT = 3  # bump when the stored layout or the decomposition's meaning changes
 ARRAYS = ("powers", "freq", "trig", "coefficients", "kinds", "index", "K", "K_last")  # the decomposition, in file order
 ROOT = "model.py"  # ExactModel builds the decomposition (and decides its inputs); its imports reach the rest
 _ARITY = {"d": 2, "h": 3, "g": 1}  # indices per coefficient kind: d_ij, h_ijk, g_i
+ABANDONED = 3600.0  # s; writing the largest entry (the Panda's, 45 MB) takes seconds
 _KIND = {"i": "integers", "U": "strings", "f": "float64"}  # numpy dtype kinds, as _layout's messages say them
 
 
@@ -274,6 +276,18 @@ def _clear_directory(target: Path) -> None:
     shutil.rmtree(aside, ignore_errors=True)
 
 
+def _sweep(d: Path) -> None:
+    """Delete what writers that died (killed between creating and renaming) left in the cache: their temporary
+    files and directories moved aside, once older than ABANDONED, which no live writer's can be."""
+    now = time.time()
+    for q in [*d.glob(".*.npz.*.tmp"), *d.glob(".*.npz.*.old")]:
+        try:
+            if now - q.lstat().st_mtime > ABANDONED:
+                shutil.rmtree(q) if q.is_dir() and not q.is_symlink() else q.unlink()
+        except OSError:
+            pass  # another writer's sweep got there first, or the directory is read-only
+
+
 def store(robot: Robot, dec: Decomposition) -> None:
     """Write the entry of `robot` (replacing any bad one atomically); a read-only or full disk only costs the next
     run its warm start, so a failure here is silent."""
@@ -292,6 +306,7 @@ def store(robot: Robot, dec: Decomposition) -> None:
             _clear_directory(target)
         os.replace(tmp, target)
         tmp = None
+        _sweep(target.parent)
     except OSError:
         pass
     finally:

@@ -198,6 +198,31 @@ def test_a_directory_where_the_file_should_be(robot, fresh, capsys):
     assert_rebuilt(robot, fresh, capsys, "is a directory, not a file")
 
 
+def test_a_fifo_where_the_file_should_be(robot, fresh, capsys):
+    """Never opened (a read would block): stat says it is no regular file."""
+    p = cache.path(robot)
+    p.parent.mkdir(parents=True)
+    os.mkfifo(p)
+    assert_rebuilt(robot, fresh, capsys, "is not a regular file")
+
+
+def test_what_dead_writers_left_is_swept(robot, fresh, cache_dir):
+    """A writer killed between creating its temporary file and renaming it leaves the file behind: the next
+    store deletes it once older than cache.ABANDONED, and leaves a younger one (a live writer's) alone."""
+    p = entry(robot)
+    old, young = cache_dir / f".{p.name}.dead.tmp", cache_dir / f".{p.name}.live.tmp"
+    aside = cache_dir / f".{p.name}.dead.old"
+    (aside / "dir").mkdir(parents=True)
+    for q in (old, young):
+        q.write_bytes(b"half an npz")
+    then = __import__("time").time() - cache.ABANDONED - 60
+    for q in (old, aside):
+        os.utime(q, (then, then))
+    cache.store(robot, fresh)
+    assert sorted(q.name for q in cache_dir.iterdir()) == sorted([p.name, young.name])
+    assert_same(cache.load(robot), fresh)
+
+
 def test_stale_key(robot, fresh, capsys):
     """An entry written for other inputs (another version, code or robot file) under this entry's name: its own
     key says so, though its checksum is right for what it holds."""
@@ -254,6 +279,38 @@ def test_unreadable_entry(robot, fresh, cache_dir):
     assert lines[0] == f"zetagen: cache entry {p}: unreadable (PermissionError: [Errno 13] Permission denied: '{p}'); not used, rebuilding it"
     assert int(r.stdout) == 0o600  # replaced by a file of the usual mode
     assert_same(cache.load(robot), fresh)
+
+
+UNREADABLE_DIR = """
+import sys
+import generator
+from generator import cache
+r = generator.load_robot("bartoszewicz3")
+for _ in range(2):
+    m = generator.exact_model(r)
+print(cache.fingerprint(m.decomposition, m.n))
+"""
+
+
+def test_unreadable_cache_directory(robot, fresh, cache_dir):
+    """The cache directory chmod 000 (as test_unreadable_entry, without the capabilities that let root in):
+    every run reports the entry it cannot examine, builds afresh, cannot store, and never fails."""
+    entry(robot)
+    cache_dir.chmod(0)
+    try:
+        cmd = [sys.executable, "-c", UNREADABLE_DIR]
+        if os.geteuid() == 0:
+            if shutil.which("setpriv") is None:
+                pytest.skip("running as root without setpriv: cannot make a directory unreadable to this process")
+            cmd = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search", *cmd]
+        env = dict(os.environ, PYTHONPATH=str(ROOT), ZETAGEN_CACHE_DIR=str(cache_dir))
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    finally:
+        cache_dir.chmod(0o755)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 2 and all(x.startswith(f"zetagen: cache entry {cache.path(robot)}: cannot be examined (PermissionError") for x in lines), r.stderr
+    assert r.stdout.strip() == cache.fingerprint(fresh, robot.n)
 
 
 def test_the_key_covers_every_module_the_build_runs(robot, tmp_path):
