@@ -2,18 +2,17 @@
 
 The cache lives in $ZETAGEN_CACHE_DIR, else $XDG_CACHE_HOME/zetagen, else
 ~/.cache/zetagen. An entry is one .npz file named by the robot and `key(robot)`,
-a hash of everything the decomposition depends on: the robot file's bytes and the
-Robot's values (`key`),
-zetagen's version, the source of every module the build runs through
-(`sources()`, found by following the imports of generator/model.py), the numpy
-and CasADi versions and the cache's format. The file carries that key and a
-sha256 over its own arrays (names, dtypes, shapes and bytes), and `load` checks
-both and the arrays' shapes against the robot before using it. An entry that is
-missing arrays, damaged, stale, of the wrong layout or unreadable is reported on
-one line to stderr and not used; the caller rebuilds it and `store` replaces the
-file atomically. A checksum catches damage, not a deliberate edit (whoever
-changes K can recompute it): `zetagen verify` therefore never reads the cache
-and compares any entry against a fresh build (`compare`).
+a hash of everything the decomposition depends on: the robot file's bytes and
+the Robot's values, zetagen's version, the source of every module the build
+runs through (`sources()`, found by following the imports of generator/model.py),
+the numpy and CasADi versions and the cache's format. The file carries that key
+and a sha256 over its own arrays (names, dtypes, shapes and bytes), and `load`
+checks both, and the arrays' layout against the robot, before using it. An entry
+that is missing arrays, damaged, stale, of the wrong layout or unreadable is
+reported on one line to stderr and not used; the caller rebuilds it and `store`
+replaces the file atomically. A checksum catches damage, not a deliberate edit
+(whoever changes K can recompute it): `zetagen verify` therefore builds its
+model afresh and only compares the entry with it (`compare`).
 
 Writes go to a temporary file in the same directory and are renamed over the
 entry, so an interrupted run leaves nothing half-written, and any number of
@@ -250,7 +249,8 @@ def _entry(robot: Robot) -> tuple[Decomposition | None, str | None]:
     problem = _layout(z, robot.n)
     if problem:
         return None, problem
-    terms = tuple(Term(tuple(int(x) for x in pw), tuple(int(x) for x in fr), str(tr)) for pw, fr, tr in zip(z["powers"], z["freq"], z["trig"]))
+    terms = tuple(Term(tuple(int(x) for x in pw), tuple(int(x) for x in fr), str(tr))
+                  for pw, fr, tr in zip(z["powers"], z["freq"], z["trig"]))
     kinds = [str(kind) for kind in z["kinds"]]
     indices = tuple((kind, tuple(int(x) for x in row[: _ARITY[kind]])) for kind, row in zip(kinds, z["index"]))
     dec = Decomposition(terms=terms, coefficients=tuple(str(c) for c in z["coefficients"]), indices=indices, K=z["K"], K_last=z["K_last"])

@@ -12,7 +12,6 @@ import re
 import shutil
 import subprocess
 import sys
-import textwrap
 import zipfile
 
 import numpy as np
@@ -276,7 +275,8 @@ def test_unreadable_entry(robot, fresh, cache_dir):
     assert r.returncode == 0, r.stderr
     lines = r.stderr.splitlines()
     assert len([x for x in lines if "cache entry" in x]) == 2, r.stderr  # the check, then the run that rebuilt it
-    assert lines[0] == f"zetagen: cache entry {p}: unreadable (PermissionError: [Errno 13] Permission denied: '{p}'); not used, rebuilding it"
+    assert lines[0] == (f"zetagen: cache entry {p}: unreadable (PermissionError: [Errno 13] Permission denied: '{p}'); "
+                        "not used, rebuilding it")
     assert int(r.stdout) == 0o600  # replaced by a file of the usual mode
     assert_same(cache.load(robot), fresh)
 
@@ -309,7 +309,8 @@ def test_unreadable_cache_directory(robot, fresh, cache_dir):
         cache_dir.chmod(0o755)
     assert r.returncode == 0, r.stderr
     lines = r.stderr.splitlines()
-    assert len(lines) == 2 and all(x.startswith(f"zetagen: cache entry {cache.path(robot)}: cannot be examined (PermissionError") for x in lines), r.stderr
+    head = f"zetagen: cache entry {cache.path(robot)}: cannot be examined (PermissionError"
+    assert len(lines) == 2 and all(x.startswith(head) for x in lines), r.stderr
     assert r.stdout.strip() == cache.fingerprint(fresh, robot.n)
 
 
@@ -372,11 +373,13 @@ go = Path(sys.argv[2])
 Path(sys.argv[3]).touch()
 while not go.exists():
     time.sleep(0.001)
-m = generator.exact_model(r)  # both build the same entry at the same moment and store it
+m = generator.exact_model(r)  # all build the same entry at the same moment and store it
+start = time.time()
 for _ in range(int(sys.argv[4])):
     cache.store(r, m.decomposition)
     d = cache.load(r)
     assert d is not None and np.array_equal(d.K, m.K) and d.terms == m.decomposition.terms
+print(start, time.time())
 """
 
 
@@ -401,6 +404,8 @@ def test_concurrent_writers(robot, fresh, cache_dir, tmp_path):
                 p.kill()
     for p, (_, err) in zip(procs, results):
         assert p.returncode == 0 and "cache entry" not in err, err
+    spans = [tuple(map(float, out.split())) for out, _ in results]
+    assert max(a for a, _ in spans) < min(b for _, b in spans), spans  # the three loops did run at the same time
     assert_same(cache.load(robot), fresh)
     assert [q.name for q in cache_dir.iterdir()] == [cache.path(robot).name]
 
@@ -409,8 +414,8 @@ def test_a_damaged_entry_is_not_fatal_to_the_cli(robot, cache_dir):
     p = entry(robot)
     p.write_bytes(p.read_bytes()[:1000])
     env = dict(os.environ, PYTHONPATH=str(ROOT), ZETAGEN_CACHE_DIR=str(cache_dir))
-    runs = [subprocess.run([sys.executable, "-m", "generator", "inspect", ROBOT, "--json"], capture_output=True, text=True, env=env, cwd=ROOT)
-            for _ in range(2)]
+    cmd = [sys.executable, "-m", "generator", "inspect", ROBOT, "--json"]
+    runs = [subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT) for _ in range(2)]
     assert all(r.returncode == 0 for r in runs), runs[0].stderr
     err = runs[0].stderr
     assert err.count("\n") == 1 and err.startswith(f"zetagen: cache entry {p}: unreadable (BadZipFile"), err
