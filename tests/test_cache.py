@@ -248,6 +248,18 @@ def test_a_robot_changed_in_memory_gets_its_own_entry(robot, capsys):
     assert capsys.readouterr().err == ""
 
 
+def as_refusable(cmd):
+    """cmd run so that permission bits apply to it: as is for a user, and for root through setpriv without
+    CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH (root without them is refused like anyone else); skips the test
+    when root cannot drop them here."""
+    if os.geteuid() != 0:
+        return cmd
+    drop = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search"]
+    if shutil.which("setpriv") is None or subprocess.run([*drop, "true"], capture_output=True).returncode != 0:
+        pytest.skip("running as root, and setpriv cannot drop CAP_DAC_OVERRIDE here: nothing is unreadable to root")
+    return [*drop, *cmd]
+
+
 UNREADABLE = """
 import sys
 import generator
@@ -260,16 +272,11 @@ print(cache.path(r).stat().st_mode & 0o777)
 
 
 def test_unreadable_entry(robot, fresh, cache_dir):
-    """chmod 000. The suite runs as root, whom permission bits do not stop, so the run is made in a process
-    whose capability bounding set lacks CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH (setpriv): root without them
-    is refused like anyone else. The entry is reported as unreadable and replaced by a readable one."""
+    """chmod 000, read by a process the permission bits apply to (`as_refusable`: the suite runs as root). The
+    entry is reported as unreadable and replaced by a readable one."""
     p = entry(robot)
     p.chmod(0)
-    cmd = [sys.executable, "-c", UNREADABLE]
-    if os.geteuid() == 0:
-        if shutil.which("setpriv") is None:
-            pytest.skip("running as root without setpriv: cannot make a file unreadable to this process")
-        cmd = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search", *cmd]
+    cmd = as_refusable([sys.executable, "-c", UNREADABLE])
     env = dict(os.environ, PYTHONPATH=str(ROOT), ZETAGEN_CACHE_DIR=str(cache_dir))
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     assert r.returncode == 0, r.stderr
@@ -293,16 +300,12 @@ print(cache.fingerprint(m.decomposition, m.n))
 
 
 def test_unreadable_cache_directory(robot, fresh, cache_dir):
-    """The cache directory chmod 000 (as test_unreadable_entry, without the capabilities that let root in):
+    """The cache directory chmod 000, for a process the permission bits apply to (`as_refusable`):
     every run reports the entry it cannot examine, builds afresh, cannot store, and never fails."""
     entry(robot)
     cache_dir.chmod(0)
     try:
-        cmd = [sys.executable, "-c", UNREADABLE_DIR]
-        if os.geteuid() == 0:
-            if shutil.which("setpriv") is None:
-                pytest.skip("running as root without setpriv: cannot make a directory unreadable to this process")
-            cmd = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search", *cmd]
+        cmd = as_refusable([sys.executable, "-c", UNREADABLE_DIR])
         env = dict(os.environ, PYTHONPATH=str(ROOT), ZETAGEN_CACHE_DIR=str(cache_dir))
         r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     finally:
