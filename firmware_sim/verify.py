@@ -458,7 +458,8 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
 def check_model(report: dict, m) -> Check:
     """The decomposition the C was printed from (report.json's "model", `cache.fingerprint`) is the one built
     afresh from the robot file, which every other check compares against. A cache entry that differs from the
-    fresh build (the likely way a directory came to differ) is named, and replaced with the fresh build."""
+    fresh build (the likely way a directory came to differ), or that the cache would refuse, is named and
+    replaced with the fresh build."""
     fresh = cache.fingerprint(m.decomposition, m.n)
     recorded = report.get("model")
     same, cached = cache.compare(m.robot, m.decomposition)

@@ -315,13 +315,14 @@ def store(robot: Robot, dec: Decomposition) -> None:
 
 
 def compare(robot: Robot, fresh: Decomposition) -> tuple[bool | None, str]:
-    """The cache entry of `robot` against a fresh build: (None, why) when there is no usable entry, else
-    (whether they are identical, what differs). Identical means the same basis, coefficients and indices and
-    bit-identical K and K_last: the build is deterministic, so an honest entry matches exactly."""
+    """The cache entry of `robot` against a fresh build: (None, why) when there is no entry, (False, what is wrong)
+    for an entry `load` would refuse, else (whether they are identical, what differs). Identical means the same
+    basis, coefficients and indices and bit-identical K and K_last: the build is deterministic, so an honest
+    entry matches exactly. Nothing is printed: the caller says what it found."""
     p = path(robot)
     entry, problem = _entry(robot)
     if entry is None:
-        return None, f"cache entry {p}: {problem}" if problem else f"no cache entry {p}"
+        return (False, f"cache entry {p}: {problem}") if problem else (None, f"no cache entry {p}")
     diffs = []
     if entry.terms != fresh.terms:
         diffs.append(f"basis ({len(entry.terms)} functions vs {len(fresh.terms)})")

@@ -6,12 +6,14 @@ Every result is compared against a decomposition built with the cache off (`use_
 process or another. The build is deterministic, so an honest entry equals it bit for bit: the comparisons are
 exact, no tolerance.
 """
+import hashlib
 import io
 import os
 import re
 import shutil
 import subprocess
 import sys
+import time
 import zipfile
 
 import numpy as np
@@ -95,7 +97,7 @@ def test_an_entry_round_trips_and_is_checked(robot, fresh, capsys):
     assert set(z) == set(cache.ARRAYS) | {"key", "checksum"}
     assert str(z["key"]) == cache.key(robot) and p.name == f"{ROBOT}-{cache.key(robot)}.npz"
     # the checksum is an independent hash of what the file holds, not of the decomposition object
-    h = __import__("hashlib").sha256(cache.key(robot).encode())
+    h = hashlib.sha256(cache.key(robot).encode())
     for name in cache.ARRAYS:
         a = z[name]
         h.update(f"|{name}|{a.dtype.str}|{a.shape}|".encode() + a.tobytes())
@@ -104,12 +106,15 @@ def test_an_entry_round_trips_and_is_checked(robot, fresh, capsys):
     assert capsys.readouterr().err == ""
 
 
-@pytest.mark.parametrize("cut", [0, 1, 22, 100, 0.5, 0.9, -1])
+CUTS = {"empty": lambda n: 0, "1 byte": lambda n: 1, "22 bytes": lambda n: 22, "100 bytes": lambda n: 100,
+        "half": lambda n: n // 2, "90 %": lambda n: 9 * n // 10, "all but the last byte": lambda n: n - 1}
+
+
+@pytest.mark.parametrize("cut", sorted(CUTS))
 def test_truncated(robot, fresh, capsys, cut):
     p = entry(robot)
     data = p.read_bytes()
-    n = cut if isinstance(cut, int) and cut >= 0 else len(data) + cut if isinstance(cut, int) else int(cut * len(data))
-    p.write_bytes(data[:n])
+    p.write_bytes(data[: CUTS[cut](len(data))])
     assert_rebuilt(robot, fresh, capsys, "unreadable (")
 
 
@@ -118,16 +123,15 @@ def test_flipped_byte_fails_the_zip_crc(robot, fresh, capsys):
     data = bytearray(p.read_bytes())
     with zipfile.ZipFile(io.BytesIO(bytes(data))) as z:
         info = z.getinfo("K.npy")
-    # past the local header (30 bytes + name + extra) and the .npy header (128 bytes): inside K's numbers
-    at = info.header_offset + 30 + len(info.filename) + len(info.extra) + 128 + 5
+    # past K.npy's local zip header (30 bytes + name + extra) and its .npy header (64 bytes at least): K's numbers
+    at = info.header_offset + 30 + len(info.filename) + len(info.extra) + 64 + 5
     data[at] ^= 0x10
     p.write_bytes(bytes(data))
     assert_rebuilt(robot, fresh, capsys, "unreadable (BadZipFile: Bad CRC-32 for file 'K.npy')")
 
 
 def test_every_flipped_bit_is_caught_or_harmless(robot, fresh, capsys):
-    """One bit flipped at every 7th byte of the file (900 positions in its 6.3 kB; every byte was run once,
-    20 s): the load either reports the entry or returns exactly the fresh decomposition (a flip in a zip field
+    """One bit flipped at every 7th byte of the file (some 900 positions; every byte was run once, 20 s): the load either reports the entry or returns exactly the fresh decomposition (a flip in a zip field
     nothing reads, such as a timestamp), and never raises."""
     p = entry(robot)
     data = p.read_bytes()
@@ -214,7 +218,7 @@ def test_what_dead_writers_left_is_swept(robot, fresh, cache_dir):
     (aside / "dir").mkdir(parents=True)
     for q in (old, young):
         q.write_bytes(b"half an npz")
-    then = __import__("time").time() - cache.ABANDONED - 60
+    then = time.time() - cache.ABANDONED - 60
     for q in (old, aside):
         os.utime(q, (then, then))
     cache.store(robot, fresh)
@@ -398,7 +402,7 @@ def test_concurrent_writers(robot, fresh, cache_dir, tmp_path):
         for i in range(3):  # start them together once all have imported zetagen
             while not (tmp_path / f"ready{i}").exists():
                 assert procs[i].poll() is None, procs[i].communicate()
-                __import__("time").sleep(0.01)
+                time.sleep(0.01)
         go.touch()
         results = [p.communicate(timeout=300) for p in procs]
     finally:
@@ -443,7 +447,11 @@ def test_compare_names_a_poisoned_entry(robot, fresh, capsys):
     scale = np.abs(fresh.K).max()
     worst = 0.05 * scale  # the largest |K| entry moves by 5 % of itself, the largest change (with rounding 1e-16)
     assert same is False and f"K (max |cached - fresh| {worst:.3g}, 0.05 of max |fresh|)" in why, why
-    assert capsys.readouterr().err == ""
+    p = cache.path(robot)
+    p.write_bytes(p.read_bytes()[:100])
+    same, why = cache.compare(robot, fresh)
+    assert same is False and why.startswith(f"cache entry {p}: unreadable ("), why
+    assert capsys.readouterr().err == ""  # compare reports through its caller, not on stderr
 
 
 @needs_verify
