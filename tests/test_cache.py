@@ -484,5 +484,11 @@ def test_verify_fails_on_a_directory_generated_from_a_poisoned_cache(robot, fres
     from firmware_sim.verify import check_model, load
 
     report, _ = load(good)
-    c = check_model(report, generator.exact_model(robot, use_cache=False))
-    assert c.passed is True, c.detail
+    fresh_model = generator.exact_model(robot, use_cache=False)
+    c = check_model(report, fresh_model)
+    assert c.passed is True and "differs" not in c.detail, c.detail
+    # a cache poisoned after the directory was generated: the directory is still right, the entry is named and replaced
+    poison(robot)
+    c = check_model(report, fresh_model)
+    assert c.passed is True and "differs from a fresh build" in c.detail and "replaced with the fresh build" in c.detail
+    assert_same(cache.load(robot), fresh)
