@@ -12,7 +12,8 @@ benchmarks/build_time.py's job), each case the median of --repeat runs:
 
     python benchmarks/simplify_time.py [--repeat 3] [--json] [--no-write]
 
-Blocks (benchmarks/docgen.py): `timing`, `zeta-tables`, `monotone`, `payload`, `error-set`, `large`, and
+Blocks (benchmarks/docgen.py): `timing`, `zeta-tables`, `monotone`, `payload`, `error-set`, `large`, `search`,
+`tube-search` (the searches' parameters, read from the code), and
 with --panda `panda` (about 3 minutes: the Panda's sweep and its two simplifications).
 `zeta_table(name)` is what tests/test_docs.py recomputes for the small robots.
 """
@@ -205,6 +206,38 @@ def panda_block() -> str:
             "synchronously for advised regions).\n")
 
 
+def _defaults(cls) -> dict:
+    """The default arguments of a search's constructor."""
+    import inspect
+
+    return {k: v.default for k, v in inspect.signature(cls.__init__).parameters.items() if v.default is not inspect.Parameter.empty}
+
+
+def search_block() -> str:
+    """The parameters of the searches along the trajectory and over the box, as the code has them."""
+    from generator.search import BoxMax, TrajectoryMax
+
+    t, b = _defaults(TrajectoryMax), _defaults(BoxMax)
+    return (f"The search: along a trajectory {t['samples']} equispaced samples, then golden-section\n"
+            "refinement around every sampled local maximum that could beat the sampled\n"
+            f"maximum; over the box, its vertices and {b['samples']} Halton points, then trust-region\n"
+            f"Newton ascent with analytic derivatives from the {b['refine']} best points of each\n"
+            "coefficient.\n")
+
+
+def tube_search_block() -> str:
+    """The parameters of the search over the tube of Eq. 10, as the code has them."""
+    from generator.search import TubeMax
+
+    d = _defaults(TubeMax)
+    return (f"The search over [0, t_f] × E_q uses, at {d['times']} instants, the\n"
+            f"centre, the axes, the pair diagonals and {d['directions']} Halton directions of the ellipsoid,\n"
+            f"then Newton ascent in (t, u) jointly from the {d['refine']} best candidates of each\n"
+            "coefficient, floored by the (denser) search along the trajectory itself, which\n"
+            f"lies in the tube. Its proof takes cells in (t, u) from {d['cells']} intervals of time times\n"
+            "the box [−1, 1]ⁿ of u.\n")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -232,7 +265,8 @@ def main() -> int:
         f"| puma560, workspace ζ = {zeta_ws} with bounds over the box | {t_ws:.2f} s | ≤ {TARGETS['workspace']:g} s |"]) + "\n"
     tables = "\n".join(zeta_table(name, res if name == "puma560" else None) for name in TABLES)
     blocks = {"timing": timing, "zeta-tables": tables, "monotone": monotone_block(res), "payload": payload_block(),
-              "error-set": error_set_block(), "large": large_block()}
+              "error-set": error_set_block(), "large": large_block(), "search": search_block(),
+              "tube-search": tube_search_block()}
     if args.panda:
         blocks["panda"] = panda_block()
     if args.no_write:
