@@ -17,10 +17,22 @@ class InputError(ValueError):
         self.value = value
         self.expected = expected
         shown = _short(value)
-        super().__init__(f"{self.source}: {field} = {shown}: expected {expected}")
+        super().__init__(f"{_line(self.source, 200)}: {_line(field, 120)} = {shown}: expected {_line(expected, 100_000)}")
+
+
+def _line(text: Any, limit: int) -> str:
+    """`text` on one line (a file name or TOML key may hold a newline), at most `limit` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _short(value: Any, limit: int = 80) -> str:
-    text = repr(value)
-    text = " ".join(text.split())  # one line, whatever the value held
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    try:
+        text = repr(value)
+    except RecursionError:  # a list nested a thousand deep: repr recurses once per level
+        text = f"(a {type(value).__name__} nested too deeply to show)"
+    except ValueError:  # an int beyond Python's 4300-digit string limit
+        text = f"(an integer of about {int(value.bit_length() * 0.30103)} digits)" if isinstance(value, int) else "(unprintable)"
+    if isinstance(value, int) and not isinstance(value, bool) and len(text) > limit:
+        text = f"(an integer of {len(text.lstrip('-'))} digits)"
+    return _line(text, limit)

@@ -11,7 +11,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from . import basis, cache
+from . import basis, cache, limits
 from .dynamics import Symbolic, build_symbolic, parameter_layout
 from .robot import Robot, load_robot
 
@@ -34,6 +34,7 @@ class ExactModel:
     """
 
     def __init__(self, robot: Robot, use_cache: bool = True) -> None:
+        limits.check_model(robot)  # before anything is built: the decomposition grows as 5^(n-1)
         self.robot = robot
         self.n = robot.n
         self.symbolic: Symbolic = build_symbolic(robot)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -30,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from . import geometry
+from . import geometry, validate
 from .errors import InputError
 
 __all__ = ["Joint", "Body", "Robot", "load_robot", "shipped_robots"]
@@ -183,17 +182,12 @@ def load_robot(name_or_path: str | Path, base: str | None = None, tip: str | Non
     path = Path(text)
     if not path.is_file():
         raise InputError(text, "robot", text, f"a path to a robot .toml file or a shipped name ({', '.join(shipped_robots())})")
-    return parse_robot(path.read_bytes(), str(path))
+    return parse_robot(validate.read_bytes(path, str(path), "robot file"), str(path))
 
 
 def parse_robot(data: bytes, source: str) -> Robot:
     """Parse and validate the bytes of a robot TOML file (`source` names it in errors)."""
-    try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except UnicodeDecodeError as e:
-        raise InputError(source, "(file)", f"byte {e.start}", "UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(source, "(syntax)", str(e), "valid TOML") from None
+    doc = validate.load_toml(data, source)
     return _Parser(source).robot(doc, hashlib.sha256(data).hexdigest())
 
 
@@ -217,11 +211,7 @@ class _Parser:
                 raise self.err(f"{field}.{key}" if field else key, "(missing)", "this required field")
 
     def number(self, value: Any, field: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.err(field, value, "a number")
-        if not math.isfinite(value):
-            raise self.err(field, value, "a finite number")
-        return float(value)
+        return validate.number(self.src, value, field)
 
     def vector(self, value: Any, field: str, size: int) -> np.ndarray:
         if not isinstance(value, list) or len(value) != size:

@@ -13,7 +13,6 @@ rad/s, rad/s^2.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import limits, validate
 from .errors import InputError
 
 if TYPE_CHECKING:
@@ -35,6 +35,8 @@ _MIN_POINTS = 10_000  # the limit check samples at least this many points ...
 _MAX_STEP = 1e-3  # ... and at least one every millisecond (s)
 _CHUNK = 20_000  # points evaluated at once by the limit check
 _SLACK = 1e-9  # relative rounding slack on the limits (a waypoint exactly on a limit is allowed)
+_MAX_HARMONICS = 100  # Fourier harmonics: Fourier.sup holds 20001 x n x K values (112 MB for 7 joints at 100)
+_CHECKED = "limit-check points, one per 1 ms,"
 
 Samples = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -236,7 +238,7 @@ class Trajectory:
         for start in range(0, len(times), _CHUNK):
             t = times[start : start + _CHUNK]
             q, qd, qdd = self._curve(t)
-            bad = ((q < lo) | (q > hi), np.abs(qd) > vmax, np.abs(qdd) > amax)
+            bad = (~(q >= lo) | ~(q <= hi), ~(np.abs(qd) <= vmax), ~(np.abs(qdd) <= amax))  # nan or inf fails too
             rows = np.flatnonzero(np.any(bad[0] | bad[1] | bad[2], axis=1))
             if rows.size:
                 r = rows[0]
@@ -293,7 +295,8 @@ def load_trajectory(name_or_path: str | Path, robot: "Robot | None" = None) -> T
         if path.suffix.lower() not in (".toml", ".csv") or not path.is_file():
             names = ", ".join(shipped_trajectories())
             raise InputError(text, "trajectory", text, f"a path to a .toml or .csv trajectory file or a shipped name ({names})")
-        traj = parse_trajectory(path.read_bytes(), str(path), path.stem, path.suffix.lower()[1:])
+        data = validate.read_bytes(path, str(path), "trajectory file")
+        traj = parse_trajectory(data, str(path), path.stem, path.suffix.lower()[1:])
     if robot is not None:
         traj.check(robot)
     return traj
@@ -301,10 +304,7 @@ def load_trajectory(name_or_path: str | Path, robot: "Robot | None" = None) -> T
 
 def parse_trajectory(data: bytes, source: str, name: str, fmt: str) -> Trajectory:
     """Parse and validate the bytes of a trajectory file; fmt is "toml" or "csv"."""
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise InputError(source, "(file)", f"byte {e.start}", "UTF-8 text") from None
+    text = validate.decode(data, source)
     return _csv(text, source, name) if fmt == "csv" else _toml(text, source, name)
 
 
@@ -312,19 +312,11 @@ def parse_trajectory(data: bytes, source: str, name: str, fmt: str) -> Trajector
 
 
 def _number(src: str, value: Any, f: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(src, f, value, "a number")
-    if not math.isfinite(value):
-        raise InputError(src, f, value, "a finite number")
-    if positive and value <= 0:
-        raise InputError(src, f, value, "a positive number")
-    return float(value)
+    return validate.number(src, value, f, positive=positive)
 
 
 def _vector(src: str, value: Any, f: str, size: int, what: str = "numbers") -> np.ndarray:
-    if not isinstance(value, list) or len(value) != size:
-        raise InputError(src, f, value, f"a list of {size} {what}")
-    return np.array([_number(src, v, f"{f}[{k}]") for k, v in enumerate(value)])
+    return validate.vector(src, value, f, size, what)
 
 
 def _rows(src: str, value: Any, f: str, rows: int | None, what: str, cols: int | None = None) -> np.ndarray:
@@ -340,10 +332,7 @@ def _rows(src: str, value: Any, f: str, rows: int | None, what: str, cols: int |
 
 
 def _toml(text: str, src: str, name: str) -> Trajectory:
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(src, "(syntax)", str(e), "valid TOML") from None
+    doc = validate.load_toml(text, src)
     if "kind" not in doc:
         raise InputError(src, "kind", "(missing)", 'this required field: "quintic" or "fourier"')
     kind = doc["kind"]
@@ -371,9 +360,9 @@ def _toml(text: str, src: str, name: str) -> Trajectory:
         what = f"durations (s), one per segment between the {len(wp)} waypoints"
         dur = _vector(src, doc["durations"], "durations", len(wp) - 1, what)
         for i, d in enumerate(dur):
-            if d <= 0:
-                raise InputError(src, f"durations[{i}]", float(d), "a positive duration (s)")
+            validate.step(src, float(d), f"durations[{i}]", "a duration")
         knots = np.concatenate([[0.0], np.cumsum(dur)])
+        limits.check_samples(float(knots[-1]), _MAX_STEP, src, "durations", f"{float(knots[-1]):g} s in all", _CHECKED)
         zero = np.zeros_like(wp)
         curve: Callable[[np.ndarray], Samples] = _Hermite.build(knots, wp, zero, zero)
         n, tf, breaks = wp.shape[1], float(knots[-1]), knots
@@ -384,7 +373,7 @@ def _toml(text: str, src: str, name: str) -> Trajectory:
         if "omega" in doc:
             omega = _number(src, doc["omega"], "omega", positive=True)
         else:
-            omega = 2 * math.pi / _number(src, doc["period"], "period", positive=True)
+            omega = 2 * math.pi / validate.step(src, doc["period"], "period", "a period")
         q0 = doc["q0"]
         if not isinstance(q0, list) or not q0:
             raise InputError(src, "q0", q0, "a non-empty list of n joint offsets (rad or m)")
@@ -392,7 +381,16 @@ def _toml(text: str, src: str, name: str) -> Trajectory:
         q0v = _vector(src, q0, "q0", n)
         a = _rows(src, doc["a"], "a", n, "rows (one per joint) of K harmonic coefficients (rad/s)")
         b = _rows(src, doc["b"], "b", n, "rows (one per joint) of K harmonic coefficients (rad/s)", a.shape[1])
-        tf = _number(src, doc["tf"], "tf", positive=True)
+        if a.shape[1] > _MAX_HARMONICS:
+            raise InputError(src, "a[0]", f"{a.shape[1]} harmonics", f"at most {_MAX_HARMONICS} harmonics per joint")
+        # the limit check samples every 1 ms: the highest harmonic must have two samples per period
+        nyquist = math.pi / _MAX_STEP
+        if not omega * a.shape[1] <= nyquist:
+            field_ = "omega" if "omega" in doc else "period"
+            raise InputError(src, field_, doc[field_], f"a highest harmonic omega K = {omega * a.shape[1]:.4g} rad/s at most "
+                             f"{nyquist:.4g} rad/s (the limit check samples every {_MAX_STEP * 1e3:g} ms, K = {a.shape[1]})")
+        tf = validate.step(src, doc["tf"], "tf", "a duration")
+        limits.check_samples(tf, _MAX_STEP, src, "tf", doc["tf"], _CHECKED)
         curve, breaks = _Fourier(omega, _frozen(q0v), _frozen(a), _frozen(b)), np.array([0.0, tf])
     return Trajectory(name, src, kind, n, tf, description, robot, _frozen(breaks), curve)
 
@@ -419,9 +417,7 @@ def _csv(text: str, src: str, name: str) -> Trajectory:
                 x = float(cell)
             except ValueError:
                 raise InputError(src, f"line {k}, {col}", cell.strip(), "a number") from None
-            if not math.isfinite(x):
-                raise InputError(src, f"line {k}, {col}", x, "a finite number")
-            row.append(x)
+            row.append(validate.number(src, x, f"line {k}, {col}"))
         rows.append(row)
         where.append(k)
     if len(rows) < 2:
@@ -431,8 +427,10 @@ def _csv(text: str, src: str, name: str) -> Trajectory:
     if t[0] != 0.0:
         raise InputError(src, f"line {where[0]}, t", float(t[0]), "0 (the first sample is at t = 0 s)")
     for i in range(1, len(t)):
-        if not t[i] > t[i - 1]:
-            raise InputError(src, f"line {where[i]}, t", float(t[i]), f"a time after {float(t[i - 1])!r} s (strictly increasing)")
+        if not t[i] - t[i - 1] >= validate.MIN_STEP:  # a subnormal step gives qdd / h^2 = inf, then nan
+            raise InputError(src, f"line {where[i]}, t", float(t[i]),
+                             f"a time at least {validate.MIN_STEP:g} s after {float(t[i - 1])!r} s (strictly increasing)")
+    limits.check_samples(float(t[-1]), _MAX_STEP, src, f"line {where[-1]}, t", float(t[-1]), _CHECKED)
     q, qd, qdd = data[:, 1 : 1 + n], data[:, 1 + n : 1 + 2 * n], data[:, 1 + 2 * n :]
     curve = _Hermite.build(t, q, qd, qdd)
     return Trajectory(name, src, "csv", n, float(t[-1]), "", None, _frozen(t), curve)
