@@ -87,10 +87,21 @@ def _gains(args: argparse.Namespace, n: int):
 
     g = load_gains(args.gains, n) if args.gains else make_gains(n)
     if args.dt is not None:
-        if not args.dt > 0:
-            raise InputError("command line", "--dt", args.dt, "a positive sampling period in s")
+        from .control.gains import _period
+
+        _period(args.dt, "command line", "--dt")
         g = make_gains(n, g.W, g.Pqq, g.Omega, g.ptheta_spec, args.dt, g.boundary_layer, g.payload_range, g.source)
     return g
+
+
+def _bounded(traj, g, t_final: float | None = None, field: str = "--dt") -> None:
+    """Refuse a closed-loop run of more controller steps than limits.max_samples() before it starts."""
+    from .limits import check_samples
+
+    t = float(traj.tf) if t_final is None else t_final
+    value = g.dt if field == "--dt" else t
+    check_samples(t, g.dt, "command line" if field != "--dt" or g.source == "gains" else g.source, field, value,
+                  f"controller steps at T_s = {g.dt:g} s in the closed loop")
 
 
 def _trajectory_for(m, name):
@@ -128,6 +139,9 @@ def _simulate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--initial-error", args.initial_error, "a number >= 0 (rad)")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
+    _bounded(traj, g)
+    if args.t_final is not None:
+        _bounded(traj, g, args.t_final, "--t-final")
     payload = 1.0 if args.payload is None else args.payload
     law = make_law(args.law, m, g, traj, args.zeta, args.initial_error, boundary_layer=args.boundary_layer)
     from .control.factory import tube_note
@@ -171,6 +185,9 @@ def _paper(args: argparse.Namespace) -> None:
 
     if not args.t_final > 0:
         raise InputError("command line", "--t-final", args.t_final, "a positive number of seconds")
+    from .limits import check_samples
+
+    check_samples(args.t_final, 0.001, "command line", "--t-final", args.t_final, "controller steps at its finest T_s = 1 ms")
     out = Path(args.out)
     result = reproduce(out, t_final=args.t_final)
     (out / "reproduction.md").write_text(markdown(result))
@@ -232,6 +249,8 @@ def _generate(args: argparse.Namespace) -> None:
     prefix = check_prefix(args.prefix) if args.prefix else default_prefix(m.robot.name)
     traj = None if args.workspace else _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
+    if traj is not None:
+        _bounded(traj, g)  # verify runs the closed loop along it
     if args.boundary_layer is not None or args.payload_range is not None:
         from .control import make_gains
 
@@ -341,6 +360,7 @@ def _pareto(args: argparse.Namespace) -> None:
         raise InputError("command line", "--initial-error", args.initial_error, "a bound on |q_e(0)| >= 0 in rad")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
+    _bounded(traj, g)
     thresholds = None
     if args.thresholds is not None:
         try:
@@ -430,6 +450,7 @@ def _ops(args: argparse.Namespace) -> None:
             raise InputError("command line", "--zetas", args.zetas, f"comma-separated integers in 1..{m.p} (p for {m.robot.name})")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
+    _bounded(traj, g)
     result = ops_sweep(m, traj, g, zetas=zetas)
     if args.json:
         sys.stdout.write(json.dumps(result, indent=2, default=float) + "\n")

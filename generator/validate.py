@@ -31,7 +31,7 @@ MAX_DEPTH = 32  # arrays/tables in arrays/tables: the formats need 3; Python's r
 def number(source: str, value: Any, field: str, *, low: float | None = None, high: float | None = None,
            positive: bool = False, nonnegative: bool = False, expected: str | None = None) -> float:
     """`value` as a finite float; optionally > 0, >= 0, or in [low, high]. `expected` overrides the range wording."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InputError(source, field, value, expected or "a number")
     try:
         x = float(value)

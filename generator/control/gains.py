@@ -9,28 +9,27 @@ Missing keys take the paper's values: W = 40I, P_qq = 4I, Omega = I, P_theta = I
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError
 
 KEYS = {"W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range"}
+MAX_GAIN = 1e12  # |entry| of W, Pqq, Omega, Ptheta: K = W + Pqq Omega^-1 Pqq and the torques stay far from overflow
+MAX_PERIOD = 1.0  # s: the sampled-data check integrates the plant over one period in 1 ms steps, 4n times at 41 instants
 
 
 def _matrix(value, n: int, source: str, field: str) -> np.ndarray:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(source, field, value, f"a number, {n} diagonal entries or {n} rows of {n} numbers") from None
-    if a.ndim == 0:
-        a = a * np.eye(n)
-    elif a.ndim == 1 and a.shape == (n,):
-        a = np.diag(a)
-    if a.shape != (n, n) or not np.all(np.isfinite(a)):
-        raise InputError(source, field, value, f"a number, {n} diagonal entries or {n} rows of {n} finite numbers")
+    if isinstance(value, np.ndarray):  # gains rebuilt from validated ones (the CLI's --dt, --boundary-layer)
+        value = value.tolist()
+    elif isinstance(value, tuple):
+        value = list(value)
+    a = validate.square(source, value, field, n)
+    if np.abs(a).max() > MAX_GAIN:
+        raise InputError(source, field, value, f"entries of magnitude at most {MAX_GAIN:g}")
     if np.abs(a - a.T).max() > 1e-12 * max(1.0, np.abs(a).max()) or np.linalg.eigvalsh(0.5 * (a + a.T)).min() <= 0:
         raise InputError(source, field, value, "a symmetric positive definite matrix")
     return 0.5 * (a + a.T)
@@ -72,10 +71,12 @@ def make_gains(n: int, W=40.0, Pqq=4.0, Omega=1.0, Ptheta=1.0, dt: float = 0.01,
                payload_range=(0.8, 1.2), source: str = "gains") -> Gains:
     """Gains for n joints, validated: W, P_qq, Omega, P_theta symmetric positive definite, P_12 >= 0 entrywise."""
     g = Gains(_matrix(W, n, source, "W"), _matrix(Pqq, n, source, "Pqq"), _matrix(Omega, n, source, "Omega"), Ptheta,
-              _positive(dt, source, "dt"), None if boundary_layer is None else _positive(boundary_layer, source, "boundary_layer"),
+              _period(dt, source), None if boundary_layer is None else _positive(boundary_layer, source, "boundary_layer"),
               _payload(payload_range, source), source)
     if isinstance(Ptheta, (int, float)) or np.ndim(Ptheta) == 0:
         _matrix(Ptheta, 1, source, "Ptheta")
+    if not (np.all(np.isfinite(g.K)) and np.all(np.isfinite(g.P12))):
+        raise InputError(source, "Omega", Omega, "gains whose K = W + Pqq Omega^-1 Pqq and Pqq^-1 Omega are finite")
     if np.any(g.P12 < -1e-12 * np.abs(g.P12).max()):
         raise InputError(source, "Omega", Omega, f"P_12 = Pqq^-1 Omega with nonnegative entries (got {np.round(g.P12, 6).tolist()})")
     return g
@@ -85,12 +86,7 @@ def load_gains(path: str | Path, n: int) -> Gains:
     """Gains from a TOML file (see the module docstring) for an n-joint arm."""
     p = Path(path)
     source = str(p)
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise InputError(source, "(file)", str(p), f"a readable gains file ({e.strerror})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(source, "(syntax)", str(e), "valid TOML") from None
+    doc = validate.load_toml(validate.read_bytes(p, source, "gains file"), source)
     unknown = sorted(set(doc) - KEYS)
     if unknown:
         raise InputError(source, unknown[0], doc[unknown[0]], f"one of {', '.join(sorted(KEYS))}")
@@ -99,13 +95,21 @@ def load_gains(path: str | Path, n: int) -> Gains:
 
 
 def _positive(value, source: str, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-        raise InputError(source, field, value, "a positive number")
-    return float(value)
+    return validate.number(source, value, field, positive=True)
+
+
+def _period(value, source: str, field: str = "dt") -> float:
+    """The sampling period T_s: at least validate.MIN_STEP, at most MAX_PERIOD."""
+    return validate.number(source, value, field, low=validate.MIN_STEP, high=MAX_PERIOD,
+                           expected=f"a sampling period in [{validate.MIN_STEP:g}, {MAX_PERIOD:g}] s (the sampled-data "
+                           f"check integrates the plant over one period in 1 ms steps)")
 
 
 def _payload(value, source: str) -> tuple[float, float]:
-    ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-    if not ok or not 0 < value[0] <= 1 <= value[1] or not np.isfinite(value[1]):
-        raise InputError(source, "payload_range", value, "[low, high] with 0 < low <= 1 <= high")
-    return float(value[0]), float(value[1])
+    expected = "[low, high] with 0 < low <= 1 <= high"
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise InputError(source, "payload_range", value, expected)
+    low, high = (validate.number(source, v, f"payload_range[{k}]", expected=expected) for k, v in enumerate(value))
+    if not 0 < low <= 1 <= high:
+        raise InputError(source, "payload_range", value, expected)
+    return low, high
