@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import geometry
+from . import geometry, validate
 from .errors import InputError
 
 MOVING = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
@@ -35,10 +35,77 @@ def _floats(text: str | None, count: int, where: str, source: str, default=None)
     try:
         vals = [float(x) for x in text.split()]
     except ValueError:
-        raise InputError(source, where, text, f"{count} numbers") from None
+        raise InputError(source, where, text, f"{count} numbers" if count > 1 else "a number") from None
     if len(vals) != count or not all(math.isfinite(v) for v in vals):
-        raise InputError(source, where, text, f"{count} finite numbers")
-    return np.array(vals)
+        raise InputError(source, where, text, f"{count} finite numbers" if count > 1 else "a finite number")
+    return np.array([validate.number(source, v, where) for v in vals])
+
+
+def _attr(el, key: str, where: str, source: str, default: float | None = None) -> float | None:
+    """The number in attribute `key` of `el` (None, or `default`, when it is absent)."""
+    text = el.get(key)
+    if text is None:
+        return default
+    return float(_floats(text, 1, f"{where}@{key}", source)[0])
+
+
+def _toml_string(text: str) -> str:
+    """`text` as a TOML basic string: quotes, backslashes and control characters escaped, so that a
+    name holding a quote and a newline stays one string and cannot add keys to the file."""
+    text = text.encode("utf-8", "surrogateescape").decode("utf-8", "replace")  # a file name's undecodable bytes
+    out = []
+    for ch in text:
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _graph(root, source: str):
+    """links {name: element}, joints {name: element}, child_of {link: joint}, children {link: [joint]}, checked
+    before any traversal: unique names, every joint between two links of the file, at most one parent joint per
+    link, and no cycle (a walk up from any link reaches a root within as many steps as there are links)."""
+    links: dict = {}
+    for k, el in enumerate(root.findall("link")):
+        ln = el.get("name")
+        if not ln:
+            raise InputError(source, f"link[{k + 1}]@name", ln, "a link name")
+        if ln in links:
+            raise InputError(source, f"link[{ln}]", ln, "a name not already used by another <link> (names must be unique)")
+        links[ln] = el
+    joints: dict = {}
+    child_of: dict[str, str] = {}
+    children: dict[str, list[str]] = {}
+    for k, el in enumerate(root.findall("joint")):
+        jn = el.get("name")
+        if not jn:
+            raise InputError(source, f"joint[{k + 1}]@name", jn, "a joint name")
+        if jn in joints:
+            raise InputError(source, f"joint[{jn}]", jn, "a name not already used by another <joint> (names must be unique)")
+        p, c = el.find("parent"), el.find("child")
+        if p is None or c is None or p.get("link") not in links or c.get("link") not in links:
+            raise InputError(source, f"joint[{jn}]", "parent/child", "links defined in the file")
+        child = c.get("link")
+        if child in child_of:
+            raise InputError(source, f"joint[{jn}]/child@link", child, f"a link that no other joint moves (joint {child_of[child]} has it as child)")
+        if child == p.get("link"):
+            raise InputError(source, f"joint[{jn}]", child, "a joint between two different links")
+        joints[jn] = el
+        child_of[child] = jn
+        children.setdefault(p.get("link"), []).append(jn)
+    settled: set[str] = set()  # links known to reach a root
+    for start in links:
+        path, ln = [], start
+        while ln in child_of and ln not in settled:
+            path.append(ln)
+            if len(path) > len(links):
+                raise InputError(source, f"joint[{child_of[start]}]", start, "a tree of links: the joints form a cycle through this link")
+            ln = joints[child_of[ln]].find("parent").get("link")
+        settled.update(path)
+    return links, joints, child_of, children
 
 
 def _origin(el, where: str, source: str) -> np.ndarray:
@@ -102,18 +169,7 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
         raise InputError(source, "(XML)", str(e), "a well-formed URDF file") from None
     if root.tag != "robot":
         raise InputError(source, "(root element)", root.tag, "<robot>")
-    links = {el.get("name"): el for el in root.findall("link")}
-    joints = {}
-    child_of: dict[str, str] = {}  # child link -> joint name
-    children: dict[str, list[str]] = {}
-    for el in root.findall("joint"):
-        jn = el.get("name")
-        p, c = el.find("parent"), el.find("child")
-        if p is None or c is None or p.get("link") not in links or c.get("link") not in links:
-            raise InputError(source, f"joint[{jn}]", "parent/child", "links defined in the file")
-        joints[jn] = el
-        child_of[c.get("link")] = jn
-        children.setdefault(p.get("link"), []).append(jn)
+    links, joints, child_of, children = _graph(root, source)
     roots = [ln for ln in links if ln not in child_of]
     base = base or (roots[0] if len(roots) == 1 else None)
     if base is None or base not in links:
@@ -143,15 +199,18 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
 
     def rigid(link: str, T: np.ndarray, lock: bool) -> np.ndarray:
         """The pseudo-inertia of link and what hangs off it by joints off the chain, in the frame T of link."""
-        J = T @ _pseudo(links[link], source) @ T.T
-        for jn in children.get(link, []):
-            if jn in on_chain:
-                continue
-            if joint_type(jn) != "fixed" and not lock:
-                raise InputError(source, f"joint[{jn}]", joints[jn].get("type"),
-                                 f"fixed: a moving joint branching off the chain at link {link} is not a serial arm")
-            child = joints[jn].find("child").get("link")
-            J = J + rigid(child, T @ _origin(joints[jn], f"joint[{jn}]", source), lock)
+        J = np.zeros((4, 4))
+        stack = [(link, T)]  # depth-first without recursion: a subtree may be thousands of links deep
+        while stack:
+            at, Ta = stack.pop()
+            J = J + Ta @ _pseudo(links[at], source) @ Ta.T
+            for jn in children.get(at, []):
+                if jn in on_chain:
+                    continue
+                if joint_type(jn) != "fixed" and not lock:
+                    raise InputError(source, f"joint[{jn}]", joints[jn].get("type"),
+                                     f"fixed: a moving joint branching off the chain at link {at} is not a serial arm")
+                stack.append((joints[jn].find("child").get("link"), Ta @ _origin(joints[jn], f"joint[{jn}]", source)))
         return J
 
     out_joints = []
@@ -179,15 +238,15 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
         else:
             if lim is None or lim.get("lower") is None or lim.get("upper") is None:
                 raise InputError(source, f"joint[{jn}]/limit", "(missing)", "lower and upper position limits")
-            lo, hi = float(lim.get("lower")), float(lim.get("upper"))
+            lo, hi = _attr(lim, "lower", f"joint[{jn}]/limit", source), _attr(lim, "upper", f"joint[{jn}]/limit", source)
         if lim is None or lim.get("velocity") is None:
             raise InputError(source, f"joint[{jn}]/limit@velocity", "(missing)", "a velocity limit")
-        vel = float(lim.get("velocity"))
-        effort = float(lim.get("effort")) if lim.get("effort") is not None else None
+        vel = _attr(lim, "velocity", f"joint[{jn}]/limit", source)
+        effort = _attr(lim, "effort", f"joint[{jn}]/limit", source)
         damping = 0.0
         dyn = el.find("dynamics")
-        if dyn is not None and dyn.get("damping") is not None:
-            damping = float(dyn.get("damping"))
+        if dyn is not None:
+            damping = _attr(dyn, "damping", f"joint[{jn}]/dynamics", source, 0.0)
         placement = pending @ T
         pending = np.eye(4)
         current = {"name": jn, "kind": kind, "placement": placement, "axis": axis, "limits": (lo, hi, vel, effort),
@@ -199,7 +258,7 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
     arm = _per_joint(armature, n, "--armature", source, 0.0)
     acc = _per_joint(acceleration, n, "--acceleration", source, None)
     lines = [f'name = "{_ident(name or root.get("name") or path.stem)}"',
-             f'description = "imported from {path.name}: {base} to {tip}"',
+             f"description = {_toml_string(f'imported from {path.name}: {base} to {tip}')}",
              "gravity = [0.0, 0.0, -9.81]",
              "viscous_friction = [" + ", ".join(_num(j["damping"]) for j in out_joints) + "]", ""]
     for k, j in enumerate(out_joints):
@@ -214,7 +273,7 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
         lim = f"position = [{_num(lo)}, {_num(hi)}], velocity = {_num(vel)}, acceleration = {_num(a)}"
         if effort is not None:
             lim += f", effort = {_num(effort)}"
-        lines += ["[[joints]]", f'name = "{_ident(j["name"])}"', f'type = "{j["kind"]}"',
+        lines += ["[[joints]]", f"name = {_toml_string(_ident(j['name']))}", f'type = "{j["kind"]}"',
                   f"origin = {{ xyz = [{', '.join(_num(x) for x in P[:3, 3])}], rpy = [{_num(roll)}, {_num(pitch)}, {_num(yaw)}] }}",
                   f"axis = [{', '.join(_num(x) for x in j['axis'])}]",
                   f"limits = {{ {lim} }}", f"armature = {_num(arm[k])}",
