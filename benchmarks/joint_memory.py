@@ -1,6 +1,7 @@
 """How the exact model's cost grows with the joint count: the basis size p, the peak memory and
 the build time of `ExactModel` (basis.decompose) for generic n-joint arms, n = 2..7, each built in
-a fresh process without the cache; and the estimate `generator.limits.model_memory` makes before
+a fresh process without the cache (the build's share: the peak RSS above the interpreter's with numpy and
+CasADi loaded); and the estimate `generator.limits.model_memory` makes before
 building, which `exact_model` compares with its limit.
 
 The arms are all-revolute with DH twists of 0.7 rad and offsets of 0.1 m, and every inertial
@@ -39,11 +40,12 @@ from generator.limits import model_memory
 from generator.model import ExactModel
 robot = load_robot(sys.argv[1])
 est = model_memory(robot)
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # the interpreter, numpy and CasADi loaded
 t0 = time.perf_counter()
 m = ExactModel(robot, use_cache=False)
 dt = time.perf_counter() - t0
 print(json.dumps({"n": robot.n, "p": m.p, "r": len(m.coefficients), "seconds": dt, "estimate": est,
-                  "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+                  "base_rss": base, "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
 """
 
 
@@ -60,11 +62,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--joints", type=int, nargs="+", default=[2, 3, 4, 5, 6, 7])
     args = ap.parse_args()
-    print("| n | p | r | build s | peak RSS MiB | estimate MiB |")
-    print("|---|---|---|---|---|---|")
+    print("| n | p | r | build s | peak RSS MiB | of which the build | estimate MiB |")
+    print("|---|---|---|---|---|---|---|")
     for n in args.joints:
         r = measure(n)
-        print(f"| {r['n']} | {r['p']} | {r['r']} | {r['seconds']:.1f} | {r['peak_rss'] / 2**20:.0f} | {r['estimate'] / 2**20:.0f} |",
+        print(f"| {r['n']} | {r['p']} | {r['r']} | {r['seconds']:.1f} | {r['peak_rss'] / 2**20:.0f} | "
+              f"{(r['peak_rss'] - r['base_rss']) / 2**20:.0f} | {r['estimate'] / 2**20:.0f} |",
               flush=True)
 
 

@@ -10,7 +10,7 @@ Two inputs decide how much a run costs, and both are checked before anything is 
 * **Joints.** The exact model's basis decomposition samples D(q) on a grid of 5 points per
   revolute joint after the first (3 per prismatic one) and keeps a series of up to that many
   basis functions for each of the r = n(n+1)/2 + n^2(n+1)/2 + n coefficients, so its memory
-  grows as r x 5^(n-1). `model_memory` estimates it as BYTES_PER_ENTRY x r x grid
+  grows as r x 5^(n-1). `model_memory` estimates it as FIXED + BYTES_PER_ENTRY x r x grid
   (benchmarks/joint_memory.py measures p, the time and the peak memory for n = 2..7 against
   it); `exact_model` refuses a robot whose estimate exceeds `max_memory()`: $ZETAGEN_MAX_MEMORY
   (bytes), default half the machine's physical memory.
@@ -25,10 +25,11 @@ from .errors import InputError
 __all__ = ["max_samples", "max_memory", "check_samples", "model_memory", "check_model"]
 
 DEFAULT_MAX_SAMPLES = 10**7
-# Bytes per (coefficient, grid point): the measured peak of generic arms (benchmarks/joint_memory.py)
-# is 89 to 117 B per r x grid above the interpreter's own for n = 6, 7 (dicts of Term -> (2,) arrays,
-# and K, K_last as (r, p) doubles); 128 covers both.
+# Bytes per (coefficient, grid point): the peak Python allocation of generic arms' decompositions
+# (tracemalloc, tests/test_inputs.py) is 159, 106 and 85 B per r x grid for n = 4, 5, 6, falling towards
+# the dicts of Term -> (2,) arrays and K, K_last as (r, p) doubles; 128 plus FIXED covers every n from 2.
 BYTES_PER_ENTRY = 128
+FIXED = 16 * 2**20  # the symbolic model and CasADi functions of a small arm (1 MiB traced at n = 4)
 
 
 def _env(name: str, default: float) -> float:
@@ -83,7 +84,7 @@ def _coefficients(n: int) -> int:
 
 def model_memory(robot) -> float:
     """Estimated peak bytes of the basis decomposition of `robot` (see the module docstring)."""
-    return float(BYTES_PER_ENTRY * _coefficients(robot.n) * _grid(robot.revolute))
+    return float(FIXED + BYTES_PER_ENTRY * _coefficients(robot.n) * _grid(robot.revolute))
 
 
 def check_model(robot) -> None:
