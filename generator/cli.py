@@ -477,8 +477,16 @@ def _demo(args: argparse.Namespace) -> int:
     return summary["status"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line, as every other bad input (argparse prints the usage, then the error)."""
+
+    def error(self, message: str):
+        print(f"zetagen: error: command line: {' '.join(message.split())} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
+    p = _Parser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
     p.add_argument("--version", action="version", version=f"zetagen {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("models", help="list the shipped robots")

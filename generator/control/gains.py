@@ -75,7 +75,9 @@ def make_gains(n: int, W=40.0, Pqq=4.0, Omega=1.0, Ptheta=1.0, dt: float = 0.01,
               _payload(payload_range, source), source)
     if isinstance(Ptheta, (int, float)) or np.ndim(Ptheta) == 0:
         _matrix(Ptheta, 1, source, "Ptheta")
-    if not (np.all(np.isfinite(g.K)) and np.all(np.isfinite(g.P12))):
+    with np.errstate(all="ignore"):  # an overflow here is the error below, not a warning
+        finite = np.all(np.isfinite(g.K)) and np.all(np.isfinite(g.P12))
+    if not finite:
         raise InputError(source, "Omega", Omega, "gains whose K = W + Pqq Omega^-1 Pqq and Pqq^-1 Omega are finite")
     if np.any(g.P12 < -1e-12 * np.abs(g.P12).max()):
         raise InputError(source, "Omega", Omega, f"P_12 = Pqq^-1 Omega with nonnegative entries (got {np.round(g.P12, 6).tolist()})")
