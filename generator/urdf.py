@@ -135,13 +135,20 @@ def _pseudo(link, source: str) -> np.ndarray:
                    [vals["ixz"], vals["iyz"], vals["izz"]]])
     T = _origin(inertial, f"{where}/inertial", source)
     R, c = T[:3, :3], T[:3, 3]
-    ic = R @ ic @ R.T  # the inertial frame's axes may be rotated (its rpy)
-    sigma_c = 0.5 * np.trace(ic) * np.eye(3) - ic  # int r r^T dm about the centre of mass
-    J = np.zeros((4, 4))
-    J[:3, :3] = sigma_c + mass * np.outer(c, c)
-    J[:3, 3] = J[3, :3] = mass * c
-    J[3, 3] = mass
+    with np.errstate(all="ignore"):  # finite inputs near 1e308 can overflow: the check below names the link
+        ic = R @ ic @ R.T  # the inertial frame's axes may be rotated (its rpy)
+        sigma_c = 0.5 * np.trace(ic) * np.eye(3) - ic  # int r r^T dm about the centre of mass
+        J = np.zeros((4, 4))
+        J[:3, :3] = sigma_c + mass * np.outer(c, c)
+        J[:3, 3] = J[3, :3] = mass * c
+        J[3, 3] = mass
+    _finite(J, f"{where}/inertial", source)
     return J
+
+
+def _finite(a: np.ndarray, where: str, source: str) -> None:
+    if not np.all(np.isfinite(a)):
+        raise InputError(source, where, "(overflows)", "values whose products (pseudo-inertia, placements) are finite doubles")
 
 
 def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
@@ -203,14 +210,17 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
         stack = [(link, T)]  # depth-first without recursion: a subtree may be thousands of links deep
         while stack:
             at, Ta = stack.pop()
-            J = J + Ta @ _pseudo(links[at], source) @ Ta.T
+            with np.errstate(all="ignore"):
+                J = J + Ta @ _pseudo(links[at], source) @ Ta.T
+            _finite(J, f"link[{at}]/inertial", source)
             for jn in children.get(at, []):
                 if jn in on_chain:
                     continue
                 if joint_type(jn) != "fixed" and not lock:
                     raise InputError(source, f"joint[{jn}]", joints[jn].get("type"),
                                      f"fixed: a moving joint branching off the chain at link {at} is not a serial arm")
-                stack.append((joints[jn].find("child").get("link"), Ta @ _origin(joints[jn], f"joint[{jn}]", source)))
+                with np.errstate(all="ignore"):  # an overflow shows in J, checked above
+                    stack.append((joints[jn].find("child").get("link"), Ta @ _origin(joints[jn], f"joint[{jn}]", source)))
         return J
 
     out_joints = []
@@ -225,7 +235,8 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
             raise InputError(source, f"joint[{jn}]/mimic", el.find("mimic").get("joint"), "no mimic joints on the chain")
         last = k == len(chain) - 1
         if t == "fixed":
-            pending = pending @ T
+            with np.errstate(all="ignore"):  # an overflow is caught where the placement is used
+                pending = pending @ T
             if current is not None:
                 current["J"] = current["J"] + rigid(child, pending, last)
             continue
@@ -247,7 +258,9 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
         dyn = el.find("dynamics")
         if dyn is not None:
             damping = _attr(dyn, "damping", f"joint[{jn}]/dynamics", source, 0.0)
-        placement = pending @ T
+        with np.errstate(all="ignore"):
+            placement = pending @ T
+        _finite(placement, f"joint[{jn}]/origin", source)
         pending = np.eye(4)
         current = {"name": jn, "kind": kind, "placement": placement, "axis": axis, "limits": (lo, hi, vel, effort),
                    "damping": damping, "J": rigid(child, np.eye(4), last)}

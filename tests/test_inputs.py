@@ -403,3 +403,12 @@ def test_cli_is_one_line_in_a_real_process(tmp_path):
     r = subprocess.run([sys.executable, "-m", "generator", "simulate", "planar2", "--law", "exact", "--gains", str(p)],
                        capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300)
     assert r.returncode == 2 and r.stderr == f"zetagen: error: {p}: W = '40': expected a number, 2 diagonal entries or 2 rows of 2 numbers\n"
+
+
+def test_urdf_values_that_overflow_are_named(tmp_path):
+    """Finite attributes whose products overflow (a 1e300 kg link 1e10 m off its frame) are an error naming the link."""
+    p = write(tmp_path, "a.urdf", URDF.format(base="base", tip="tip", velocity="2", extra="")
+              .replace('<origin xyz="0.1 0 0"/><mass value="2"/>', '<origin xyz="1e10 0 0"/><mass value="1e300"/>'))
+    with pytest.raises(InputError) as e:
+        urdf_to_toml(p)
+    assert "(overflows)" in one_line(e.value, str(p), "link[l1]/inertial")
