@@ -7,13 +7,16 @@ building, which `exact_model` compares with its limit.
 The arms are all-revolute with DH twists of 0.7 rad and offsets of 0.1 m, and every inertial
 parameter nonzero, so that no term cancels by symmetry: the largest basis an n-joint arm can have.
 
-    python benchmarks/joint_memory.py [--joints 2 3 4 5 6 7]
+    python benchmarks/joint_memory.py [--joints 2 3 4 5 6 7] [--write]
+
+--write puts the table into docs/cli.md (its block joint-memory).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import platform
 import subprocess
 import sys
 import tempfile
@@ -61,14 +64,38 @@ def measure(n: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--joints", type=int, nargs="+", default=[2, 3, 4, 5, 6, 7])
+    ap.add_argument("--write", action="store_true", help="write the table into docs/cli.md")
     args = ap.parse_args()
-    print("| n | p | r | build s | peak RSS MiB | of which the build | estimate MiB |")
-    print("|---|---|---|---|---|---|---|")
+    lines = ["| joints n | basis size p | coefficients r | build (s) | peak RSS (MiB) | of which the build (MiB) | estimate (MiB) |",
+             "|---|---|---|---|---|---|---|"]
+    print("\n".join(lines), flush=True)
+    measure_cache = {}
     for n in args.joints:
-        r = measure(n)
-        print(f"| {r['n']} | {r['p']} | {r['r']} | {r['seconds']:.1f} | {r['peak_rss'] / 2**20:.0f} | "
-              f"{(r['peak_rss'] - r['base_rss']) / 2**20:.0f} | {r['estimate'] / 2**20:.0f} |",
-              flush=True)
+        r = measure_cache[n] = measure(n)
+        lines.append(f"| {r['n']} | {r['p']} | {r['r']} | {r['seconds']:.1f} | {r['peak_rss'] / 2**20:.0f} | "
+                     f"{(r['peak_rss'] - r['base_rss']) / 2**20:.0f} | {r['estimate'] / 2**20:.0f} |")
+        print(lines[-1], flush=True)
+    rows = [measure_cache[n] for n in args.joints]
+    tail = [f"p = 5^(n-1) - 2 in every row: {all(r['p'] == 5 ** (r['n'] - 1) - 2 for r in rows)}."]
+    if len(rows) >= 2:
+        a, b = rows[-2], rows[-1]
+        tail.append(f"From {a['n']} to {b['n']} joints the build's memory grows {(b['peak_rss'] - b['base_rss']) / (a['peak_rss'] - a['base_rss']):.1f}-fold "
+                    f"and its time {b['seconds'] / a['seconds']:.1f}-fold.")
+    sys.path.insert(0, str(ROOT))
+    from generator.limits import model_memory
+    from generator.robot import parse_robot
+
+    more = [(k, model_memory(parse_robot(arm(k).encode(), "x")) / 2**30) for k in range(args.joints[-1] + 1, args.joints[-1] + 4)]
+    tail.append("Estimated without building: " + ", ".join(f"{k} joints {gib:.3g} GiB" for k, gib in more) + ".")
+    print("\n".join(tail))
+    lines += ["", " ".join(tail)]
+    if args.write:
+        sys.path.insert(0, str(ROOT))
+        from benchmarks.docgen import write_blocks
+
+        cpu = os.cpu_count()
+        write_blocks("cli.md", {"joint-memory": "\n".join(lines) + f"\n\nMeasured on {cpu} cores, one arm at a time, "
+                                f"{platform.python_implementation()} {platform.python_version()}.\n"})
 
 
 if __name__ == "__main__":
