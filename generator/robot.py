@@ -35,6 +35,9 @@ from .errors import InputError
 __all__ = ["Joint", "Body", "Robot", "load_robot", "shipped_robots"]
 
 JOINT_TYPES = ("revolute", "prismatic")
+# Read at most this many joints: the friction matrix is checked as n x n (eigenvalues, O(n^3)); the exact
+# model's memory estimate (generator.limits, $ZETAGEN_MAX_MEMORY) refuses arms far smaller than this.
+MAX_JOINTS = 100
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -249,6 +252,9 @@ class _Parser:
         joints_doc = doc["joints"]
         if not isinstance(joints_doc, list) or not joints_doc or not all(isinstance(j, dict) for j in joints_doc):
             raise self.err("joints", joints_doc, "one or more [[joints]] tables")
+        if len(joints_doc) > MAX_JOINTS:
+            raise self.err("joints", f"{len(joints_doc)} joints", f"at most {MAX_JOINTS} joints (the exact model of far fewer "
+                           f"already exceeds any memory: see zetagen's docs/cli.md, input checks and limits)")
         joints, links, frames = [], [], []
         seen: dict[str, int] = {}
         prev_frame = np.eye(4)  # F_{i-1} in B_{i-1}; the base frame for i = 1

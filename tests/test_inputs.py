@@ -412,3 +412,11 @@ def test_urdf_values_that_overflow_are_named(tmp_path):
     with pytest.raises(InputError) as e:
         urdf_to_toml(p)
     assert "(overflows)" in one_line(e.value, str(p), "link[l1]/inertial")
+
+
+def test_thousands_of_joints_refused_while_reading(tmp_path):
+    """1000 joints: refused by the reader, before the 1000 x 1000 friction matrix and its eigenvalues."""
+    p = write(tmp_path, "a.toml", arm(1000))
+    with pytest.raises(InputError) as e:
+        load_robot(p)
+    assert "at most 100 joints" in one_line(e.value, str(p), "joints")
