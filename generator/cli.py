@@ -94,14 +94,20 @@ def _gains(args: argparse.Namespace, n: int):
     return g
 
 
-def _bounded(traj, g, t_final: float | None = None, field: str = "--dt") -> None:
-    """Refuse a closed-loop run of more controller steps than limits.max_samples() before it starts."""
+def _bounded(args: argparse.Namespace, traj, g, t_final: float | None = None) -> None:
+    """Refuse a closed-loop run of more controller steps than limits.max_samples() before it starts.
+
+    Named: --t-final when given, else T_s where it came from (--dt, the gains file's dt, or the default)."""
     from .limits import check_samples
 
+    if t_final is not None:
+        source, field, value = "command line", "--t-final", t_final
+    elif getattr(args, "dt", None) is not None or not getattr(args, "gains", None):
+        source, field, value = "command line", "--dt", g.dt
+    else:
+        source, field, value = g.source, "dt", g.dt
     t = float(traj.tf) if t_final is None else t_final
-    value = g.dt if field == "--dt" else t
-    check_samples(t, g.dt, "command line" if field != "--dt" or g.source == "gains" else g.source, field, value,
-                  f"controller steps at T_s = {g.dt:g} s in the closed loop")
+    check_samples(t, g.dt, source, field, value, f"controller steps at T_s = {g.dt:g} s in the closed loop")
 
 
 def _trajectory_for(m, name):
@@ -139,9 +145,9 @@ def _simulate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--initial-error", args.initial_error, "a number >= 0 (rad)")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
-    _bounded(traj, g)
+    _bounded(args, traj, g)
     if args.t_final is not None:
-        _bounded(traj, g, args.t_final, "--t-final")
+        _bounded(args, traj, g, args.t_final)
     payload = 1.0 if args.payload is None else args.payload
     law = make_law(args.law, m, g, traj, args.zeta, args.initial_error, boundary_layer=args.boundary_layer)
     from .control.factory import tube_note
@@ -250,7 +256,7 @@ def _generate(args: argparse.Namespace) -> None:
     traj = None if args.workspace else _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
     if traj is not None:
-        _bounded(traj, g)  # verify runs the closed loop along it
+        _bounded(args, traj, g)  # verify runs the closed loop along it
     if args.boundary_layer is not None or args.payload_range is not None:
         from .control import make_gains
 
@@ -360,7 +366,7 @@ def _pareto(args: argparse.Namespace) -> None:
         raise InputError("command line", "--initial-error", args.initial_error, "a bound on |q_e(0)| >= 0 in rad")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
-    _bounded(traj, g)
+    _bounded(args, traj, g)
     thresholds = None
     if args.thresholds is not None:
         try:
@@ -450,7 +456,7 @@ def _ops(args: argparse.Namespace) -> None:
             raise InputError("command line", "--zetas", args.zetas, f"comma-separated integers in 1..{m.p} (p for {m.robot.name})")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n)
-    _bounded(traj, g)
+    _bounded(args, traj, g)
     result = ops_sweep(m, traj, g, zetas=zetas)
     if args.json:
         sys.stdout.write(json.dumps(result, indent=2, default=float) + "\n")

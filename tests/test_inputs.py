@@ -420,3 +420,9 @@ def test_thousands_of_joints_refused_while_reading(tmp_path):
     with pytest.raises(InputError) as e:
         load_robot(p)
     assert "at most 100 joints" in one_line(e.value, str(p), "joints")
+
+
+def test_too_many_steps_named_where_the_period_came_from(tmp_path, capsys):
+    p = write(tmp_path, "g.toml", "dt = 1e-8\n")  # a valid period, but 4e8 steps along planar2's 4 s
+    line = cli(capsys, "simulate", "planar2", "--law", "exact", "--gains", str(p))
+    assert line.startswith(f"zetagen: error: {p}: dt = 1e-08: expected at most 1e+07 controller steps at T_s = 1e-08 s")
