@@ -66,17 +66,17 @@ def main() -> None:
     ap.add_argument("--joints", type=int, nargs="+", default=[2, 3, 4, 5, 6, 7])
     ap.add_argument("--write", action="store_true", help="write the table into docs/cli.md")
     args = ap.parse_args()
-    lines = ["| joints n | basis size p | coefficients r | build (s) | peak RSS (MiB) | of which the build (MiB) | estimate (MiB) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| joints n | basis size p | p / 5^(n-1) | coefficients r | build (s) | peak RSS (MiB) | of which the build (MiB) | estimate (MiB) |",
+             "|---|---|---|---|---|---|---|---|"]
     print("\n".join(lines), flush=True)
     measure_cache = {}
     for n in args.joints:
         r = measure_cache[n] = measure(n)
-        lines.append(f"| {r['n']} | {r['p']} | {r['r']} | {r['seconds']:.1f} | {r['peak_rss'] / 2**20:.0f} | "
+        lines.append(f"| {r['n']} | {r['p']} | {r['p'] / 5 ** (r['n'] - 1):.4f} | {r['r']} | {r['seconds']:.1f} | {r['peak_rss'] / 2**20:.0f} | "
                      f"{(r['peak_rss'] - r['base_rss']) / 2**20:.0f} | {r['estimate'] / 2**20:.0f} |")
         print(lines[-1], flush=True)
     rows = [measure_cache[n] for n in args.joints]
-    tail = [f"p = 5^(n-1) - 2 in every row: {all(r['p'] == 5 ** (r['n'] - 1) - 2 for r in rows)}."]
+    tail = []
     if len(rows) >= 2:
         a, b = rows[-2], rows[-1]
         tail.append(f"From {a['n']} to {b['n']} joints the build's memory grows {(b['peak_rss'] - b['base_rss']) / (a['peak_rss'] - a['base_rss']):.1f}-fold "
@@ -94,7 +94,7 @@ def main() -> None:
         from benchmarks.docgen import write_blocks
 
         cpu = os.cpu_count()
-        write_blocks("cli.md", {"joint-memory": "\n".join(lines) + f"\n\nMeasured on {cpu} cores, one arm at a time, "
+        write_blocks("cli.md", {"joint-memory": "\n".join(lines) + f"\n\nMeasured on {cpu} cores shared with other jobs (the times vary with the load), one arm at a time, "
                                 f"{platform.python_implementation()} {platform.python_version()}.\n"})
 
 

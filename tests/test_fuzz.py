@@ -85,7 +85,24 @@ VALUES = st.recursive(LEAVES, lambda inner: st.one_of(st.lists(inner, max_size=4
                       max_leaves=10)
 
 
+class Deep:
+    """Arrays or inline tables nested `depth` deep around 1, written without recursing (depths past Python's limit)."""
+
+    def __init__(self, depth: int, table: bool) -> None:
+        self.depth, self.table = depth, table
+
+    def toml(self) -> str:
+        return ("{ a = " * self.depth + "1" + " }" * self.depth) if self.table else ("[" * self.depth + "1" + "]" * self.depth)
+
+
+# The issue's hostile values, drawn on their own so that every reader meets them often
+SPECIAL = st.one_of(st.sampled_from([10**401, -(10**401), 2**1024, 5e-324, -5e-324, 1e300, 1e-300, float("nan"), float("inf"), "40", True, False, ""]),
+                    st.builds(Deep, st.sampled_from([33, 200, 1500]), st.booleans()))
+
+
 def toml_value(v) -> str:
+    if isinstance(v, Deep):
+        return v.toml()
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -123,9 +140,11 @@ def mutated(draw, doc: dict, numbers_near=st.floats(min_value=-5.0, max_value=5.
         for k in where[:-1]:
             parent = parent[k]
         key = where[-1]
-        action = draw(st.sampled_from(["near", "near", "any", "drop", "add"]))
+        action = draw(st.sampled_from(["near", "near", "any", "special", "drop", "add"]))
         if action == "near" and isinstance(parent[key], (int, float)) and not isinstance(parent[key], bool):
             parent[key] = draw(numbers_near)
+        elif action == "special":
+            parent[key] = draw(SPECIAL)
         elif action == "drop":
             del parent[key]
         elif action == "add" and isinstance(parent, dict):
@@ -159,7 +178,7 @@ def test_robot_reader_bytes(data):
 
 
 GAINS_KEYS = ["W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range"]
-GAIN_VALUES = st.one_of(VALUES, st.lists(NUMBERS, min_size=2, max_size=2), st.lists(st.lists(NUMBERS, min_size=2, max_size=2), min_size=2, max_size=2),
+GAIN_VALUES = st.one_of(VALUES, SPECIAL, st.lists(NUMBERS, min_size=2, max_size=2), st.lists(st.lists(NUMBERS, min_size=2, max_size=2), min_size=2, max_size=2),
                         st.floats(min_value=0.1, max_value=100.0), st.lists(st.floats(min_value=0.1, max_value=10.0), min_size=2, max_size=2))
 
 
