@@ -11,8 +11,8 @@ Two inputs decide how much a run costs, and both are checked before anything is 
   revolute joint after the first (3 per prismatic one) and keeps a series of up to that many
   basis functions for each of the r = n(n+1)/2 + n^2(n+1)/2 + n coefficients, so its memory
   grows as r x 5^(n-1). `model_memory` estimates it as FIXED + BYTES_PER_ENTRY x r x grid
-  (benchmarks/joint_memory.py measures p, the time and the peak memory for n = 2..7 against
-  it); `exact_model` refuses a robot whose estimate exceeds `max_memory()`: $ZETAGEN_MAX_MEMORY
+  (benchmarks/joint_memory.py measures p, the time and the peak memory for n = 2..8 against
+  it, docs/cli.md); `exact_model` refuses a robot whose estimate exceeds `max_memory()`: $ZETAGEN_MAX_MEMORY
   (bytes), default half the machine's physical memory.
 """
 from __future__ import annotations
