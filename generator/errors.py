@@ -17,7 +17,7 @@ class InputError(ValueError):
         self.value = value
         self.expected = expected
         shown = _short(value)
-        super().__init__(f"{_line(self.source, 200)}: {_line(field, 120)} = {shown}: expected {_line(expected, 100_000)}")
+        super().__init__(f"{_line(self.source, 1000)}: {_line(field, 400)} = {shown}: expected {_line(expected, 100_000)}")
 
 
 def _line(text: Any, limit: int) -> str:
