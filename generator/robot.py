@@ -333,10 +333,12 @@ class _Parser:
             if "axis" not in jd:
                 raise self.err(f"{f}.axis", "(missing)", "a joint axis [x, y, z] with origin")
             axis = self.vector(jd["axis"], f"{f}.axis", 3)
-            norm = np.linalg.norm(axis)
-            if norm < 1e-9:
+            big = np.abs(axis).max()
+            unit = axis / big if big > 0 else axis  # scaled first: |[1e300, 1e300, 0]| overflows to inf, giving a zero axis
+            norm = big * np.linalg.norm(unit)
+            if not norm >= 1e-9:
                 raise self.err(f"{f}.axis", axis.tolist(), "a nonzero vector")
-            axis = axis / norm
+            axis = unit / np.linalg.norm(unit)
             pre, after = geometry.transform(geometry.rpy(*r), xyz), np.eye(4)
 
         lim = jd["limits"]

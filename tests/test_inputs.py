@@ -426,3 +426,10 @@ def test_too_many_steps_named_where_the_period_came_from(tmp_path, capsys):
     p = write(tmp_path, "g.toml", "dt = 1e-8\n")  # a valid period, but 4e8 steps along planar2's 4 s
     line = cli(capsys, "simulate", "planar2", "--law", "exact", "--gains", str(p))
     assert line.startswith(f"zetagen: error: {p}: dt = 1e-08: expected at most 1e+07 controller steps at T_s = 1e-08 s")
+
+
+def test_a_huge_axis_is_a_direction(tmp_path):
+    """axis = [1e300, 1e300, 0] is the unit vector [1, 1, 0] / sqrt 2, not zero (its norm overflows; found by the fuzz)."""
+    text = ROBOT.replace("axis = [0.0, 0.0, 1.0]", "axis = [1e300, 1e300, 0.0]", 1)
+    robot = parse_robot(text.encode(), "r.toml")
+    assert np.allclose(robot.joints[0].axis, [2**-0.5, 2**-0.5, 0.0], rtol=0, atol=2**-52)  # one division and one sqrt
