@@ -364,7 +364,8 @@ def _toml(text: str, src: str, name: str) -> Trajectory:
         knots = np.concatenate([[0.0], np.cumsum(dur)])
         limits.check_samples(float(knots[-1]), _MAX_STEP, src, "durations", f"{float(knots[-1]):g} s in all", _CHECKED)
         zero = np.zeros_like(wp)
-        curve: Callable[[np.ndarray], Samples] = _Hermite.build(knots, wp, zero, zero)
+        with np.errstate(all="ignore"):  # an overflow is the error _finite raises
+            curve: Callable[[np.ndarray], Samples] = _Hermite.build(knots, wp, zero, zero)
         n, tf, breaks = wp.shape[1], float(knots[-1]), knots
     else:
         if ("omega" in doc) == ("period" in doc):
@@ -392,7 +393,21 @@ def _toml(text: str, src: str, name: str) -> Trajectory:
         tf = validate.step(src, doc["tf"], "tf", "a duration")
         limits.check_samples(tf, _MAX_STEP, src, "tf", doc["tf"], _CHECKED)
         curve, breaks = _Fourier(omega, _frozen(q0v), _frozen(a), _frozen(b)), np.array([0.0, tf])
+    _finite(curve, src, "waypoints" if kind == "quintic" else "a")
     return Trajectory(name, src, kind, n, tf, description, robot, _frozen(breaks), curve)
+
+
+def _finite(curve, src: str, field_: str) -> None:
+    """Raise unless q, qd and qdd stay finite doubles everywhere (finite inputs can overflow: 1e300 rad in 1 s)."""
+    with np.errstate(all="ignore"):
+        if isinstance(curve, _Fourier):
+            w = curve.omega * np.arange(1, curve.a.shape[1] + 1)
+            R = np.hypot(curve.a, curve.b)
+            sups = [(R * w ** (r - 1.0)).sum(axis=1) + (np.abs(curve.q0) if r == 0 else 0.0) for r in (0, 1, 2)]
+        else:
+            sups = [curve.sup(r) for r in (0, 1, 2)] if np.all(np.isfinite(curve.coef)) else [np.array([np.inf])]
+    if not all(np.all(np.isfinite(x)) for x in sups):
+        raise InputError(src, field_, "(values that overflow)", "a trajectory whose q, qd and qdd are finite doubles")
 
 
 def _csv(text: str, src: str, name: str) -> Trajectory:
@@ -432,5 +447,7 @@ def _csv(text: str, src: str, name: str) -> Trajectory:
                              f"a time at least {validate.MIN_STEP:g} s after {float(t[i - 1])!r} s (strictly increasing)")
     limits.check_samples(float(t[-1]), _MAX_STEP, src, f"line {where[-1]}, t", float(t[-1]), _CHECKED)
     q, qd, qdd = data[:, 1 : 1 + n], data[:, 1 + n : 1 + 2 * n], data[:, 1 + 2 * n :]
-    curve = _Hermite.build(t, q, qd, qdd)
+    with np.errstate(all="ignore"):  # an overflow is the error _finite raises
+        curve = _Hermite.build(t, q, qd, qdd)
+    _finite(curve, src, "samples")
     return Trajectory(name, src, "csv", n, float(t[-1]), "", None, _frozen(t), curve)

@@ -164,11 +164,26 @@ ROBOT_DOCS.append(tomllib.loads((ROOT / "tests/test_robot_errors.py").read_text(
 
 # --------------------------------------------------------------------------- the readers
 
+def sound_robot(r):
+    """What every accepted robot satisfies, whatever the file said: finite arrays, unit axes, ordered limits."""
+    import numpy as np
+
+    for j in r.joints:
+        assert np.all(np.isfinite(j.placement)) and abs(np.linalg.norm(j.axis) - 1.0) <= 4 * 2**-52, (j.name, j.axis)
+        lo, hi = j.position_limits
+        assert math.isfinite(lo) and math.isfinite(hi) and lo < hi and 0 < j.velocity_limit < math.inf
+        assert 0 < j.acceleration_limit < math.inf and 0 <= j.armature < math.inf
+    for b in r.links:
+        assert np.all(np.isfinite(b.pseudo))
+    assert np.all(np.isfinite(r.gravity)) and np.all(np.isfinite(r.viscous_friction))
+    return r
+
+
 @settings(PROFILE)
 @given(doc=st.sampled_from(ROBOT_DOCS).flatmap(mutated))
 def test_robot_reader(doc):
     text = toml_document(doc)
-    judged("robot TOML", "fuzz.toml", lambda: parse_robot(text.encode(), "fuzz.toml"))
+    judged("robot TOML", "fuzz.toml", lambda: sound_robot(parse_robot(text.encode(), "fuzz.toml")))
 
 
 @settings(PROFILE, max_examples=max(50, PROFILE.max_examples // 3))
@@ -190,8 +205,13 @@ def test_gains_reader(workdir, doc, raw):
     p.write_bytes(raw if raw is not None else toml_document(doc).encode())
 
     def load():
+        import numpy as np
+
         g = load_gains(p, 2)
         g.Ptheta(5)  # an adaptive law's size: P_theta is validated when a law sizes it
+        for m in (g.W, g.Pqq, g.Omega, g.K, g.P12):  # accepted gains are finite, and W, Pqq, Omega positive definite
+            assert np.all(np.isfinite(m))
+        assert min(np.linalg.eigvalsh(m).min() for m in (g.W, g.Pqq, g.Omega)) > 0 and 0 < g.dt <= 1
         return g
 
     judged("gains TOML", str(p), load)
@@ -203,6 +223,10 @@ PLANAR2 = load_robot("planar2")
 
 
 def check_fit(traj):
+    import numpy as np
+
+    for x in traj.sample(np.array([0.0, traj.tf / 3, traj.tf])):  # an accepted trajectory has finite samples
+        assert np.all(np.isfinite(x))
     if traj.n == PLANAR2.n:  # the limit check too: it samples the trajectory every 1 ms
         traj.check(PLANAR2)
     return traj
@@ -306,7 +330,7 @@ def test_urdf_reader(workdir, case):
     def load():
         toml = urdf_to_toml(p, base, tip)
         # what the importer writes must read back as TOML and give the robot (or a one-line error about it)
-        return parse_robot(toml.encode(), f"{p} (imported)")
+        return sound_robot(parse_robot(toml.encode(), f"{p} (imported)"))
 
     judged("URDF", str(p), load)
 

@@ -279,12 +279,29 @@ def test_equal_waypoints_shortest_duration_is_a_rest(tmp_path, capsys):
     assert "zeta" in capsys.readouterr().out.lower()
 
 
-def test_non_finite_samples_fail_the_limit_check(tmp_path):
-    """An overflowing spline (1e300 rad over 1 s: qdd = inf) is a limit violation, not silently within (nan < x is False)."""
-    p = write(tmp_path, "t.csv", "t,q1,q2,qd1,qd2,qdd1,qdd2\n0,0,0,0,0,0,0\n1,1e300,0,0,0,0,0\n")
+@pytest.mark.parametrize("name, text, field", [
+    ("t.csv", "t,q1,q2,qd1,qd2,qdd1,qdd2\n0,0,0,0,0,0,0\n1,1e308,0,0,0,0,0\n", "samples"),
+    ("t.toml", 'kind = "quintic"\nwaypoints = [[0.0], [1e308]]\ndurations = [1e-9]\n', "waypoints"),
+    ("t.toml", 'kind = "fourier"\nomega = 3000.0\nq0 = [0.0]\na = [[1e306]]\nb = [[0.0]]\ntf = 1.0\n', "a"),
+])
+def test_overflowing_trajectories_refused_when_read(tmp_path, name, text, field):
+    """Finite inputs whose spline or series overflows (10 x 1e308 rad; 1e306 x 3000 rad/s^2) are refused when read."""
+    p = write(tmp_path, name, text)
     with pytest.raises(InputError) as e:
-        load_trajectory(p, load_robot("planar2"))
-    assert "(joints[1]) position at t = " in one_line(e.value, str(p))
+        load_trajectory(p)
+    assert "finite doubles" in one_line(e.value, str(p), field)
+
+
+def test_nan_samples_fail_the_limit_check():
+    """The limit check counts nan as outside the limits (nan < x and nan > x are both False)."""
+    from generator.trajectory import _Hermite
+
+    traj = parse_trajectory(b'kind = "quintic"\nwaypoints = [[0.0, 0.0], [0.1, 0.1]]\ndurations = [1.0]\n', "t.toml", "t", "toml")
+    nan = _Hermite.build(np.array([0.0, 1.0]), np.array([[0.0, 0.0], [np.nan, 0.0]]), np.zeros((2, 2)), np.zeros((2, 2)))
+    object.__setattr__(traj, "_curve", nan)
+    with pytest.raises(InputError) as e:
+        traj.check(load_robot("planar2"))
+    assert "(joints[1]) position at t = " in one_line(e.value, "t.toml")
 
 
 # --------------------------------------------------------------------------- URDF
