@@ -450,3 +450,12 @@ def test_a_huge_axis_is_a_direction(tmp_path):
     text = ROBOT.replace("axis = [0.0, 0.0, 1.0]", "axis = [1e300, 1e300, 0.0]", 1)
     robot = parse_robot(text.encode(), "r.toml")
     assert np.allclose(robot.joints[0].axis, [2**-0.5, 2**-0.5, 0.0], rtol=0, atol=2**-52)  # one division and one sqrt
+
+
+@pytest.mark.parametrize("text", ["Ptheta = [[], 0]\n", "Ptheta = []\n", 'Ptheta = [1.0, "2"]\n', "Ptheta = [[1.0, 0.0], [0.0]]\n"])
+def test_ptheta_checked_when_read(tmp_path, text):
+    """P_theta's size comes with the law, but a malformed one is refused when read ([[], 0] raised numpy's ValueError: found by the fuzz)."""
+    p = write(tmp_path, "g.toml", text)
+    with pytest.raises(InputError) as e:
+        load_gains(p, 2)
+    one_line(e.value, str(p))

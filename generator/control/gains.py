@@ -73,8 +73,9 @@ def make_gains(n: int, W=40.0, Pqq=4.0, Omega=1.0, Ptheta=1.0, dt: float = 0.01,
     g = Gains(_matrix(W, n, source, "W"), _matrix(Pqq, n, source, "Pqq"), _matrix(Omega, n, source, "Omega"), Ptheta,
               _period(dt, source), None if boundary_layer is None else _positive(boundary_layer, source, "boundary_layer"),
               _payload(payload_range, source), source)
-    if isinstance(Ptheta, (int, float)) or np.ndim(Ptheta) == 0:
-        _matrix(Ptheta, 1, source, "Ptheta")
+    # P_theta's size is each adaptive law's parameter count (Gains.Ptheta); its values are checked now
+    spec = Ptheta.tolist() if isinstance(Ptheta, np.ndarray) else list(Ptheta) if isinstance(Ptheta, tuple) else Ptheta
+    _matrix(spec, len(spec) if isinstance(spec, list) and spec else 1, source, "Ptheta")
     with np.errstate(all="ignore"):  # an overflow here is the error below, not a warning
         finite = np.all(np.isfinite(g.K)) and np.all(np.isfinite(g.P12))
     if not finite:
