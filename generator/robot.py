@@ -259,7 +259,8 @@ class _Parser:
         seen: dict[str, int] = {}
         prev_frame = np.eye(4)  # F_{i-1} in B_{i-1}; the base frame for i = 1
         for i, jd in enumerate(joints_doc, start=1):
-            joint, body, frame = self.joint(jd, f"joints[{i}]", prev_frame)
+            with np.errstate(all="ignore"):  # an overflow is reported by self.finite below, not as a warning
+                joint, body, frame = self.joint(jd, f"joints[{i}]", prev_frame)
             if joint.name in seen:
                 raise self.err(f"joints[{i}].name", joint.name, f"a name not already used by joints[{seen[joint.name]}]")
             seen[joint.name] = i
@@ -276,7 +277,9 @@ class _Parser:
 
         payload = None
         if "payload" in doc:
-            payload = self.payload(doc["payload"], "payload").transformed(frames[-1])
+            with np.errstate(all="ignore"):
+                payload = self.payload(doc["payload"], "payload").transformed(frames[-1])
+        self.finite(joints, links, payload)
         return Robot(
             name=name,
             description=description,
@@ -289,6 +292,17 @@ class _Parser:
             viscous_friction=_frozen(friction),
             digest=digest,
         )
+
+    def finite(self, joints: list[Joint], links: list[Body], payload: Body | None) -> None:
+        """Finite numbers can give an infinite product (m c c^T with c = 1e200, a 1e300 m placement rotated):
+        whatever the file's ranges, every placement and pseudo-inertia must be a finite double."""
+        for i, (j, b) in enumerate(zip(joints, links), start=1):
+            if not np.all(np.isfinite(j.placement)):
+                raise self.err(f"joints[{i}]", "(placement overflows)", "a placement whose entries are finite doubles")
+            if not np.all(np.isfinite(b.pseudo)):
+                raise self.err(f"joints[{i}].link", "(inertia overflows)", "mass, centre of mass and inertia whose pseudo-inertia is finite")
+        if payload is not None and not np.all(np.isfinite(payload.pseudo)):
+            raise self.err("payload", "(inertia overflows)", "mass, centre of mass and inertia whose pseudo-inertia is finite")
 
     def joint(self, jd: dict, f: str, prev_frame: np.ndarray) -> tuple[Joint, Body, np.ndarray]:
         allowed = {"name", "type", "dh", "mdh", "origin", "axis", "limits", "armature", "link"}

@@ -459,3 +459,18 @@ def test_ptheta_checked_when_read(tmp_path, text):
     with pytest.raises(InputError) as e:
         load_gains(p, 2)
     one_line(e.value, str(p))
+
+
+@pytest.mark.parametrize("old, new, field", [
+    ("com = [0.5, 0.0, 0.0]", "com = [1e200, 0.0, 0.0]", "joints[1].link"),  # m c c^T = 1e400
+    ("0.0833333333333333, 0.0, 0.0, 0.0] }\n", "0.0833333333333333, 0.0, 0.0, 0.0] }\n[payload]\nmass = 1e300\ncom = [1e10, 0.0, 0.0]\n",
+     "payload"),  # the last link's line: m c c^T = 1e320
+])
+def test_robot_values_that_overflow_are_named(tmp_path, capsys, old, new, field):
+    """Finite values whose products overflow were accepted as inf/nan inertias (found by the fuzz); now one line, no warning."""
+    text = ROBOT.replace(old, new, 1) if field != "payload" else ROBOT[::-1].replace(old[::-1], new[::-1], 1)[::-1]
+    p = write(tmp_path, "r.toml", text)
+    with pytest.raises(InputError) as e:
+        load_robot(p)
+    assert "overflows" in one_line(e.value, str(p), field)
+    assert "Warning" not in cli(capsys, "inspect", str(p))
