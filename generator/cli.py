@@ -87,8 +87,10 @@ def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
     what no --gains gives) or `designed` (`control.design` for --dt and --settle along the trajectory)."""
     from .control import load_gains, make_gains
 
-    if args.dt is not None and not args.dt > 0:
-        raise InputError("command line", "--dt", args.dt, "a positive sampling period in s")
+    from .control.gains import _period
+
+    if args.dt is not None:
+        _period(args.dt, "command line", "--dt")
     if args.gains == "designed":
         if traj is None:
             raise InputError("command line", "--gains", "designed", "a trajectory to design along (not --workspace)")
@@ -106,8 +108,10 @@ def _designed(args: argparse.Namespace, m, traj):
     settle = 1.0 if settle is None else settle
     if not 0 < settle < float("inf"):
         raise InputError("command line", "--settle", settle, "a settling time > 0 in s")
-    if args.dt is not None and not 0 < args.dt < float("inf"):
-        raise InputError("command line", "--dt", args.dt, "a positive sampling period in s")
+    if args.dt is not None:
+        from .control.gains import _period
+
+        _period(args.dt, "command line", "--dt")
     return design(m, traj, 0.01 if args.dt is None else args.dt, settle)
 
 
@@ -131,6 +135,22 @@ def _gains_command(args: argparse.Namespace) -> None:
         args.write.write_text(a.toml())
     if not a.passed:
         raise SystemExit(1)
+
+
+def _bounded(args: argparse.Namespace, traj, g, t_final: float | None = None) -> None:
+    """Refuse a closed-loop run of more controller steps than limits.max_samples() before it starts.
+
+    Named: --t-final when given, else T_s where it came from (--dt, the gains file's dt, or the default)."""
+    from .limits import check_samples
+
+    if t_final is not None:
+        source, field, value = "command line", "--t-final", t_final
+    elif getattr(args, "dt", None) is not None or not getattr(args, "gains", None):
+        source, field, value = "command line", "--dt", g.dt
+    else:
+        source, field, value = g.source, "dt", g.dt
+    t = float(traj.tf) if t_final is None else t_final
+    check_samples(t, g.dt, source, field, value, f"controller steps at T_s = {g.dt:g} s in the closed loop")
 
 
 def _trajectory_for(m, name):
@@ -168,6 +188,9 @@ def _simulate(args: argparse.Namespace) -> None:
         raise InputError("command line", "--initial-error", args.initial_error, "a number >= 0 (rad)")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n, m, traj)
+    _bounded(args, traj, g)
+    if args.t_final is not None:
+        _bounded(args, traj, g, args.t_final)
     payload = 1.0 if args.payload is None else args.payload
     law = make_law(args.law, m, g, traj, args.zeta, args.initial_error, boundary_layer=args.boundary_layer)
     from .control.factory import tube_note
@@ -211,6 +234,9 @@ def _paper(args: argparse.Namespace) -> None:
 
     if not args.t_final > 0:
         raise InputError("command line", "--t-final", args.t_final, "a positive number of seconds")
+    from .limits import check_samples
+
+    check_samples(args.t_final, 0.001, "command line", "--t-final", args.t_final, "controller steps at its finest T_s = 1 ms")
     out = Path(args.out)
     result = reproduce(out, t_final=args.t_final)
     (out / "reproduction.md").write_text(markdown(result))
@@ -272,6 +298,8 @@ def _generate(args: argparse.Namespace) -> None:
     prefix = check_prefix(args.prefix) if args.prefix else default_prefix(m.robot.name)
     traj = None if args.workspace else _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n, m, traj)
+    if traj is not None:
+        _bounded(args, traj, g)  # verify runs the closed loop along it
     if args.boundary_layer is not None or args.payload_range is not None:
         from .control import make_gains
 
@@ -381,6 +409,7 @@ def _pareto(args: argparse.Namespace) -> None:
         raise InputError("command line", "--initial-error", args.initial_error, "a bound on |q_e(0)| >= 0 in rad")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n, m, traj)
+    _bounded(args, traj, g)
     thresholds = None
     if args.thresholds is not None:
         try:
@@ -470,6 +499,7 @@ def _ops(args: argparse.Namespace) -> None:
             raise InputError("command line", "--zetas", args.zetas, f"comma-separated integers in 1..{m.p} (p for {m.robot.name})")
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n, m, traj)
+    _bounded(args, traj, g)
     result = ops_sweep(m, traj, g, zetas=zetas)
     if args.json:
         sys.stdout.write(json.dumps(result, indent=2, default=float) + "\n")
@@ -496,8 +526,16 @@ def _demo(args: argparse.Namespace) -> int:
     return summary["status"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line, as every other bad input (argparse prints the usage, then the error)."""
+
+    def error(self, message: str):
+        print(f"zetagen: error: command line: {' '.join(message.split())} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
+    p = _Parser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
     p.add_argument("--version", action="version", version=f"zetagen {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("models", help="list the shipped robots")

@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -30,12 +29,15 @@ from typing import Any
 
 import numpy as np
 
-from . import geometry
+from . import geometry, validate
 from .errors import InputError
 
 __all__ = ["Joint", "Body", "Robot", "load_robot", "shipped_robots"]
 
 JOINT_TYPES = ("revolute", "prismatic")
+# Read at most this many joints: the friction matrix is checked as n x n (eigenvalues, O(n^3)); the exact
+# model's memory estimate (generator.limits, $ZETAGEN_MAX_MEMORY) refuses arms far smaller than this.
+MAX_JOINTS = 100
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -183,17 +185,12 @@ def load_robot(name_or_path: str | Path, base: str | None = None, tip: str | Non
     path = Path(text)
     if not path.is_file():
         raise InputError(text, "robot", text, f"a path to a robot .toml file or a shipped name ({', '.join(shipped_robots())})")
-    return parse_robot(path.read_bytes(), str(path))
+    return parse_robot(validate.read_bytes(path, str(path), "robot file"), str(path))
 
 
 def parse_robot(data: bytes, source: str) -> Robot:
     """Parse and validate the bytes of a robot TOML file (`source` names it in errors)."""
-    try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except UnicodeDecodeError as e:
-        raise InputError(source, "(file)", f"byte {e.start}", "UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(source, "(syntax)", str(e), "valid TOML") from None
+    doc = validate.load_toml(data, source)
     return _Parser(source).robot(doc, hashlib.sha256(data).hexdigest())
 
 
@@ -217,11 +214,7 @@ class _Parser:
                 raise self.err(f"{field}.{key}" if field else key, "(missing)", "this required field")
 
     def number(self, value: Any, field: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.err(field, value, "a number")
-        if not math.isfinite(value):
-            raise self.err(field, value, "a finite number")
-        return float(value)
+        return validate.number(self.src, value, field)
 
     def vector(self, value: Any, field: str, size: int) -> np.ndarray:
         if not isinstance(value, list) or len(value) != size:
@@ -259,11 +252,15 @@ class _Parser:
         joints_doc = doc["joints"]
         if not isinstance(joints_doc, list) or not joints_doc or not all(isinstance(j, dict) for j in joints_doc):
             raise self.err("joints", joints_doc, "one or more [[joints]] tables")
+        if len(joints_doc) > MAX_JOINTS:
+            raise self.err("joints", f"{len(joints_doc)} joints", f"at most {MAX_JOINTS} joints (the exact model of far fewer "
+                           f"already exceeds any memory: see zetagen's docs/cli.md, input checks and limits)")
         joints, links, frames = [], [], []
         seen: dict[str, int] = {}
         prev_frame = np.eye(4)  # F_{i-1} in B_{i-1}; the base frame for i = 1
         for i, jd in enumerate(joints_doc, start=1):
-            joint, body, frame = self.joint(jd, f"joints[{i}]", prev_frame)
+            with np.errstate(all="ignore"):  # an overflow is reported by self.finite below, not as a warning
+                joint, body, frame = self.joint(jd, f"joints[{i}]", prev_frame)
             if joint.name in seen:
                 raise self.err(f"joints[{i}].name", joint.name, f"a name not already used by joints[{seen[joint.name]}]")
             seen[joint.name] = i
@@ -280,7 +277,9 @@ class _Parser:
 
         payload = None
         if "payload" in doc:
-            payload = self.payload(doc["payload"], "payload").transformed(frames[-1])
+            with np.errstate(all="ignore"):
+                payload = self.payload(doc["payload"], "payload").transformed(frames[-1])
+        self.finite(joints, links, payload)
         return Robot(
             name=name,
             description=description,
@@ -293,6 +292,17 @@ class _Parser:
             viscous_friction=_frozen(friction),
             digest=digest,
         )
+
+    def finite(self, joints: list[Joint], links: list[Body], payload: Body | None) -> None:
+        """Finite numbers can give an infinite product (m c c^T with c = 1e200, a 1e300 m placement rotated):
+        whatever the file's ranges, every placement and pseudo-inertia must be a finite double."""
+        for i, (j, b) in enumerate(zip(joints, links), start=1):
+            if not np.all(np.isfinite(j.placement)):
+                raise self.err(f"joints[{i}]", "(placement overflows)", "a placement whose entries are finite doubles")
+            if not np.all(np.isfinite(b.pseudo)):
+                raise self.err(f"joints[{i}].link", "(inertia overflows)", "mass, centre of mass and inertia whose pseudo-inertia is finite")
+        if payload is not None and not np.all(np.isfinite(payload.pseudo)):
+            raise self.err("payload", "(inertia overflows)", "mass, centre of mass and inertia whose pseudo-inertia is finite")
 
     def joint(self, jd: dict, f: str, prev_frame: np.ndarray) -> tuple[Joint, Body, np.ndarray]:
         allowed = {"name", "type", "dh", "mdh", "origin", "axis", "limits", "armature", "link"}
@@ -337,10 +347,12 @@ class _Parser:
             if "axis" not in jd:
                 raise self.err(f"{f}.axis", "(missing)", "a joint axis [x, y, z] with origin")
             axis = self.vector(jd["axis"], f"{f}.axis", 3)
-            norm = np.linalg.norm(axis)
-            if norm < 1e-9:
+            big = np.abs(axis).max()
+            unit = axis / big if big > 0 else axis  # scaled first: |[1e300, 1e300, 0]| overflows to inf, giving a zero axis
+            norm = big * np.linalg.norm(unit)
+            if not norm >= 1e-9:
                 raise self.err(f"{f}.axis", axis.tolist(), "a nonzero vector")
-            axis = axis / norm
+            axis = unit / np.linalg.norm(unit)
             pre, after = geometry.transform(geometry.rpy(*r), xyz), np.eye(4)
 
         lim = jd["limits"]
