@@ -55,6 +55,10 @@ CELL_TOL = 0.15  # the same over the tube of Eq. 10 and the box, whose n + 1 and
 BUDGET = 15_000_000
 TUBE_BUDGET = 40_000_000  # the tube's: its n + 1 dimensions need more cells to reach CELL_TOL (the PUMA 560 tube reaches it at 4e7, not at 1.5e7)
 BATCH = 1 / 32  # the share of the budget a round of the best-first split may take
+# A cell whose bound is below FLOOR times its row's triangle bound (sum_l |c_l| max |phi_l|) is not split
+# further, whatever was found: an error that vanishes on the domain (a joint the trajectory holds still)
+# has found = 0, and without a floor its cells would be halved until the budget is spent.
+FLOOR = 1e-9
 # Results kept per process, keyed by the content of everything a search's result depends on
 # (its class, its basis, trajectory, box or tube, its parameters, the constants above and dK):
 # generate's robust and adaptive laws, verify's rebuild and a sweep's candidates ask for the same
@@ -92,7 +96,7 @@ def _constants() -> tuple:
     """The module's tuning constants as they stand (tests and users may set them)."""
     mod = sys.modules[__name__]
     return tuple(getattr(mod, k) for k in ("BLOCK", "CACHE", "COS", "OUTER", "FIXED", "FIXED_LOCAL", "SHARED", "FACTOR",
-                                           "SMALL", "TOL", "CELL_TOL", "BUDGET", "TUBE_BUDGET", "BATCH"))
+                                           "SMALL", "TOL", "CELL_TOL", "BUDGET", "TUBE_BUDGET", "BATCH", "FLOOR"))
 
 
 def _basis_key(basis: "_Basis") -> bytes:
@@ -280,6 +284,7 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
     reach = float(np.abs(basis.freq).sum(axis=1).max() * max(1.0, float(np.max(cells.reach(0.5 * (hi - lo))[0]))))
     rnd = jets.rounding(dk, reach)
     out = np.zeros(len(found))
+    floor = FLOOR * jets.triangle(dk)
 
     def evaluate(rows, lo, hi, ub):
         """The cells' bounds (Taylor's, or their parent's if smaller: both cover them) and split weights."""
@@ -308,7 +313,7 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
 
     def retire(rows, ub):
         """Record the cells that need no split; the mask of those that do."""
-        open_ = ub > (1.0 + tol) * found[rows]
+        open_ = (ub > (1.0 + tol) * found[rows]) & (ub > floor[rows])
         np.maximum.at(out, rows[~open_], ub[~open_])
         return open_
 
