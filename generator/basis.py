@@ -183,11 +183,15 @@ def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decompo
     upper = [(i, j) for i in range(n) for j in range(i, n)]
     d_entries = ca.vertcat(*[sym.D[i, j] for i, j in upper])
     d_raw = canonical_terms(sample_and_transform(per_direction(d_entries), [0] + [2] * (n - 1), revolute, len(upper) * k), n)
-    p_raw = canonical_terms(sample_and_transform(per_direction(sym.potential), [1] * n, revolute, k), n)
-    # The largest nominal coefficient in each family sets the rounding level.
+    # the potential with its three per-axis parts (sym.potential_parts), transformed together
+    p_raw = canonical_terms(sample_and_transform(per_direction(ca.vertcat(sym.potential, sym.potential_parts)), [1] * n,
+                                                 revolute, 4 * k), n)
+    # The largest nominal coefficient in each family sets the rounding level; for the potential, the largest of its
+    # parts': where they cancel (the arm moves normal to g), what is left is rounding and goes. Without gravity
+    # (or mass) the potential has no terms: no g_i, and scale 0.
     d_series, d_scale = _clean(d_raw, len(upper), k)
-    p_series, p_scale = _clean(p_raw, 1, k)
-    p_series = {t: c[0] for t, c in p_series.items()}
+    p_series, p_scale = _clean(p_raw, 4, k)
+    p_series = {t: c[0] for t, c in p_series.items() if np.any(c[0])}
 
     def entry(series: dict[Term, np.ndarray], row: int) -> dict[Term, np.ndarray]:
         return {t: c[row] for t, c in series.items() if np.any(c[row])}
@@ -247,7 +251,7 @@ def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term
     The noise level is set by the family's largest nominal coefficient (column 0).
     """
     series = {t: c.reshape(rows, k) for t, c in series.items()}
-    scale = max(np.abs(c[:, 0]).max() for c in series.values())
+    scale = max((np.abs(c[:, 0]).max() for c in series.values()), default=0.0)
     out = {}
     for t, c in series.items():
         c = np.where(np.abs(c) <= ROUNDING * scale, 0.0, c)

@@ -57,6 +57,10 @@ class Symbolic:
     kinetic: ca.SX  # scalar, 1/2 qd^T D qd
     potential: ca.SX  # scalar, the G of Eq. 11 is its gradient
     tau: ca.SX  # (n, 1)
+    # (3, 1) -g_a (R h + m o)_a summed over the links, per base axis a: the potential is their sum. Their size, not
+    # the potential's, is what its rounding is relative to: an arm moving in a plane normal to g (a horizontal planar
+    # arm, in any base frame) has a constant potential that rounding leaves as 1e-16-sized functions of q.
+    potential_parts: ca.SX
 
 
 def parameter_layout(robot: Robot) -> tuple[list[str], np.ndarray, list[tuple[int, int]]]:
@@ -112,6 +116,7 @@ def build_symbolic(robot: Robot) -> Symbolic:
     t = ca.SX.eye(4)
     kinetic = ca.SX(0)
     potential = ca.SX(0)
+    parts = ca.SX.zeros(3, 1)
     for i, (joint, frame) in enumerate(zip(robot.joints, robot.link_frames)):
         t = t @ ca.DM(joint.placement) @ _motion(joint.kind, joint.axis, q[i])
         j = _pseudo_inertia(theta[link_slice(i)], frame)
@@ -120,6 +125,7 @@ def build_symbolic(robot: Robot) -> Symbolic:
         kinetic += 0.5 * ca.trace(tdot @ j @ tdot.T)
         # PE = -g^T (R h + m o): the last column of T J gives [R h + m o; m].
         potential -= ca.dot(g, (t @ j[:, 3])[:3])
+        parts -= g * (t @ j[:, 3])[:3]
     armature = theta[armature_slice(n)]
     kinetic += 0.5 * ca.dot(armature, qd * qd)
 
@@ -141,5 +147,5 @@ def build_symbolic(robot: Robot) -> Symbolic:
         for j in range(n):
             C[i, j] = ca.dot(h[i, j * n : (j + 1) * n].T, qd)
     tau = D @ qdd + C @ qd + B @ qd + G
-    return Symbolic(q, qd, qdd, theta, D, h, G, B, kinetic, potential, tau)
+    return Symbolic(q, qd, qdd, theta, D, h, G, B, kinetic, potential, tau, parts)
 
