@@ -13,6 +13,7 @@ import numpy as np
 
 from . import basis, cache
 from .dynamics import Symbolic, build_symbolic, parameter_layout
+from .errors import InputError
 from .robot import Robot, load_robot
 
 
@@ -46,6 +47,7 @@ class ExactModel:
             dec = basis.decompose(self.symbolic, robot.revolute, theta)
             if use_cache:
                 cache.store(robot, dec)
+        _check_inertia(robot, dec)
         self.decomposition = dec
         self.basis: list[str] = [t.name() for t in dec.terms]
         self.coefficients: list[str] = list(dec.coefficients)
@@ -155,6 +157,18 @@ class ExactModel:
     def alpha(self, q: np.ndarray) -> np.ndarray:
         """Coefficients of a from the basis expansion, K @ phi(q): (r,) or (N, r)."""
         return self.phi(q) @ self.K.T
+
+
+def _check_inertia(robot: Robot, dec: basis.Decomposition) -> None:
+    """InputError unless every joint moves some inertia: D_ii(q) = 0 for all q (no d_ii among the coefficients) when
+    the links from joint i to the tip are massless (accept_nonphysical) and its armature is 0; D(q) is then singular
+    everywhere, and no law of Eq. 11 nor the plant's D^-1 exists. Massless links short of that are fine."""
+    moving = {idx[0] for kind, idx in dec.indices if kind == "d" and idx[0] == idx[1]}
+    for i, joint in enumerate(robot.joints):
+        if i not in moving:
+            raise InputError(robot.source, f"joints[{i + 1}]", f"{joint.name}: D_{i + 1}{i + 1}(q) = 0",
+                             "a joint that moves some inertia: mass or inertia on a link from it to the tip, or an armature "
+                             "(else D(q) is singular)")
 
 
 def _scalar(v: np.ndarray) -> np.ndarray:

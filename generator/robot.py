@@ -37,6 +37,9 @@ __all__ = ["Joint", "Body", "Robot", "load_robot", "shipped_robots"]
 
 JOINT_TYPES = ("revolute", "prismatic")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+# m: the largest offset or centre of mass a link may have (concrete-pump booms and cranes reach tens of metres); a
+# larger one is a unit error, or no arm, and squared by the inertia (m a^2) it overflows or swamps every other term
+LENGTH_LIMIT = 1e3
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -236,6 +239,15 @@ class _Parser:
             raise self.err(field, value, f"a list of {size} numbers (the diagonal) or {size} rows of {size} numbers")
         return np.array([self.vector(r, f"{field}[{k}]", size) for k, r in enumerate(value)])
 
+    def length(self, value: Any, field: str) -> float:
+        x = self.number(value, field)
+        if abs(x) > LENGTH_LIMIT:
+            raise self.err(field, value, f"a length in m within +-{LENGTH_LIMIT:g} (a physically meaningful link)")
+        return x
+
+    def lengths(self, value: Any, field: str, size: int) -> np.ndarray:
+        return np.array([self.length(v, f"{field}[{k}]") for k, v in enumerate(self.vector(value, field, size))])
+
     def angle(self, value: Any, field: str) -> float:
         x = self.number(value, field)
         return math.radians(x) if self.deg else x
@@ -313,9 +325,9 @@ class _Parser:
         if form in ("dh", "mdh"):
             d = jd[form]
             self.table(d, f"{f}.{form}", {"a", "alpha", "d", "theta"}, {"a", "alpha", "d", "theta"})
-            a = self.number(d["a"], f"{f}.{form}.a")
+            a = self.length(d["a"], f"{f}.{form}.a")
             alpha = self.angle(d["alpha"], f"{f}.{form}.alpha")
-            dd = self.number(d["d"], f"{f}.{form}.d")
+            dd = self.length(d["d"], f"{f}.{form}.d")
             theta = self.angle(d["theta"], f"{f}.{form}.theta")
             axis = z
             if form == "dh":
@@ -330,7 +342,7 @@ class _Parser:
         else:
             o = jd["origin"]
             self.table(o, f"{f}.origin", {"xyz", "rpy"}, {"xyz", "rpy"})
-            xyz = self.vector(o["xyz"], f"{f}.origin.xyz", 3)
+            xyz = self.lengths(o["xyz"], f"{f}.origin.xyz", 3)
             r = self.vector(o["rpy"], f"{f}.origin.rpy", 3)
             if self.deg:
                 r = np.radians(r)
@@ -416,7 +428,7 @@ class _Parser:
         for key in ("com", "inertia"):
             if key not in ld:
                 raise self.err(f"{f}.{key}", "(missing)", "com and inertia together")
-        c = self.vector(ld["com"], f"{f}.com", 3)
+        c = self.lengths(ld["com"], f"{f}.com", 3)
         ic = self.inertia(ld["inertia"], f"{f}.inertia")
         if check:
             _check_inertia(self, ic, f"{f}.inertia", ld["inertia"])
@@ -439,7 +451,7 @@ class _Parser:
         mass = self.number(pd["mass"], f"{f}.mass")
         if mass <= 0:
             raise self.err(f"{f}.mass", mass, "a positive mass (kg)")
-        c = self.vector(pd["com"], f"{f}.com", 3)
+        c = self.lengths(pd["com"], f"{f}.com", 3)
         ic = self.inertia(pd.get("inertia", [0.0] * 6), f"{f}.inertia")
         _check_inertia(self, ic, f"{f}.inertia", pd.get("inertia", [0.0] * 6))
         return _body_from_com(mass, c, ic)
