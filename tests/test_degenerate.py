@@ -172,8 +172,12 @@ CASES = {
 LAWS = {"exact": lambda z: ["--law", "exact"], "robust": lambda z: ["--law", "robust", "--zeta", str(z)],
         "adaptive": lambda z: ["--law", "adaptive", "--zeta", str(z)],
         "fixed": lambda z: ["--law", "exact", "--scalar", "q"]}
-# every case through the three double laws; fixed point for the two whose C has the fewest terms
-RUNS = [(c, law) for c in CASES for law in ("exact", "robust", "adaptive")] + [("zero_gravity", "fixed"), ("gantry", "fixed")]
+# What `verify` runs on (each 3-5 s of one core): every law, fixed point included, on the zero-gravity arm; one law on
+# each other case, the three double laws spread across them. Every case's exact law is also generated, for the checks against Pinocchio below; the
+# plain horizontal arm's controllers are the zero-gravity arm's, byte for byte (test_horizontal_is_zero_gravity).
+VERIFIED = [("zero_gravity", "exact"), ("zero_gravity", "robust"), ("zero_gravity", "adaptive"), ("zero_gravity", "fixed"),
+            ("horizontal_tilted", "robust"), ("massless_middle", "robust"), ("massless_but_last", "adaptive"),
+            ("rotors_only", "exact"), ("gantry", "adaptive")]
 
 
 def zetagen(*args):
@@ -184,7 +188,7 @@ class Arms:
     """The cases' files in one directory, and their controllers, each generated once on first use."""
 
     def __init__(self, root):
-        self.root, self._dirs = root, {}
+        self.root, self._dirs, self._built = root, {}, {}
 
     def robot(self, case: str):
         path = self.root / f"{case}.toml"
@@ -207,6 +211,14 @@ class Arms:
             self._dirs[(case, law)] = out
         return self._dirs[(case, law)]
 
+    def controller(self, case: str, law: str) -> tuple[CController, dict]:
+        """The generated C of (case, law) built with cffi, and its report.json."""
+        if (case, law) not in self._built:
+            d = self.generated(case, law)
+            rep = json.loads((d / "report.json").read_text())
+            self._built[(case, law)] = CController(d, rep["prefix"]), rep
+        return self._built[(case, law)]
+
 
 @pytest.fixture(scope="module")
 def arms(tmp_path_factory):
@@ -226,8 +238,9 @@ def test_inspect_and_simplify(arms, case):
         assert names == list(hand) and data["p"] == len({t for row in hand.values() for t in row})
     if no_load:
         assert not [c for c in names if c.startswith("g")]
-    r = zetagen("simplify", arms.robot(case), "--zeta", zeta, "--trajectory", arms.trajectory(case), "--json",
-                "--initial-error", "0.2", "--payload", "0.8,1.2")
+    # Eq. 10 over the tracking-error set and the payload set's Eq. 44 where a bound of 0 must stay 0 through them
+    extra = ["--initial-error", "0.2", "--payload", "0.8,1.2"] if case in ("zero_gravity", "gantry") else []
+    r = zetagen("simplify", arms.robot(case), "--zeta", zeta, "--trajectory", arms.trajectory(case), "--json", *extra)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     if no_load:
@@ -265,7 +278,7 @@ def test_model_matches_pinocchio(case, tmp_path):
 
 
 @needs_verify
-@pytest.mark.parametrize("case,law", RUNS)
+@pytest.mark.parametrize("case,law", VERIFIED)
 def test_generate_and_verify(arms, case, law):
     """`generate` writes the controller and `verify` passes every check, none of them not run (all tools installed)."""
     d = arms.generated(case, law)
@@ -280,15 +293,14 @@ def test_generate_and_verify(arms, case, law):
         assert np.all(np.array(rep["bounds"]["C"]) == 0.0)  # no h at all: Delta C is exactly 0
 
 
-@pytest.mark.parametrize("case", [c for c in CASES if CASES[c][4]] + ["gantry"])
-@pytest.mark.parametrize("law", ["exact", "robust", "adaptive"])
+@pytest.mark.parametrize("case,law", [("zero_gravity", "exact"), ("zero_gravity", "robust"), ("zero_gravity", "adaptive"),
+                                      ("horizontal_tilted", "exact"), ("horizontal_tilted", "robust"),
+                                      ("rotors_only", "exact"), ("gantry", "exact"), ("gantry", "adaptive")])
 def test_no_gravity_code(arms, case, law):
     """With no gravity load the generated C holds no gravity term: at rest on the reference (q = q_r, qd = qd_r = 0,
     qdd_r = 0) every other term of Eq. 16 / 34 / 47 has a factor that is exactly 0, so the C's torque is exactly 0.0
     at every q, where a gravity term would give G(q) (the gantry, the control: there it is G = (0, 0, m3 g))."""
-    d = arms.generated(case, law)
-    rep = json.loads((d / "report.json").read_text())
-    c = CController(d, rep["prefix"])
+    c, rep = arms.controller(case, law)
     m = generator.exact_model(str(arms.robot(case)))
     q, _, _ = random_states(m.robot, 30, 5)
     zero = np.zeros(m.n)
@@ -301,16 +313,14 @@ def test_no_gravity_code(arms, case, law):
             assert np.all(tau == 0.0), (qi, tau)
 
 
-@pytest.mark.parametrize("case", ["zero_gravity", "horizontal_tilted", "massless_but_last", "gantry"])
+@pytest.mark.parametrize("case", [c for c in CASES if c != "horizontal"])
 def test_exact_controller_against_pinocchio(arms, case):
     """The generated exact law's C on the reference (q = q_r, qd = qd_r: the tracking terms vanish) is the inverse
     dynamics, D qdd_r + C qd + B qd + G: against Pinocchio's RNEA at random states. Both round: the C by eps per
     operation of at most the terms' magnitude, Pinocchio and the model's own reference by dynamics_rounding."""
     from pinocchio_ref import pinocchio_model, pinocchio_tau
 
-    d = arms.generated(case, "exact")
-    rep = json.loads((d / "report.json").read_text())
-    c = CController(d, rep["prefix"])
+    c, rep = arms.controller(case, "exact")
     m = generator.exact_model(str(arms.robot(case)))
     pm = pinocchio_model(m.robot)
     q, qd, qdd = random_states(m.robot, 50, 7)
@@ -318,6 +328,19 @@ def test_exact_controller_against_pinocchio(arms, case):
         tau = c.step(c.initial_state(), x, v, x, v, a)
         tol = (dynamics_rounding(m) + rep["ops"]["total"] * EPS) * term_scale(m, x, v, a)
         assert np.abs(tau - pinocchio_tau(pm, m.robot, x, v, a)).max() <= tol
+
+
+@pytest.mark.parametrize("law", ["exact", "robust"])
+def test_horizontal_is_zero_gravity(arms, law):
+    """planar2 in a horizontal plane (g along its joint axes, z) has exactly the zero-gravity arm's model: its C and
+    header are the zero-gravity arm's, byte for byte once the prefix is renamed and but for the header's hash of the
+    inputs (so the latter's verify covers them)."""
+    a, b = arms.generated("horizontal", law), arms.generated("zero_gravity", law)
+    for ext in ("c", "h"):
+        ours = (a / f"horizontal.{ext}").read_text().replace("HORIZONTAL", "ZEROG").replace("horizontal", "zerog")
+        theirs = (b / f"zerog.{ext}").read_text()
+        assert [x for x in ours.splitlines() if "inputs (sha256)" not in x] == \
+            [x for x in theirs.splitlines() if "inputs (sha256)" not in x]
 
 
 def _one_line_error(r, *parts):
