@@ -59,7 +59,7 @@ class Symbolic:
     tau: ca.SX  # (n, 1)
     # (3, 1) -g_a (R h + m o)_a summed over the links, per base axis a: the potential is their sum. Their size, not
     # the potential's, is what its rounding is relative to: an arm moving in a plane normal to g (a horizontal planar
-    # arm, in any base frame) has a constant potential that rounding leaves as 1e-16-sized functions of q.
+    # arm, in any base frame) has a constant potential that rounding leaves as tiny functions of q.
     potential_parts: ca.SX
 
 
