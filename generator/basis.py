@@ -260,11 +260,13 @@ def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term
     return out, scale
 
 
-def _arrays(terms: tuple[Term, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The terms' frequencies (p, n) as floats, powers (p, n) and which are sines (p,)."""
-    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
-    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
-    return freq, powers, np.array([t.trig == "sin" for t in terms])
+def _arrays(terms: tuple[Term, ...], n: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The terms' frequencies (p, n) as floats, powers (p, n) and which are sines (p,); n is taken from the terms,
+    and given for none (a pruned law may keep no function at all: p = 0)."""
+    n = len(terms[0].freq) if terms else n
+    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), n)
+    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), n)
+    return freq, powers, np.array([t.trig == "sin" for t in terms], dtype=bool)
 
 
 class Functions:
@@ -281,6 +283,8 @@ class Functions:
         """phi(q): (p,) for q (n,), or (N, p) for q (N, n)."""
         q = np.asarray(q, dtype=float)
         out = np.empty(q.shape[:-1] + (self.size,))
+        if not self.size:  # no function: the arrays have no joint axis to multiply q by
+            return out
         out[..., ~self.is_sin] = np.cos(q @ self._cos_freq)
         out[..., self.is_sin] = np.sin(q @ self._sin_freq)
         for j in self._poly:
@@ -296,7 +300,7 @@ def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:
 def evaluate_rates(terms: tuple[Term, ...], q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """phi (N, p) at q (N, n) and its time derivative along qd (N, n): phi = M T(f . q), so
     d phi / dt = (dM/dt) T + M T' (f . qd) with dM/dt = sum_j P_j q_j^(P_j - 1) qd_j prod_(i != j) q_i^P_i."""
-    freq, powers, is_sin = _arrays(terms)
+    freq, powers, is_sin = _arrays(terms, np.shape(q)[-1])
     arg = q @ freq.T
     c, s = np.cos(arg), np.sin(arg)
     T = np.where(is_sin, s, c)
@@ -324,7 +328,7 @@ def evaluate_derivatives(terms: tuple[Term, ...], q: np.ndarray) -> tuple[np.nda
     the product rule with dT = T'(f.q) f, d2T = T''(f.q) f f^T.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    freq, powers, is_sin = _arrays(terms)
+    freq, powers, is_sin = _arrays(terms, q.shape[1])
     arg = q @ freq.T
     c, s = np.cos(arg), np.sin(arg)
     T = np.where(is_sin, s, c)

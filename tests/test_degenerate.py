@@ -373,3 +373,18 @@ def test_a_link_of_1e300_m_is_an_error(tmp_path):
                             ("link.com[2]", "com = [0.5, 0.0, 0.0]", "com = [0.5, 0.0, 1e300]")):
         path.write_text(planar("far", [0.0, 0.0, 0.0]).replace(old, new, 1))
         _one_line_error(zetagen("inspect", path), str(path), field, "within +-1000")
+
+
+def test_no_basis_function_at_all():
+    """A pruned law can keep no function (every term below its threshold, e.g. along a trajectory that holds a joint
+    still): phi is then empty, (0,) or (N, 0), with its rates and derivatives, not a reshape error (main raised one in
+    `generate --max-ops` on planar2 along such a trajectory). Checked against the shapes of one real function."""
+    from generator import basis
+
+    q = np.zeros((4, 2))
+    none = basis.Functions(())
+    assert none(q[0]).shape == (0,) and none(q).shape == (4, 0)
+    assert [a.shape for a in basis.evaluate_rates((), q, q)] == [(4, 0), (4, 0)]
+    assert [a.shape for a in basis.evaluate_derivatives((), q)] == [(4, 0), (4, 0, 2), (4, 0, 2, 2)]
+    one = (basis.Term((0, 0), (0, 1), "cos"),)
+    assert np.array_equal(basis.Functions(one)(q), np.ones((4, 1)))
