@@ -183,11 +183,15 @@ def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decompo
     upper = [(i, j) for i in range(n) for j in range(i, n)]
     d_entries = ca.vertcat(*[sym.D[i, j] for i, j in upper])
     d_raw = canonical_terms(sample_and_transform(per_direction(d_entries), [0] + [2] * (n - 1), revolute, len(upper) * k), n)
-    p_raw = canonical_terms(sample_and_transform(per_direction(sym.potential), [1] * n, revolute, k), n)
-    # The largest nominal coefficient in each family sets the rounding level.
+    # the potential with its three per-axis parts (sym.potential_parts), transformed together
+    p_raw = canonical_terms(sample_and_transform(per_direction(ca.vertcat(sym.potential, sym.potential_parts)), [1] * n,
+                                                 revolute, 4 * k), n)
+    # The largest nominal coefficient in each family sets the rounding level; for the potential, the largest of its
+    # parts': where they cancel (the arm moves normal to g), what is left is rounding and goes. Without gravity
+    # (or mass) the potential has no terms: no g_i, and scale 0.
     d_series, d_scale = _clean(d_raw, len(upper), k)
-    p_series, p_scale = _clean(p_raw, 1, k)
-    p_series = {t: c[0] for t, c in p_series.items()}
+    p_series, p_scale = _clean(p_raw, 4, k)
+    p_series = {t: c[0] for t, c in p_series.items() if np.any(c[0])}
 
     def entry(series: dict[Term, np.ndarray], row: int) -> dict[Term, np.ndarray]:
         return {t: c[row] for t, c in series.items() if np.any(c[row])}
@@ -247,7 +251,7 @@ def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term
     The noise level is set by the family's largest nominal coefficient (column 0).
     """
     series = {t: c.reshape(rows, k) for t, c in series.items()}
-    scale = max(np.abs(c[:, 0]).max() for c in series.values())
+    scale = max((np.abs(c[:, 0]).max() for c in series.values()), default=0.0)
     out = {}
     for t, c in series.items():
         c = np.where(np.abs(c) <= ROUNDING * scale, 0.0, c)
@@ -256,11 +260,13 @@ def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term
     return out, scale
 
 
-def _arrays(terms: tuple[Term, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The terms' frequencies (p, n) as floats, powers (p, n) and which are sines (p,)."""
-    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), -1)
-    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), -1)
-    return freq, powers, np.array([t.trig == "sin" for t in terms])
+def _arrays(terms: tuple[Term, ...], n: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The terms' frequencies (p, n) as floats, powers (p, n) and which are sines (p,); n is taken from the terms,
+    and given for none (a pruned law may keep no function at all: p = 0)."""
+    n = len(terms[0].freq) if terms else n
+    freq = np.array([t.freq for t in terms], dtype=float).reshape(len(terms), n)
+    powers = np.array([t.powers for t in terms], dtype=int).reshape(len(terms), n)
+    return freq, powers, np.array([t.trig == "sin" for t in terms], dtype=bool)
 
 
 class Functions:
@@ -277,6 +283,8 @@ class Functions:
         """phi(q): (p,) for q (n,), or (N, p) for q (N, n)."""
         q = np.asarray(q, dtype=float)
         out = np.empty(q.shape[:-1] + (self.size,))
+        if not self.size:  # no function: the arrays have no joint axis to multiply q by
+            return out
         out[..., ~self.is_sin] = np.cos(q @ self._cos_freq)
         out[..., self.is_sin] = np.sin(q @ self._sin_freq)
         for j in self._poly:
@@ -292,7 +300,7 @@ def evaluate(terms: tuple[Term, ...], q: np.ndarray) -> np.ndarray:
 def evaluate_rates(terms: tuple[Term, ...], q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """phi (N, p) at q (N, n) and its time derivative along qd (N, n): phi = M T(f . q), so
     d phi / dt = (dM/dt) T + M T' (f . qd) with dM/dt = sum_j P_j q_j^(P_j - 1) qd_j prod_(i != j) q_i^P_i."""
-    freq, powers, is_sin = _arrays(terms)
+    freq, powers, is_sin = _arrays(terms, np.shape(q)[-1])
     arg = q @ freq.T
     c, s = np.cos(arg), np.sin(arg)
     T = np.where(is_sin, s, c)
@@ -320,7 +328,7 @@ def evaluate_derivatives(terms: tuple[Term, ...], q: np.ndarray) -> tuple[np.nda
     the product rule with dT = T'(f.q) f, d2T = T''(f.q) f f^T.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    freq, powers, is_sin = _arrays(terms)
+    freq, powers, is_sin = _arrays(terms, q.shape[1])
     arg = q @ freq.T
     c, s = np.cos(arg), np.sin(arg)
     T = np.where(is_sin, s, c)
