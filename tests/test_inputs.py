@@ -462,9 +462,10 @@ def test_ptheta_checked_when_read(tmp_path, text):
 
 
 @pytest.mark.parametrize("old, new, field", [
-    ("com = [0.5, 0.0, 0.0]", "com = [1e200, 0.0, 0.0]", "joints[1].link"),  # m c c^T = 1e400
-    ("0.0833333333333333, 0.0, 0.0, 0.0] }\n", "0.0833333333333333, 0.0, 0.0, 0.0] }\n[payload]\nmass = 1e300\ncom = [1e10, 0.0, 0.0]\n",
-     "payload"),  # the last link's line: m c c^T = 1e320
+    # a com within the +-1000 m length check, a mass that makes m c c^T = 1e306 x 999^2 ~ 1e312 overflow
+    ("mass = 1.0, com = [0.5, 0.0, 0.0]", "mass = 1e306, com = [999.0, 0.0, 0.0]", "joints[1].link"),
+    ("0.0833333333333333, 0.0, 0.0, 0.0] }\n", "0.0833333333333333, 0.0, 0.0, 0.0] }\n[payload]\nmass = 1e306\ncom = [999.0, 0.0, 0.0]\n",
+     "payload"),  # the last link's line: m c c^T = 1e306 x 999^2 ~ 1e312 (com within the +-1000 m check)
 ])
 def test_robot_values_that_overflow_are_named(tmp_path, capsys, old, new, field):
     """Finite values whose products overflow were accepted as inf/nan inertias (found by the fuzz); now one line, no warning."""
