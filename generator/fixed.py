@@ -320,7 +320,7 @@ class FixedPrinter:
             if op in ("fmin", "fmax"):
                 self.counts["cmp"] += 1
                 rel = "<" if op == "fmin" else ">"
-                return self.store(f"(({xs[0]}) {rel} ({xs[1]}) ? ({xs[0]}) : ({xs[1]}))", fw, fc)
+                return self.store(f"((({xs[0]}) {rel} ({xs[1]})) ? ({xs[0]}) : ({xs[1]}))", fw, fc)
             self.counts["add"] += 1
             return self.store(f"{xs[0]} {'-' if op == 'sub' else '+'} {xs[1]}", fw, fc)
         if op in ("mul", "sq"):
@@ -350,11 +350,12 @@ class FixedPrinter:
         if op == "fabs":
             x, fa = self._ref(a[0])
             self.counts["cmp"] += 1
-            return self.store(f"((int64_t){x} < 0 ? -(int64_t){x} : (int64_t){x})", fa, fc)
+            return self.store(f"(((int64_t){x} < INT64_C(0)) ? -(int64_t){x} : (int64_t){x})", fa, fc)
         if op == "sign":
             x, _ = self._ref(a[0])
             self.counts["cmp"] += 2
-            return f"(int32_t)((({x} > 0) - ({x} < 0)) * 1073741824)"
+            self.used.add("sign")
+            return f"{self.P}_sign({x})"
         raise ValueError(f"fixed point: the operation {op!r} has no fixed-point form yet")
 
     def body(self) -> list[str]:
@@ -375,12 +376,15 @@ class FixedPrinter:
         """The static helper functions and the sine table, as C lines."""
         P, B = self.P, self.plan.lut_bits
         parts = {
+            # one return per function (MISRA C:2012 15.5)
             "sat": [
                 f"static int32_t {P}_sat(int64_t x, uint32_t *flag)",
                 "{",
-                "    if (x > INT64_C(2147483647)) {", "        *flag = 1u;", "        return INT32_C(2147483647);", "    }",
-                "    if (x < -INT64_C(2147483647)) {", "        *flag = 1u;", "        return -INT32_C(2147483647);", "    }",
-                "    return (int32_t)x;",
+                "    int32_t r;",
+                "    if (x > INT64_C(2147483647)) {", "        *flag = 1u;", "        r = INT32_C(2147483647);",
+                "    } else if (x < -INT64_C(2147483647)) {", "        *flag = 1u;", "        r = -INT32_C(2147483647);",
+                "    } else {", "        r = (int32_t)x;", "    }",
+                "    return r;",
                 "}"],
             "rs": [
                 "/* x / 2^k rounded to nearest (half up) */",
@@ -393,32 +397,45 @@ class FixedPrinter:
                 f"static int32_t {P}_shl(int64_t x, int k, uint32_t *flag)",
                 "{",
                 "    const int64_t lim = INT64_C(2147483647) >> k;",
-                "    if (x > lim) {", "        *flag = 1u;", "        return INT32_C(2147483647);", "    }",
-                "    if (x < -lim) {", "        *flag = 1u;", "        return -INT32_C(2147483647);", "    }",
-                "    return (int32_t)(x * (INT64_C(1) << k));",
+                "    int32_t r;",
+                "    if (x > lim) {", "        *flag = 1u;", "        r = INT32_C(2147483647);",
+                "    } else if (x < -lim) {", "        *flag = 1u;", "        r = -INT32_C(2147483647);",
+                "    } else {", "        r = (int32_t)(x * (INT64_C(1) << k));", "    }",
+                "    return r;",
+                "}"],
+            # sign(x) in Q30 chosen by two comparisons, not computed from their ints (MISRA C:2012 10.4)
+            "sign": [
+                f"static int32_t {P}_sign(int32_t x)",
+                "{",
+                "    int32_t r = 0;",
+                "    if (x > 0) {", "        r = INT32_C(1073741824);", "    }",
+                "    if (x < 0) {", "        r = -INT32_C(1073741824);", "    }",
+                "    return r;",
                 "}"],
         }
         if "sin" in self.used:
             table = lut_table(B)
             rows = [", ".join(str(v) for v in table[i:i + 8]) + "," for i in range(0, len(table), 8)]
             parts["sin"] = [
-                f"/* sin over one turn in Q30, {2 ** B + 1} entries: |interpolated - sin| <= {lut_error(B):.3g} */",
-                f"static const int32_t {P}_sin_table[{2 ** B + 1}] = {{",
-                *[f"    {r}" for r in rows],
-                "};",
-                "",
-                "/* sin of a phase (2^32 = one turn) in Q30, by linear interpolation in the table */",
+                f"/* sin over one turn in Q30, {2 ** B + 1} entries: |interpolated - sin| <= {lut_error(B):.3g},",
+                "   and sin of a phase (2^32 = one turn) in Q30, by linear interpolation in it */",
                 f"static int32_t {P}_sin(uint32_t phase)",
                 "{",
+                f"    static const int32_t {P}_sin_table[{2 ** B + 1}] = {{",
+                *[f"        {r}" for r in rows],
+                "    };",
                 f"    const uint32_t i = phase >> {32 - B};",
                 f"    const int64_t f = (int64_t)(phase & UINT32_C({2 ** (32 - B) - 1}));",
                 f"    const int64_t a = {P}_sin_table[i];",
                 f"    const int64_t b = {P}_sin_table[i + 1u];",
                 f"    return (int32_t)(a + {P}_rs((b - a) * f, {32 - B}));",
                 "}"]
+        # a preprocessor check, not an unused typedef (MISRA C:2012 2.3): the preprocessor computes in intmax_t
+        # (C99 6.10.1), and GCC, Clang and Arm's compilers shift negative values arithmetically there as in code
         out = ["/* right shifts of negative values must be arithmetic (GCC, Clang and Arm's compilers do): checked here */",
-               f"typedef char {P}_arithmetic_shift[(-INT64_C(2) >> 1) == -INT64_C(1) ? 1 : -1];"]
-        for key in ("sat", "rs", "shl", "sin"):
+               "#if (-2 >> 1) != -1", f"#error \"{P}.c needs arithmetic right shifts of negative values\"",
+               "#endif"]
+        for key in ("sat", "rs", "shl", "sign", "sin"):
             if key in self.used:
                 out += [""] + parts[key]
         return out + [""]

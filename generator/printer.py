@@ -123,8 +123,11 @@ class Printer:
         if calls:
             lines += [f"#define {M}_REAL_IS_float 1", f"#define {M}_REAL_IS_double 2",
                       f"#define {M}_REAL_IS_(t) {M}_REAL_IS_##t", f"#define {M}_REAL_IS(t) {M}_REAL_IS_(t)",
-                      f"#if {M}_REAL_IS({M}_REAL) == 1",
-                      *[f"#define {M}_{c}({_ARGS[c]}) {c}f({_ARGS[c]})" for c in calls], "#else",
+                      f"#if {M}_REAL_IS({M}_REAL) == {M}_REAL_IS_float",
+                      *[f"#define {M}_{c}({_ARGS[c]}) {c}f({_ARGS[c]})" for c in calls],
+                      f"#elif {M}_REAL_IS({M}_REAL) == {M}_REAL_IS_double",
+                      *[f"#define {M}_{c}({_ARGS[c]}) {c}({_ARGS[c]})" for c in calls],
+                      "#else", "/* another type (verify's counting class): the double names, which it overloads */",
                       *[f"#define {M}_{c}({_ARGS[c]}) {c}({_ARGS[c]})" for c in calls], "#endif"]
         return lines
 
@@ -155,15 +158,16 @@ class Printer:
             return f"{self.prefix}_lut({a[0]}, {quarter})"
         if op in _CALLS:
             return self.call(op, a)
+        # a comparison's value is chosen, not cast from its int (MISRA C:2012 10.5): one comparison either way
+        one, zero = self.constant(1.0), self.constant(0.0)
         if op in _CMP:
-            return f"({self.real})({a[0]} {_CMP[op]} {a[1]})"
+            return f"(({a[0]} {_CMP[op]} {a[1]}) ? {one} : {zero})"
         if op == "sign":
-            zero = self.constant(0.0)
-            return f"({self.real})(({a[0]} > {zero}) - ({a[0]} < {zero}))"
+            return f"{self.prefix}_sign({a[0]})"  # both comparisons always run (`_sign`): ir counts two
         if op == "not":
-            return f"({self.real})({a[0]} == {self.constant(0.0)})"
+            return f"(({a[0]} == {zero}) ? {one} : {zero})"
         if op == "if_else_zero":
-            return f"({a[0]} != {self.constant(0.0)} ? {a[1]} : {self.constant(0.0)})"
+            return f"(({a[0]} != {zero}) ? {a[1]} : {zero})"
         raise NotImplementedError(f"printer: no C form for {op}")
 
     def body(self, program: Program) -> list[str]:
@@ -256,12 +260,25 @@ class Printer:
     def helpers(self, program: Program) -> list[str]:
         """The constant and libm macros, the sine table and its interpolation (when trig = "lut" and the step
         has sin or cos), then the table stages' tables and functions."""
-        rest = self._lut(program) + [line for st in program.stages for line in self._stage(st)]
+        rest = self._sign(program) + self._lut(program) + [line for st in program.stages for line in self._stage(st)]
         return self.macros(program) + ([""] if rest else []) + rest
 
+    def _sign(self, program: Program) -> list[str]:
+        """sign(x) as a function: two comparisons that always run (as ir counts them), each choosing a value
+        (MISRA C:2012 10.5 forbids the cast of (x > 0) - (x < 0)); sign(0) and sign(nan) are 0, as before."""
+        if not any(ins.op == "sign" for ins in program.body):
+            return []
+        P, S = self.prefix, self.real
+        zero = self.constant(0.0)
+        return [f"static {S} {P}_sign({S} x)", "{", f"    {S} r = {zero};",
+                f"    if (x > {zero}) {{", f"        r = {self.constant(1.0)};", "    }",
+                f"    if (x < {zero}) {{", f"        r = {self.constant(-1.0)};", "    }",
+                "    return r;", "}", ""]
+
     def _table(self, name: str, ctype: str, items: list[str], per_row: int = 8) -> list[str]:
+        """A constant table at the block scope of the one function that reads it (MISRA C:2012 8.9), indented."""
         rows = [", ".join(items[i:i + per_row]) + "," for i in range(0, len(items), per_row)]
-        return [f"static const {ctype} {self.prefix}_{name}[{len(items)}] = {{", *[f"    {r}" for r in rows], "};"]
+        return [f"    static const {ctype} {self.prefix}_{name}[{len(items)}] = {{", *[f"        {r}" for r in rows], "    };"]
 
     def _index(self, name: str, values) -> list[str]:
         """A table of indices in the narrowest unsigned type that holds them (C99's minimum ranges)."""
@@ -275,9 +292,9 @@ class Printer:
         if isinstance(st, Product):
             R = st.size
             lines = [f"/* {st.name} = a constant sparse matrix ({R} rows, {len(st.value)} nonzeros) times {st.source} */",
-                     *self._index(f"{st.name}_start", st.start), *self._index(f"{st.name}_col", st.col),
-                     *self._table(f"{st.name}_value", real, [self.constant(v) for v in st.value], 4), "",
                      f"static void {P}_{st.name}(const {real} {st.source}[], {real} {st.name}[])", "{",
+                     *self._index(f"{st.name}_start", st.start), *self._index(f"{st.name}_col", st.col),
+                     *self._table(f"{st.name}_value", real, [self.constant(v) for v in st.value], 4),
                      "    unsigned long r, i;", f"    for (r = 0u; r < {R}u; ++r) {{",
                      f"        {real} acc = {P}_{st.name}_value[{P}_{st.name}_start[r]] * {st.source}[{P}_{st.name}_col[{P}_{st.name}_start[r]]];",
                      f"        for (i = {P}_{st.name}_start[r] + 1u; i < {P}_{st.name}_start[r + 1u]; ++i) {{",
@@ -287,12 +304,12 @@ class Printer:
         J, N, x, y = len(st.joints), len(st.parent), st.name, st.angles
         lines = [f"/* {x}[2k], {x}[2k + 1]: cos and sin of joint combination k ({N}), each by one angle sum from an",
                  "   earlier one (parent, and the joint's cos and sin: +1 unit, or -1 with the sine negated) */",
+                 f"static void {P}_{x}(const {real} {y}[], {real} {x}[])", "{",
                  *self._index(f"{x}_parent", st.parent), *self._index(f"{x}_step", st.step)]
         if st.monomials:
             lines += [*self._index(f"{x}_entry", [e for e, _ in st.monomials]),
                       *self._index(f"{x}_power", [p for _, pw in st.monomials for p in pw])]
         one, zero = self.constant(1.0), self.constant(0.0)
-        lines += ["", f"static void {P}_{x}(const {real} {y}[], {real} {x}[])", "{"]
         if J:
             lines.append(f"    {real} jc[{2 * J}], js[{2 * J}];")
         elif not st.monomials:
@@ -329,11 +346,11 @@ class Printer:
         one, zero = self.constant(1.0), self.constant(0.0)
         return [
             f"/* sin over one turn, {2**B + 1} entries: |interpolated - sin| <= {lut_error(B) + 1e-12:.3g} in double, "
-            f"{lut_error(B) + 1e-6:.3g} in float */",
-            f"static const {S} {P}_sin_table[{2**B + 1}] = {{", *[f"    {r}" for r in rows], "};", "",
-            "/* sin(x + 2 pi quarter) by linear interpolation in the table (quarter = 1/4 gives cos) */",
+            f"{lut_error(B) + 1e-6:.3g} in float,",
+            "   and sin(x + 2 pi quarter) by linear interpolation in it (quarter = 1/4 gives cos) */",
             f"static {S} {P}_lut({S} x, {S} quarter)",
             "{",
+            f"    static const {S} {P}_sin_table[{2**B + 1}] = {{", *[f"        {r}" for r in rows], "    };",
             f"    const {S} turns = x * {self.constant(1 / (2 * np.pi))} + quarter;",
             f"    {S} frac = turns - ({S})(long)turns;",
             f"    {S} pos;",
@@ -341,6 +358,6 @@ class Printer:
             f"    if (frac < {zero}) {{", f"        frac += {one};", "    }",
             f"    pos = frac * {self.constant(float(2**B))};",
             "    i = (unsigned long)pos;",
-            f"    if (i > {2**B - 1}ul) {{", f"        i = {2**B - 1}ul;", "    }",
-            f"    return {P}_sin_table[i] + ({P}_sin_table[i + 1ul] - {P}_sin_table[i]) * (pos - ({S})i);",
+            f"    if (i > {2**B - 1}UL) {{", f"        i = {2**B - 1}UL;", "    }",
+            f"    return {P}_sin_table[i] + ({P}_sin_table[i + 1UL] - {P}_sin_table[i]) * (pos - ({S})i);",
             "}", ""]
