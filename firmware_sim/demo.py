@@ -24,6 +24,7 @@ from generator.control import make_gains
 from generator.control.factory import make_law
 from generator.errors import InputError
 from generator.generate import exact_ops, render, write
+from generator.outputs import staged
 
 from . import plots
 from .cbuild import CController
@@ -44,64 +45,66 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
     out = Path(out)
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         raise InputError("zetagen demo", "C compiler", "(none found)", "gcc on the PATH to build the controller (apt install gcc)")
-    t0 = time.perf_counter()
+    # written beside `out` and moved into it at the end: an interrupted demo leaves no half-written folder
+    with staged(out) as work:
+        t0 = time.perf_counter()
 
-    def step(msg: str) -> None:
-        say(f"[{time.perf_counter() - t0:5.1f} s] {msg}")
+        def step(msg: str) -> None:
+            say(f"[{time.perf_counter() - t0:5.1f} s] {msg}")
 
-    step(f"exact model of {ROBOT}")
-    m = generator.exact_model(ROBOT)
-    traj = generator.load_trajectory(generator.default_trajectory(ROBOT))
-    step(f"p = {m.p} basis functions; simplifying to zeta = {ZETA} along {traj.name}, bounds over the payload set")
-    chosen, law, verdicts = None, None, []
-    for ts in PERIODS:
-        g = make_gains(m.n, dt=ts)
-        law = make_law(LAW, m, g, traj, ZETA)
-        v = check(Plant(m, PAYLOAD), law, traj, ts, points=21)
-        verdicts.append(v)
-        step(v.summary())
-        if v.stable:
-            chosen = ts
-            break
-    if chosen is None:
-        raise RuntimeError("no sampling period of 10, 5, 2 or 1 ms is stable for the demo")
-    if chosen != PERIODS[0]:
-        step(f"the paper's 10 ms is unstable for this arm: using {chosen * 1e3:g} ms, the largest of 5, 2, 1 ms that is stable")
-    step("generating C (double)")
-    gen = render(law, LAW, "double", None, traj, exact_ops(law))
-    write(gen, out)
-    step(f"wrote {', '.join(sorted(gen.files))} into {out}/")
-    step("verifying: compilers, Cortex-M4 build, torques, closed loop, sanitizers, operation count")
-    checks = verify(out)
-    say(table(checks))
-    verdict, status = verdict_of(checks, allow, command="verification")
-    step(f"closed loop with the compiled controller, last-link mass {PAYLOAD}x, {traj.tf:g} s")
-    c = CController(out, gen.prefix, "double")
-    h = chosen / max(1, int(round(chosen / 0.001)))
-    cl = simulate(Plant(m, PAYLOAD), c.step, traj, float(traj.tf), chosen, h, 0.2, state=c.initial_state())
-    summ = summarize(LAW, cl, m, law.gains, chosen, PAYLOAD)
-    plots.trajectory(cl, out / "trajectory.png", f"{ROBOT}, generated {LAW} law: desired (dashed) and actual")
-    plots.torques({LAW: cl}, out / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques")
-    for j in range(m.n):
-        plots.error({LAW: cl}, j, out / f"error_q{j + 1}.png", f"{ROBOT}, generated {LAW} law: q_e{j + 1}")
-    ops, ops_exact = gen.report["ops"], gen.report["ops_exact"]
-    summary = {
-        "robot": ROBOT, "law": LAW, "zeta": ZETA, "dt": chosen, "paper_dt_stable": verdicts[0].stable,
-        "spectral_radius": verdicts[-1].spectral_radius, "ops": ops, "ops_exact": ops_exact,
-        "largest_bound": float(law.simplified.bounds["alpha"].max()), "payload": PAYLOAD,
-        "rms_error": summ.rms_error, "max_error_final_second": summ.max_error_final_second,
-        "checks": {ch.name: {"outcome": ch.outcome, "detail": ch.detail, "missing": ch.missing} for ch in checks},
-        "not_applicable": dict(checks.not_applicable), "status": status, "seconds": time.perf_counter() - t0,
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    say("")
-    say(f"operations per step: simplified {LAW} law {ops['total']} (sin {ops['sin']}, cos {ops['cos']}), "
-        f"exact law {ops_exact['total']} (sin {ops_exact['sin']}, cos {ops_exact['cos']})")
-    say(f"bounds: largest coefficient error (Eq. 9) {summary['largest_bound']:.3g}; Eq. 44 over the payload set: "
-        f"dG = {np.round(law.dG, 3).tolist()} N m")
-    say(f"tracking from 0.2 rad with a {PAYLOAD}x last link at T_s = {chosen * 1e3:g} ms: RMS q_e {summ.rms_error:.4f} rad, "
-        f"max |q_e| over the last second {summ.max_error_final_second:.4f} rad")
-    say(verdict)
-    say(f"plots and files in {out}/")
-    step("done")
+        step(f"exact model of {ROBOT}")
+        m = generator.exact_model(ROBOT)
+        traj = generator.load_trajectory(generator.default_trajectory(ROBOT))
+        step(f"p = {m.p} basis functions; simplifying to zeta = {ZETA} along {traj.name}, bounds over the payload set")
+        chosen, law, verdicts = None, None, []
+        for ts in PERIODS:
+            g = make_gains(m.n, dt=ts)
+            law = make_law(LAW, m, g, traj, ZETA)
+            v = check(Plant(m, PAYLOAD), law, traj, ts, points=21)
+            verdicts.append(v)
+            step(v.summary())
+            if v.stable:
+                chosen = ts
+                break
+        if chosen is None:
+            raise RuntimeError("no sampling period of 10, 5, 2 or 1 ms is stable for the demo")
+        if chosen != PERIODS[0]:
+            step(f"the paper's 10 ms is unstable for this arm: using {chosen * 1e3:g} ms, the largest of 5, 2, 1 ms that is stable")
+        step("generating C (double)")
+        gen = render(law, LAW, "double", None, traj, exact_ops(law))
+        write(gen, work)
+        step(f"wrote {', '.join(sorted(gen.files))} into {out}/")
+        step("verifying: compilers, Cortex-M4 build, torques, closed loop, sanitizers, operation count")
+        checks = verify(work)
+        say(table(checks))
+        verdict, status = verdict_of(checks, allow, command="verification")
+        step(f"closed loop with the compiled controller, last-link mass {PAYLOAD}x, {traj.tf:g} s")
+        c = CController(work, gen.prefix, "double")
+        h = chosen / max(1, int(round(chosen / 0.001)))
+        cl = simulate(Plant(m, PAYLOAD), c.step, traj, float(traj.tf), chosen, h, 0.2, state=c.initial_state())
+        summ = summarize(LAW, cl, m, law.gains, chosen, PAYLOAD)
+        plots.trajectory(cl, work / "trajectory.png", f"{ROBOT}, generated {LAW} law: desired (dashed) and actual")
+        plots.torques({LAW: cl}, work / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques")
+        for j in range(m.n):
+            plots.error({LAW: cl}, j, work / f"error_q{j + 1}.png", f"{ROBOT}, generated {LAW} law: q_e{j + 1}")
+        ops, ops_exact = gen.report["ops"], gen.report["ops_exact"]
+        summary = {
+            "robot": ROBOT, "law": LAW, "zeta": ZETA, "dt": chosen, "paper_dt_stable": verdicts[0].stable,
+            "spectral_radius": verdicts[-1].spectral_radius, "ops": ops, "ops_exact": ops_exact,
+            "largest_bound": float(law.simplified.bounds["alpha"].max()), "payload": PAYLOAD,
+            "rms_error": summ.rms_error, "max_error_final_second": summ.max_error_final_second,
+            "checks": {ch.name: {"outcome": ch.outcome, "detail": ch.detail, "missing": ch.missing} for ch in checks},
+            "not_applicable": dict(checks.not_applicable), "status": status, "seconds": time.perf_counter() - t0,
+        }
+        (work / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        say("")
+        say(f"operations per step: simplified {LAW} law {ops['total']} (sin {ops['sin']}, cos {ops['cos']}), "
+            f"exact law {ops_exact['total']} (sin {ops_exact['sin']}, cos {ops_exact['cos']})")
+        say(f"bounds: largest coefficient error (Eq. 9) {summary['largest_bound']:.3g}; Eq. 44 over the payload set: "
+            f"dG = {np.round(law.dG, 3).tolist()} N m")
+        say(f"tracking from 0.2 rad with a {PAYLOAD}x last link at T_s = {chosen * 1e3:g} ms: RMS q_e {summ.rms_error:.4f} rad, "
+            f"max |q_e| over the last second {summ.max_error_final_second:.4f} rad")
+        say(verdict)
+        say(f"plots and files in {out}/")
+        step("done")
     return summary

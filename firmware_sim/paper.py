@@ -15,8 +15,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -277,8 +275,9 @@ def reproduce(out: Path, t_final: float = 25.0, zeta: int | None = None) -> dict
     zeta = zeta or default_zeta(m)
     paper_gains = {"W": 40.0, "Pqq": 4.0, "Omega": 1.0, "Ptheta": 1.0}
     fast_gains = {"W": 40.0, "Pqq": 4.0, "Omega": 16.0, "Ptheta": 1.0}  # P_12 = 4I
-    tmp = Path(tempfile.mkdtemp(prefix=out.name + ".", dir=out.parent if out.parent.exists() else None))
-    try:
+    from generator.outputs import staged
+
+    with staged(out, replace=True) as tmp:
         limits = {}
         for gains_name, gkw in (("paper", paper_gains), ("fast", fast_gains)):
             g = make_gains(m.n, dt=PAPER_TS, **gkw)
@@ -303,12 +302,6 @@ def reproduce(out: Path, t_final: float = 25.0, zeta: int | None = None) -> dict
                   "claims": _claims(assessed, slow_pred, periods[1] if len(periods) > 1 else None),
                   "choices": choices(m, traj, zeta, {"paper": paper_gains, "fast": fast_gains}, assessed)}
         (tmp / "summary.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return result
 
 

@@ -134,13 +134,15 @@ def plot(result: dict, path: Path) -> None:
 
 
 def write(result: dict, out: Path) -> list[Path]:
-    """pareto.md, pareto.json and pareto.png into `out`."""
+    """pareto.md, pareto.json and pareto.png into `out` (`generator.outputs.staged`: nothing half-written)."""
+    from generator.outputs import staged
+
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "pareto.md", out / "pareto.json", out / "pareto.png"]
-    paths[0].write_text(markdown(result))
-    summary = {k: result[k] for k in ("robot", "trajectory", "law", "dt", "qe0")}
-    summary.update(peak=result["peak"].tolist(), exact=result["exact"], candidates=rows(result))
-    paths[1].write_text(json.dumps(summary, indent=2) + "\n")
-    plot(result, paths[2])
-    return paths
+    names = ["pareto.md", "pareto.json", "pareto.png"]
+    with staged(out) as tmp:
+        (tmp / names[0]).write_text(markdown(result))
+        summary = {k: result[k] for k in ("robot", "trajectory", "law", "dt", "qe0")}
+        summary.update(peak=result["peak"].tolist(), exact=result["exact"], candidates=rows(result))
+        (tmp / names[1]).write_text(json.dumps(summary, indent=2) + "\n")
+        plot(result, tmp / names[2])
+    return [out / n for n in names]

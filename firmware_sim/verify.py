@@ -16,6 +16,9 @@ Checks:
 - sampled loop: the linearised sampled-data check of the law at its T_s;
 - closed loop: the C controller in the reference simulation against the Python law;
 - sanitizers: the closed loop with the controller built with -fsanitize=address,undefined;
+- make / cmake: a program that includes the C library's headers and P.h, built by a Makefile that includes
+  P.mk and by a CMakeLists.txt that includes P.cmake, as their comments tell a user to, and run once;
+- misra: cppcheck's misra addon finds nothing in P.c and P.h outside the rules `misra.EXCLUDED` names;
 - operation count: an instrumented build (the C compiled as C++ over a counting scalar)
   executes exactly the counts of report.json in one step;
 - with a target: the firmware build, the closed loop through QEMU, and the instructions of one step
@@ -65,6 +68,9 @@ TOOLS = {
     "arm-none-eabi-gcc": ("the Cortex-M build, its no-allocator and no-floating-point checks, and the firmware",
                           "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi"),
     "qemu-system-arm": ("the firmware loop and the target instructions (--target)", "apt-get install qemu-system-arm"),
+    "make": ("the build with the shipped P.mk, as a user's Makefile includes it", "apt-get install make"),
+    "cmake": ("the build with the shipped P.cmake, as a user's CMakeLists.txt includes it", "apt-get install cmake"),
+    "cppcheck": ("the MISRA C:2012 check (cppcheck's misra addon)", "apt-get install cppcheck"),
     "trajectory": ("the sampled-data and closed-loop checks of a workspace model (a robot without a shipped trajectory)",
                    "generate along a trajectory (--trajectory)"),
 }
@@ -213,6 +219,105 @@ def check_compilers(d: Path, prefix: str, scalar: str = "double") -> list[Check]
             out.append(Check("no floating point", not fp, "references " + ", ".join(fp) if fp
                              else "no __aeabi_f*/__aeabi_d* or libm symbols"))
     return out
+
+
+# The caller's program of the build-script checks: it includes the C library's headers around P.h, each checked
+# for a macro only the real one defines (a P.h on the include path named like one would hide it), and links
+# and runs one step (libm, if P.c calls it, comes through the script's LDLIBS or target_link_libraries).
+_USER_MAIN = """#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "{P}.h"
+#if !defined(HUGE_VAL) || !defined(INT32_MAX) || !defined(EOF) || !defined(EXIT_SUCCESS) || !defined(NULL)
+#error "a C library header is hidden by a generated one"
+#endif
+
+int main(void)
+{{
+    {P}_state s;
+    {P}_real q[{M}_N], qd[{M}_N], qr[{M}_N], qdr[{M}_N], qddr[{M}_N], tau[{M}_N];
+    memset(q, 0, sizeof q);
+    memset(qd, 0, sizeof qd);
+    memset(qr, 0, sizeof qr);
+    memset(qdr, 0, sizeof qdr);
+    memset(qddr, 0, sizeof qddr);
+    {P}_init(&s);
+    {P}_step(&s, q, qd, qr, qdr, qddr, tau);
+    printf("%g\\n", (double)tau[0] + sqrt(0.0));
+    return EXIT_SUCCESS;
+}}
+"""
+
+
+def _first_error(r: subprocess.CompletedProcess) -> str:
+    lines = [x for x in (r.stderr + r.stdout).splitlines() if x.strip()]
+    bad = [x for x in lines if "error" in x.lower()]
+    return (bad or lines or ["?"])[0].strip()[:200]
+
+
+def check_build_scripts(d: Path, prefix: str) -> list[Check]:
+    """The shipped P.mk and P.cmake used as their comments say: a user's Makefile (`include P.mk`, the SRCS,
+    CFLAGS and LDLIBS it gives) and a user's CMakeLists.txt (`include(P.cmake)`, `target_link_libraries`) build
+    `_USER_MAIN` against the controller, and the program runs. Both are in the list whether they ran or not."""
+    d = d.resolve()
+    M = prefix.upper()
+    main = _USER_MAIN.format(P=prefix, M=M)
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        (t / "main.c").write_text(main)
+        if shutil.which("make") is None or shutil.which("cc") is None:  # make's default $(CC) is cc
+            out.append(not_run("make build", "make" if shutil.which("make") is None else "gcc"))
+        else:
+            mk = (f"include {d / (prefix + '.mk')}\nSRCS += main.c $({M}_SRCS)\nCFLAGS += $({M}_CFLAGS)\n"
+                  f"LDLIBS += $({M}_LDLIBS)\n{prefix}_user: $(SRCS)\n\t$(CC) $(CFLAGS) -o $@ $(SRCS) $(LDLIBS)\n")
+            (t / "Makefile").write_text(mk)
+            r = _run(["make", "-C", tmp, f"{prefix}_user"])
+            ran = _run([str(t / f"{prefix}_user")]) if r.returncode == 0 else None
+            ok = r.returncode == 0 and ran.returncode == 0
+            out.append(Check("make build", ok, f"a Makefile including {prefix}.mk built and ran a program calling "
+                             f"{prefix}_step" if ok else _first_error(r) if r.returncode else f"the program exited {ran.returncode}"))
+        if shutil.which("cmake") is None:
+            out.append(not_run("cmake build", "cmake"))
+        else:
+            src, build = t / "src", t / "build"
+            src.mkdir()
+            (src / "main.c").write_text(main)
+            cm = (f"cmake_minimum_required(VERSION 3.10)\nproject(zetagen_user_check C)\n"
+                  f'include("{d / (prefix + ".cmake")}")\nadd_executable({prefix}_user main.c)\n'
+                  f"target_link_libraries({prefix}_user PRIVATE {prefix})\n")
+            (src / "CMakeLists.txt").write_text(cm)
+            r = _run(["cmake", "-S", str(src), "-B", str(build)])
+            if r.returncode == 0:
+                r = _run(["cmake", "--build", str(build)])
+            exe = build / f"{prefix}_user"
+            ran = _run([str(exe)]) if r.returncode == 0 and exe.exists() else None
+            ok = ran is not None and ran.returncode == 0
+            out.append(Check("cmake build", ok, f"a CMakeLists.txt including {prefix}.cmake built and ran a program calling "
+                             f"{prefix}_step" if ok else _first_error(r) if r.returncode or ran is None
+                             else f"the program exited {ran.returncode}"))
+    return out
+
+
+def check_misra(d: Path, prefix: str) -> Check:
+    """cppcheck's misra addon on P.c with P.h: no finding outside the rules `misra.EXCLUDED` names in that file."""
+    from . import misra
+
+    if not misra.available():
+        return not_run("misra", "cppcheck")
+    try:
+        found = misra.findings(d, prefix)
+    except RuntimeError as e:
+        return Check("misra", False, f"cppcheck did not complete: {e}")
+    bad = misra.checked(found, prefix)
+    skipped = len(found) - len(bad)
+    if bad:
+        first = ", ".join(f"{f}:{line} rule {rule}" for f, line, rule in bad[:3])
+        return Check("misra", False, f"{len(bad)} MISRA C:2012 findings ({misra.counted(bad)}), e.g. {first}")
+    return Check("misra", True, f"no MISRA C:2012 finding of cppcheck's misra addon ({skipped} of the excluded rules "
+                 f"{', '.join(sorted({r for r, _ in misra.EXCLUDED}))}; docs/c-api.md)")
 
 
 def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Generator, program=None) -> Check:
@@ -425,6 +530,8 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix, scalar)
+    checks += check_build_scripts(d, prefix)
+    checks.append(check_misra(d, prefix))
     host = ["torques", "closed loop"]  # the checks that run the compiled step
     if shutil.which("gcc") is None:  # cffi builds the host controller with the C compiler Python was built with, gcc
         return checks + [not_run(name, "gcc") for name in ["host build", *host]] + [check_sampled(law, traj, m)]

@@ -116,6 +116,10 @@ def _simulate(args: argparse.Namespace) -> None:
     from .control import LAWS
     from .model import exact_model
 
+    from .outputs import check_dir
+
+    if args.plots is not None:
+        check_dir(args.plots, "--plots")
     m = exact_model(args.robot)
     if args.law not in LAWS:
         raise InputError("command line", "--law", args.law, f"one of {', '.join(LAWS)}")
@@ -138,14 +142,14 @@ def _simulate(args: argparse.Namespace) -> None:
     verdict = check(Plant(m, payload), law, traj, g.dt)
     t_final = args.t_final if args.t_final is not None else float(traj.tf)
     cl, summary = run(args.law, m, g, traj, t_final, zeta=args.zeta, payload=payload, qe0=args.initial_error, law=law)
-    if args.plots:
-        from pathlib import Path
+    if args.plots is not None:
+        from .outputs import staged
 
-        out = Path(args.plots)
-        plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
-        plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques")
-        for j in range(m.n):
-            plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: q_e{j + 1}")
+        with staged(args.plots, "--plots") as out:
+            plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
+            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques")
+            for j in range(m.n):
+                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: q_e{j + 1}")
     row = summary.row()
     row.update({"robot": m.robot.name, "trajectory": traj.name, "t_final": t_final, "sampled_check": verdict.__dict__ | {"stable": verdict.stable}})
     if args.json:
@@ -165,23 +169,21 @@ def _simulate(args: argparse.Namespace) -> None:
 
 
 def _paper(args: argparse.Namespace) -> None:
-    from pathlib import Path
-
     from firmware_sim.paper import markdown, reproduce
+
+    from .outputs import check_dir, check_file, write_file
 
     if not args.t_final > 0:
         raise InputError("command line", "--t-final", args.t_final, "a positive number of seconds")
-    out = Path(args.out)
+    out = check_dir(args.out)
+    doc = check_file(args.doc, "--doc") if args.doc is not None else None
     result = reproduce(out, t_final=args.t_final)
-    (out / "reproduction.md").write_text(markdown(result))
-    if args.doc:
+    write_file(out / "reproduction.md", markdown(result))
+    if doc is not None:
         import os
 
-        doc = Path(args.doc)
-        prefix = os.path.relpath(out, doc.parent).replace(os.sep, "/") + "/"
-        tmp = doc.with_name(doc.name + ".tmp")
-        tmp.write_text(markdown(result, prefix))
-        tmp.replace(doc)
+        prefix = os.path.relpath(out.absolute(), doc.absolute().parent).replace(os.sep, "/") + "/"
+        write_file(doc, markdown(result, prefix), "--doc")
     for c in result["claims"]:
         print(f"{c['verdict']}: {c['claim']} [{c['where']}]: {c['measured']}")
     print(f"figures, data and reproduction.md in {out}")
@@ -196,7 +198,11 @@ def _generate(args: argparse.Namespace) -> None:
     from .control.factory import make_law
     from .generate import check_prefix, default_prefix, exact_ops, render, write
     from .model import exact_model
+    from .outputs import check_dir
 
+    check_dir(args.out)  # before the minutes of work, not after
+    if args.prefix is not None:
+        check_prefix(args.prefix)
     m = exact_model(args.robot)
     laws = ("exact", "exact-adaptive", "robust", "adaptive", "simplified")
     if args.law not in laws:
@@ -331,7 +337,9 @@ def _pareto(args: argparse.Namespace) -> None:
     from firmware_sim.pareto import markdown, pareto, write
 
     from .model import exact_model
+    from .outputs import check_dir
 
+    check_dir(args.out)
     m = exact_model(args.robot)
     if args.law not in ("robust", "adaptive"):
         raise InputError("command line", "--law", args.law, "robust or adaptive")
@@ -366,11 +374,12 @@ def _floats_arg(text: str | None, field: str):
 
 
 def _import_urdf(args: argparse.Namespace) -> None:
-    import os
-    import tempfile
-
+    from .outputs import check_file, write_file
     from .robot import parse_robot
     from .urdf import urdf_to_toml
+
+    if args.out is not None:
+        check_file(args.out)
 
     text = urdf_to_toml(args.file, args.base, args.tip, _floats_arg(args.armature, "--armature"),
                         _floats_arg(args.acceleration, "--acceleration"), args.name)
@@ -378,11 +387,7 @@ def _import_urdf(args: argparse.Namespace) -> None:
     if args.out is None:
         sys.stdout.write(text)
         return
-    out = Path(args.out)
-    fd, tmp = tempfile.mkstemp(prefix=".zetagen-", suffix=".toml", dir=out.parent if str(out.parent) else ".")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, out)
+    out = write_file(args.out, text)
     print(f"wrote {out}: {robot.name}, {robot.n} joints ({', '.join(j.name for j in robot.joints)})")
 
 
@@ -451,7 +456,10 @@ def _demo(args: argparse.Namespace) -> int:
 
     from firmware_sim.verify import parse_allow_missing
 
+    from .outputs import check_dir
+
     allow = parse_allow_missing(args.allow_missing)
+    check_dir(args.out)
     summary = run(args.out, say=lambda msg: print(msg, flush=True), allow=allow)
     return summary["status"]
 
@@ -542,7 +550,7 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
     s.add_argument("--allow-missing", metavar="TOOL,...", help="TOOL is one of gcc, clang, g++, libasan, arm-none-eabi-gcc, "
-                   "qemu-system-arm, trajectory; the checks that did not run for want of these do not fail the exit "
+                   "qemu-system-arm, make, cmake, cppcheck, trajectory; the checks that did not run for want of these do not fail the exit "
                    "status (they are still named as not checked)")
     s.set_defaults(run=_demo)
     s = sub.add_parser("import-urdf", help="the serial chain between two links of a URDF, as a robot TOML file")
@@ -559,7 +567,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--target", help="also run it as firmware on an emulated cortex-m4 (mps2-an386) or cortex-m3 "
                    "(mps2-an385) under qemu-system-arm: the closed loop across the emulator and the instructions per step")
     s.add_argument("--allow-missing", metavar="TOOL,...", help="TOOL is one of gcc, clang, g++, libasan, arm-none-eabi-gcc, "
-                   "qemu-system-arm, trajectory; the checks that did not run for want of these do not fail the exit "
+                   "qemu-system-arm, make, cmake, cppcheck, trajectory; the checks that did not run for want of these do not fail the exit "
                    "status (they are still named as not checked)")
     s.add_argument("--json", action="store_true", help="print the checks and their outcomes as JSON")
     s.set_defaults(run=_verify)

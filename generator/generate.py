@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,15 +25,62 @@ from .report import environment
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,30}")
 
 
-def check_prefix(prefix: str, source: str = "command line") -> str:
+# The prefix names the files P.h, P.c and the CMake target P, and begins every symbol. Refused: C99's keywords;
+# the headers of C99 and POSIX (P.mk and P.cmake put P's folder on the include path, so <math.h> in P.c or in
+# the caller's code would find P's math.h; compared ignoring case, for file systems that do); the C library's
+# functions and objects (C99 7), main, and what the build scripts link (libm, libc: `target_link_libraries(m
+# PUBLIC m)`); CMake's reserved target names (policy CMP0037).
+C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto if inline int
+long register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while _Bool
+_Complex _Imaginary""".split())
+C_HEADERS = frozenset("""assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal stdarg stdbool
+stddef stdint stdio stdlib string tgmath time wchar wctype aio cpio dirent dlfcn fcntl fmtmsg fnmatch ftw glob grp iconv
+langinfo libgen monetary mqueue ndbm netdb nl_types poll pthread pwd regex sched search semaphore spawn strings
+stropts sys syslog tar termios trace ulimit unistd utime utmpx wordexp alloca malloc memory features endian""".split())
+C_LIBRARY = frozenset("""main abort abs acos acosh asctime asin asinh assert atan atan2 atanh atexit atof atoi atol atoll bsearch
+btowc cabs cacos calloc carg casin catan cbrt ccos ceil cexp cimag clearerr clock clog conj copysign cos cosh cpow cproj creal
+csin csqrt ctan ctime difftime div erf erfc errno exit exp exp2 expm1 fabs fclose fdim feof ferror fflush fgetc fgetpos fgets
+floor fma fmax fmin fmod fopen fprintf fputc fputs fread free freopen frexp fscanf fseek fsetpos ftell fwrite getc getchar
+getenv gets gmtime hypot ilogb imaxabs imaxdiv isalnum isalpha isblank iscntrl isdigit isgraph islower isprint ispunct isspace
+isupper isxdigit labs ldexp ldiv lgamma llabs lldiv llrint llround localeconv localtime log log10 log1p log2 logb longjmp
+lrint lround malloc mblen mbstowcs mbtowc memchr memcmp memcpy memmove memset mktime modf nan nearbyint nextafter nexttoward
+perror pow printf putc putchar puts qsort raise rand realloc remainder remove remquo rename rewind rint round scalbln scalbn
+scanf setbuf setjmp setlocale setvbuf signal sin sinh snprintf sprintf sqrt srand sscanf stderr stdin stdout strcat strchr
+strcmp strcoll strcpy strcspn strerror strftime strlen strncat strncmp strncpy strpbrk strrchr strspn strstr strtod strtof
+strtok strtol strtold strtoll strtoul strtoull strxfrm system tan tanh tgamma time tmpfile tmpnam tolower toupper trunc ungetc
+va_arg va_copy va_end va_start vfprintf vprintf vsnprintf vsprintf wcslen wcstombs wctomb m c gcc pthread rt dl""".split())
+CMAKE_TARGETS = frozenset("""all ALL_BUILD clean edit_cache help install INSTALL install_local install_strip list_install_components
+package PACKAGE package_source preinstall rebuild_cache RUN_TESTS test ZERO_CHECK""".split())
+
+
+def prefix_problem(prefix: str) -> str | None:
+    """Why `prefix` cannot name a controller, or None when it can."""
     if not _IDENT.fullmatch(prefix or ""):
-        raise InputError(source, "--prefix", prefix, "a C identifier of at most 31 characters (letters, digits, _)")
+        return "a C identifier of at most 31 characters (letters, digits, _)"
+    if re.match(r"_[A-Z_]", prefix):
+        return "no leading _ with a capital or a second _: such names are reserved to the implementation (C99 7.1.3)"
+    if prefix in C_KEYWORDS:
+        return "not a C keyword"
+    if prefix.lower() in C_HEADERS:
+        return f"not the name of a C or POSIX header: P.mk and P.cmake put {prefix}.h on the include path, where it would hide <{prefix.lower()}.h>"
+    if prefix in C_LIBRARY:
+        return "not a name of the C library (a function, object or library the build links: libm is m, libc c)"
+    if prefix in CMAKE_TARGETS:
+        return "not a target name CMake reserves"
+    return None
+
+
+def check_prefix(prefix: str, source: str = "command line") -> str:
+    why = prefix_problem(prefix)
+    if why is not None:
+        raise InputError(source, "--prefix", prefix, why)
     return prefix
 
 
 def default_prefix(robot_name: str) -> str:
-    p = re.sub(r"[^A-Za-z0-9_]", "_", robot_name)
-    return ("zg_" + p if not re.match(r"[A-Za-z_]", p) else p)[:31]
+    """The robot's name as a prefix; zg_ before it when it does not start a C identifier or cannot be a prefix."""
+    p = re.sub(r"[^A-Za-z0-9_]", "_", robot_name)[:31]
+    return p if prefix_problem(p) is None else ("zg_" + p)[:31]
 
 
 @dataclass
@@ -208,20 +253,16 @@ def exact_ops(law) -> dict:
     return ops
 
 
-def write(gen: Generated, out: str | Path) -> list[Path]:
-    """Write every file into `out` (created if needed): each goes to a temporary name first, then replaces."""
+def write(gen: Generated, out: str | Path, field: str = "--out") -> list[Path]:
+    """Write every file into the folder `out` (`outputs.staged`: written beside it, then moved in, each file
+    whole); a path that cannot be written is an InputError for `field`."""
+    from .outputs import staged
+
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".zetagen-", dir=out))
-    try:
+    with staged(out, field) as tmp:
         for name, text in gen.files.items():
-            (tmp / name).write_text(text, encoding="utf-8")
-        paths = []
-        for name in gen.files:
-            os.replace(tmp / name, out / name)
-            paths.append(out / name)
-    finally:
-        for p in tmp.iterdir():
-            p.unlink()
-        tmp.rmdir()
-    return paths
+            try:
+                (tmp / name).write_text(text, encoding="utf-8")
+            except OSError as e:
+                raise InputError("command line", field, str(out), f"a folder zetagen can write ({e.strerror})") from None
+    return [out / name for name in gen.files]

@@ -12,7 +12,7 @@ import generator  # noqa: E402
 # What a host `zetagen verify` runs (firmware_sim.verify.TOOLS without QEMU and the input "trajectory"); libasan
 # comes with gcc. A test that needs a tool says so with `needs(...)`, which skips that test alone, and CI
 # (.ci/run, which installs every one) fails on any skip.
-VERIFY_TOOLS = ("gcc", "g++", "clang", "arm-none-eabi-gcc")
+VERIFY_TOOLS = ("gcc", "g++", "clang", "arm-none-eabi-gcc", "make", "cmake", "cppcheck")
 FIRMWARE_TOOLS = VERIFY_TOOLS + ("qemu-system-arm",)
 
 

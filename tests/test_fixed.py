@@ -54,7 +54,7 @@ def test_fixed_point_controller_verifies(fixed_dirs, name):
     fx = rep["fixed"]
     assert fx["min_headroom_bits"] >= 1.0 and all(0 <= v["frac"] <= 60 for v in fx["variables"])
     # the counts the C itself shows, one construct per operation: every saturating store calls _sat or _shl, every
-    # table sine _sin, every min, max and |x| is a ?:, every sign two comparisons (add, mul and shift have no
+    # table sine _sin, every min, max and |x| is a ?:, every sign a call of _sign (two comparisons) (add, mul and shift have no
     # construct of their own in the text: an aligning multiply by 2^k is a shift, a constant's may be a power of 2)
     P = rep["prefix"]
     src = (fixed_dirs[name] / f"{P}.c").read_text()
@@ -62,7 +62,7 @@ def test_fixed_point_controller_verifies(fixed_dirs, name):
     step = step[:step.index("\n}\n")]
     assert fx["ops"]["sat"] == step.count(f"{P}_sat(") + step.count(f"{P}_shl(")
     assert fx["ops"]["lut"] == step.count(f"{P}_sin(")
-    assert fx["ops"]["cmp"] == step.count("?") + 2 * step.count(" > 0) - (")
+    assert fx["ops"]["cmp"] == step.count("?") + 2 * step.count(f"{P}_sign(")
     # every store saturates (a sign is exactly +-1 or 0)
     assert fx["ops"]["sat"] >= sum(v["op"] != "sign" for v in fx["variables"])
 
