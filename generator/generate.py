@@ -57,16 +57,16 @@ def prefix_problem(prefix: str) -> str | None:
     """Why `prefix` cannot name a controller, or None when it can."""
     if not _IDENT.fullmatch(prefix or ""):
         return "a C identifier of at most 31 characters (letters, digits, _)"
-    if re.match(r"_[A-Z_]", prefix):
-        return "no leading _ with a capital or a second _: such names are reserved to the implementation (C99 7.1.3)"
+    if prefix.startswith("_"):
+        return "a name without a leading _ (reserved to the implementation at file scope, C99 7.1.3)"
     if prefix in C_KEYWORDS:
-        return "not a C keyword"
+        return "a name that is not a C keyword"
     if prefix.lower() in C_HEADERS:
-        return f"not the name of a C or POSIX header: P.mk and P.cmake put {prefix}.h on the include path, where it would hide <{prefix.lower()}.h>"
+        return f"a name other than a C or POSIX header's (P.mk and P.cmake put {prefix}.h on the include path, where it would hide <{prefix.lower()}.h>)"
     if prefix in C_LIBRARY:
-        return "not a name of the C library (a function, object or library the build links: libm is m, libc c)"
+        return "a name other than the C library's (its functions and objects, main, and the libraries the build links: m, c)"
     if prefix in CMAKE_TARGETS:
-        return "not a target name CMake reserves"
+        return "a name other than the targets CMake reserves (all, clean, test, ...)"
     return None
 
 

@@ -29,13 +29,14 @@ def _refused(field: str, path: Path, e: OSError) -> InputError:
 
 
 def _parent_ok(field: str, path: Path, kind: str) -> None:
-    parent = path.parent
+    parent = path.absolute().parent
+    shown = str(path.parent)
     if not parent.exists():
-        raise InputError(_SOURCE, field, str(path), f"{kind} in an existing folder ({parent} does not exist)")
+        raise InputError(_SOURCE, field, str(path), f"{kind} in an existing folder ({shown} does not exist)")
     if not parent.is_dir():
-        raise InputError(_SOURCE, field, str(path), f"{kind} in a folder ({parent} is not a folder)")
+        raise InputError(_SOURCE, field, str(path), f"{kind} in a folder ({shown} is not a folder)")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(_SOURCE, field, str(path), f"{kind} in a folder zetagen may write ({parent} is read-only)")
+        raise InputError(_SOURCE, field, str(path), f"{kind} in a folder zetagen may write ({shown} is read-only)")
 
 
 def check_dir(path: str | os.PathLike | None, field: str = "--out") -> Path:
@@ -50,7 +51,7 @@ def check_dir(path: str | os.PathLike | None, field: str = "--out") -> Path:
         if not os.access(p, os.W_OK | os.X_OK):
             raise InputError(_SOURCE, field, str(p), "a folder zetagen may write (it is read-only)")
         return p
-    _parent_ok(field, p.absolute(), "a folder")
+    _parent_ok(field, p, "a folder")
     return p
 
 
@@ -61,7 +62,7 @@ def check_file(path: str | os.PathLike | None, field: str = "--out") -> Path:
     p = Path(path)
     if p.is_dir():
         raise InputError(_SOURCE, field, str(p), "a file (this is an existing folder)")
-    _parent_ok(field, p.absolute(), "a file")
+    _parent_ok(field, p, "a file")
     return p
 
 
