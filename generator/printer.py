@@ -295,10 +295,10 @@ class Printer:
                      f"static void {P}_{st.name}(const {real} {st.source}[], {real} {st.name}[])", "{",
                      *self._index(f"{st.name}_start", st.start), *self._index(f"{st.name}_col", st.col),
                      *self._table(f"{st.name}_value", real, [self.constant(v) for v in st.value], 4),
-                     "    unsigned long r, i;", f"    for (r = 0u; r < {R}u; ++r) {{",
+                     "    unsigned long r;", "    unsigned long i;", f"    for (r = 0u; r < {R}u; ++r) {{",
                      f"        {real} acc = {P}_{st.name}_value[{P}_{st.name}_start[r]] * {st.source}[{P}_{st.name}_col[{P}_{st.name}_start[r]]];",
                      f"        for (i = {P}_{st.name}_start[r] + 1u; i < {P}_{st.name}_start[r + 1u]; ++i) {{",
-                     f"            acc = acc + {P}_{st.name}_value[i] * {st.source}[{P}_{st.name}_col[i]];", "        }",
+                     f"            acc = acc + ({P}_{st.name}_value[i] * {st.source}[{P}_{st.name}_col[i]]);", "        }",
                      f"        {st.name}[r] = acc;", "    }", "}", ""]
             return lines
         J, N, x, y = len(st.joints), len(st.parent), st.name, st.angles
@@ -311,10 +311,10 @@ class Printer:
                       *self._index(f"{x}_power", [p for _, pw in st.monomials for p in pw])]
         one, zero = self.constant(1.0), self.constant(0.0)
         if J:
-            lines.append(f"    {real} jc[{2 * J}], js[{2 * J}];")
+            lines += [f"    {real} jc[{2 * J}];", f"    {real} js[{2 * J}];"]
         elif not st.monomials:
             lines.append(f"    (void){y};")
-        lines.append("    unsigned long k;" if not st.monomials else "    unsigned long k, j, e;")
+        lines += ["    unsigned long k;"] + (["    unsigned long j;", "    unsigned long e;"] if st.monomials else [])
         for i, j in enumerate(st.joints):
             c = self.expression(Instr(-1, "cos", (Operand("in", y, j),)))
             sn = self.expression(Instr(-1, "sin", (Operand("in", y, j),)))
@@ -323,14 +323,14 @@ class Printer:
             lines += [f"    jc[{J + i}] = jc[{i}];", f"    js[{J + i}] = -js[{i}];"]
         lines += [f"    {x}[0] = {one};", f"    {x}[1] = {zero};", f"    for (k = 1u; k < {N}u; ++k) {{",
                   f"        const {real} cp = {x}[2u * {P}_{x}_parent[k]];",
-                  f"        const {real} sp = {x}[2u * {P}_{x}_parent[k] + 1u];",
+                  f"        const {real} sp = {x}[(2u * {P}_{x}_parent[k]) + 1u];",
                   f"        const {real} cj = jc[{P}_{x}_step[k]];", f"        const {real} sj = js[{P}_{x}_step[k]];",
-                  f"        {x}[2u * k] = cp * cj - sp * sj;", f"        {x}[2u * k + 1u] = sp * cj + cp * sj;", "    }"]
+                  f"        {x}[2u * k] = (cp * cj) - (sp * sj);", f"        {x}[(2u * k) + 1u] = (sp * cj) + (cp * sj);", "    }"]
         if st.monomials:
             n = len(st.monomials[0][1])
             lines += [f"    for (k = 0u; k < {len(st.monomials)}u; ++k) {{", f"        {real} v = {x}[{P}_{x}_entry[k]];",
                       f"        for (j = 0u; j < {n}u; ++j) {{",
-                      f"            for (e = 0u; e < {P}_{x}_power[{n}u * k + j]; ++e) {{", f"                v = v * {y}[j];",
+                      f"            for (e = 0u; e < {P}_{x}_power[({n}u * k) + j]; ++e) {{", f"                v = v * {y}[j];",
                       "            }", "        }", f"        {x}[{2 * N}u + k] = v;", "    }"]
         return lines + ["}", ""]
 
