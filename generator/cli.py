@@ -588,6 +588,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except BrokenPipeError:  # `zetagen inspect puma560 | head`
         return 0
+    except KeyboardInterrupt:  # what was being written is already removed (generator.outputs)
+        print("zetagen: interrupted (no output is left half-written)", file=sys.stderr)
+        return 130
     return int(code or 0)
 
 

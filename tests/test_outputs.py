@@ -233,3 +233,28 @@ def test_build_scripts_check_catches_a_header_that_hides_the_c_library(tmp_path)
     checks = check_build_scripts(bad, "math")
     assert [c.name for c in checks] == ["make build", "cmake build"]
     assert all(c.passed is False for c in checks), checks
+
+
+def test_ctrl_c_during_the_demo_leaves_no_folder(tmp_path):
+    """SIGINT while the demo works in its staging folder (it appears beside --out as soon as the work starts):
+    status 130, one line, the staging folder removed, --out never created."""
+    import signal
+    import time
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-m", "generator", "demo", "--out", "d"], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(tmp_path.glob(".d.zetagen-*")) and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert list(tmp_path.glob(".d.zetagen-*")), "the demo never started its staging folder"
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, out + err
+    assert err.strip().splitlines()[-1].startswith("zetagen: interrupted") and "Traceback" not in err, err
+    assert _listing(tmp_path) == []
