@@ -31,7 +31,7 @@ _OPS = {
     ca.OP_NOT: ("not", "cmp"), ca.OP_IF_ELSE_ZERO: ("if_else_zero", "cmp"),
 }
 KINDS = ("add", "mul", "div", "sqrt", "sin", "cos", "call", "cmp")
-# a sign is printed as (x > 0) - (x < 0): two comparisons
+# a sign is printed as P_sign(x), two comparisons that both run (printer._sign, FixedPrinter)
 _COUNT = {"sign": 2}
 # Approximate cycles per operation on a Cortex-M4F (single precision; newlib's sinf/cosf
 # and other libm calls are tens of cycles): what the choice between candidates weighs.
