@@ -14,8 +14,8 @@ import subprocess
 from collections import Counter
 from pathlib import Path
 
-# rule -> why a generated controller does not follow it (docs/c-api.md, "MISRA C:2012"); "P.h" means in the
-# header only, "P.c" in the source only
+# (rule, file) -> why a generated controller does not follow that rule there (docs/c-api.md, "MISRA C:2012"): "P.h" the
+# header only, "P.c" the source only
 EXCLUDED = {
     ("2.5", "P.h"): "the header's macros (P_N, P_DT, P_FRAC_*, P_REAL) are the API for the caller's code, which "
                     "uses them; the controller's own file need not",
