@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import tempfile
 from collections import Counter
 from pathlib import Path
 
@@ -35,12 +36,16 @@ def findings(directory: str | Path, prefix: str) -> list[tuple[str, int, str]]:
 
     Raises RuntimeError when cppcheck does not run (not found, or an addon failure)."""
     d = Path(directory).resolve()
-    cmd = ["cppcheck", "--addon=misra", "--std=c99", "--language=c", "-q", f"-I{d}",
-           "--template={file}:{line}:{id}", str(d / f"{prefix}.c")]
-    try:
-        r = subprocess.run(cmd, capture_output=True, text=True)
-    except FileNotFoundError:
-        raise RuntimeError("cppcheck not found") from None
+    # the addon reads a dump cppcheck writes beside the source: a copy keeps it out of the controller's folder
+    with tempfile.TemporaryDirectory(prefix="zetagen-misra-") as tmp:
+        for name in (f"{prefix}.c", f"{prefix}.h"):
+            shutil.copy(d / name, Path(tmp) / name)
+        cmd = ["cppcheck", "--addon=misra", "--std=c99", "--language=c", "-q", f"-I{tmp}",
+               "--template={file}:{line}:{id}", str(Path(tmp) / f"{prefix}.c")]
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True)
+        except FileNotFoundError:
+            raise RuntimeError("cppcheck not found") from None
     out = []
     for line in r.stderr.splitlines():
         m = _LINE.match(line.strip())

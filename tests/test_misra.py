@@ -79,7 +79,9 @@ def test_the_check_fails_on_code_that_breaks_a_rule(tmp_path):
     write(gen, tmp_path)
     P = gen.prefix
     c = tmp_path / f"{P}.c"
+    files = sorted(p.name for p in tmp_path.iterdir())
     assert check_misra(tmp_path, P).passed is True
+    assert sorted(p.name for p in tmp_path.iterdir()) == files  # cppcheck's dump is written elsewhere
     text = c.read_text()
     line = f"    const {P}_real t0 = "
     assert line in text
