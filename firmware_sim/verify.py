@@ -33,6 +33,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -503,8 +504,11 @@ def verify(directory: str | Path, target: str | None = None) -> Verification:
     report, d = load(directory)
     prefix, scalar = report["prefix"], report["scalar"]
     sanitized = start_sanitizers(d)  # runs alongside the other checks
+    # so do the build scripts' and the MISRA checks: external processes, a thread waits on them
+    pool = ThreadPoolExecutor(max_workers=1)
+    side = pool.submit(lambda: check_build_scripts(d, prefix) + [check_misra(d, prefix)])
     try:
-        out = _checks(report, d, prefix, scalar) + [end_sanitizers(sanitized)]
+        out = _checks(report, d, prefix, scalar) + side.result() + [end_sanitizers(sanitized)]
         na = op_count_applies(report)
         if na is None:
             out.append(check_op_count(d, report))
@@ -514,6 +518,9 @@ def verify(directory: str | Path, target: str | None = None) -> Verification:
         if isinstance(sanitized, subprocess.Popen) and sanitized.poll() is None:
             sanitized.kill()  # only when a check above raised
             sanitized.wait()
+        # the thread's processes end by themselves (seconds; minutes for cppcheck on a large step), and they
+        # read the folder: the caller may remove it only after them (demo's staging folder)
+        pool.shutdown(wait=True)
 
 
 def regenerated(report: dict):
@@ -530,8 +537,6 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str) -> list[Check]:
     same = all((d / name).read_text() == text for name, text in gen.files.items() if (d / name).exists())
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks += check_compilers(d, prefix, scalar)
-    checks += check_build_scripts(d, prefix)
-    checks.append(check_misra(d, prefix))
     host = ["torques", "closed loop"]  # the checks that run the compiled step
     if shutil.which("gcc") is None:  # cffi builds the host controller with the C compiler Python was built with, gcc
         return checks + [not_run(name, "gcc") for name in ["host build", *host]] + [check_sampled(law, traj, m)]
