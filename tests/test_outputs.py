@@ -249,8 +249,15 @@ def test_ctrl_c_during_the_demo_leaves_no_folder(tmp_path):
         while not list(tmp_path.glob(".d.zetagen-*")) and p.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert list(tmp_path.glob(".d.zetagen-*")), "the demo never started its staging folder"
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=120)
+        # again if it is still running 15 s later (its clean-up takes seconds): a SIGINT that lands inside a CasADi
+        # call can be taken by CasADi's own handler, which swallows it, and a user would press Ctrl-C again
+        while True:
+            p.send_signal(signal.SIGINT)
+            try:
+                out, err = p.communicate(timeout=15)
+                break
+            except subprocess.TimeoutExpired:
+                assert time.monotonic() < deadline + 120, "the demo did not stop on SIGINT"
     finally:
         if p.poll() is None:
             p.kill()
