@@ -92,3 +92,18 @@ def test_the_check_fails_on_code_that_breaks_a_rule(tmp_path):
     assert "10.5" in found and "15.5" in found, found
     check = check_misra(tmp_path, P)
     assert check.passed is False and "10.5" in check.detail, check.detail
+
+
+def test_without_cppcheck_make_or_cmake_the_checks_are_not_run(tmp_path, monkeypatch):
+    """Each named as not run for want of its tool (verify.TOOLS, --allow-missing), never passed."""
+    from firmware_sim import verify as V
+
+    real = V.shutil.which
+    monkeypatch.setattr(V.shutil, "which", lambda name, *a, **k: None if name in ("cppcheck", "make", "cmake") else real(name, *a, **k))
+    checks = V.check_build_scripts(tmp_path, "zg") + [V.check_misra(tmp_path, "zg")]
+    assert [(c.name, c.outcome, c.missing) for c in checks] == [("make build", "not run", "make"),
+                                                                ("cmake build", "not run", "cmake"),
+                                                                ("misra", "not run", "cppcheck")]
+    text, status = V.summary(checks)
+    assert status == 1 and "apt-get install cppcheck" in text
+    assert V.summary(checks, ("make", "cmake", "cppcheck"))[1] == 0
