@@ -52,8 +52,9 @@ def test_pruned_bounds_hold_at_fresh_points(case):
     u = rng.normal(size=(N, m.n))
     u *= (rng.uniform(size=(N, 1)) ** (1 / m.n)) / np.linalg.norm(u, axis=1, keepdims=True)  # uniform in the unit ball
     q_tube = qr + u @ errors.shape.T
+    memo: dict = {}  # as prune.candidates shares it: a row's error already bounded at a larger threshold is not searched again
     for th in (0.2, 0.05, 0.01, 0.001):
-        s = P.prune(base, th, sig, errors)
+        s = P.prune(base, th, sig, errors, memo=memo)
         # exactly the terms whose significance reaches th stay (at 0.2 some go on both robots; on bartoszewicz3
         # every term reaches 0.042 of peak torque, so at 0.01 and 0.001 none does)
         kept = (m.K != 0) & (sig >= th)
