@@ -42,6 +42,7 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 # m: the largest offset or centre of mass a link may have (concrete-pump booms and cranes reach tens of metres); a
 # larger one is a unit error, or no arm, and squared by the inertia (m a^2) it overflows or swamps every other term
 LENGTH_LIMIT = 1e3
+POSITION_LIMIT = 1e3  # m for a prismatic joint (as LENGTH_LIMIT), rad for a revolute one (159 turns)
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -372,6 +373,10 @@ class _Parser:
         if "effort" in lim and not self.number(lim["effort"], f"{f}.limits.effort") > 0:
             raise self.err(f"{f}.limits.effort", lim["effort"], "a positive torque (N m) or force (N) limit")
         pos = self.vector(lim["position"], f"{f}.limits.position", 2)
+        if np.abs(pos).max() > POSITION_LIMIT:  # the box searches and the basis's monomials take q over the limits
+            unit = "m" if kind == "prismatic" else ("deg" if self.deg else "rad")
+            bound = POSITION_LIMIT if kind == "prismatic" or not self.deg else math.degrees(POSITION_LIMIT)
+            raise self.err(f"{f}.limits.position", lim["position"], f"limits within +-{bound:g} {unit}")
         vel = self.number(lim["velocity"], f"{f}.limits.velocity")
         acc = self.number(lim["acceleration"], f"{f}.limits.acceleration")
         if kind == "revolute" and self.deg:

@@ -325,3 +325,15 @@ def test_cli_nonexistent_path_exits_2_with_one_line(tmp_path):
     assert "no_such_robot.toml" in line
     assert line.startswith(f"zetagen: error: {path}: robot = "), line
     assert "expected a path to a robot .toml file" in line
+
+
+@pytest.mark.parametrize("limits, value, expected", [
+    ("[-3.0, 1e300]", "[-3.0, 1e+300]", "limits within +-1000 rad"),
+    ("[-1001.0, 3.0]", "[-1001.0, 3.0]", "limits within +-1000 rad"),
+])
+def test_position_limits_of_no_arm_are_refused(tmp_path, limits, value, expected):
+    """Joint ranges beyond 1000 rad (159 turns) or 1000 m are refused: the box searches take q over them."""
+    path = write(tmp_path, edit(J1_LIMITS, J1_LIMITS.replace("[-3.0, 3.0]", limits)))
+    expect_error(path, "joints[1].limits.position", value, expected)
+    ok = write(tmp_path, edit(J1_LIMITS, J1_LIMITS.replace("[-3.0, 3.0]", "[-1000.0, 1000.0]")), "ok.toml")
+    assert generator.load_robot(ok).position_limits[0].tolist() == [-1000.0, 1000.0]
