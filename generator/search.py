@@ -58,7 +58,7 @@ BATCH = 1 / 32  # the share of the budget a round of the best-first split may ta
 # A cell whose bound is below FLOOR times its row's triangle bound (sum_l |c_l| max |phi_l|) is not split
 # further, whatever was found: an error that vanishes on the domain (a joint the trajectory holds still)
 # has found = 0, and without a floor its cells would be halved until the budget is spent.
-FLOOR = 1e-9
+FLOOR = 1e-12
 # Results kept per process, keyed by the content of everything a search's result depends on
 # (its class, its basis, trajectory, box or tube, its parameters, the constants above and dK):
 # generate's robust and adaptive laws, verify's rebuild and a sweep's candidates ask for the same

@@ -335,3 +335,22 @@ def test_the_search_memo_is_keyed_by_everything_the_result_depends_on(monkeypatc
         assert not np.array_equal(got.bound, first.bound)
     again = search.TubeMax(m, traj, shape, times=51).both(dk)  # without the memo: a recomputation equals the first
     assert np.array_equal(again.bound, first.bound) and np.array_equal(again.found, first.found)
+
+
+def test_an_error_that_vanishes_along_the_trajectory_is_bounded_at_once(monkeypatch):
+    """A trajectory that holds q2 at 0 and the error 1 - cos(q2) + sin(q2), zero all along it: found is 0, and the
+    proof stops at cells below search.FLOOR of the triangle bound instead of halving them until the budget is spent
+    (with the budget raised to 1e12 evaluations the search would not return without the floor)."""
+    from generator import search
+    from generator.trajectory import parse_trajectory
+
+    monkeypatch.setattr(search, "BUDGET", 10**12)
+    m = generator.exact_model("planar2")
+    traj = parse_trajectory(b'kind = "quintic"\nwaypoints = [[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]]\ndurations = [1.0, 1.0]\n',
+                            "still.toml", "still", "toml")
+    names = [str(b) for b in m.basis]
+    dk = np.zeros((1, m.p))
+    dk[0, names.index("1")], dk[0, names.index("cos(q2)")], dk[0, names.index("sin(q2)")] = 1.0, -1.0, 1.0
+    mx = search.TrajectoryMax(m, traj).both(dk)
+    assert mx.found[0] == 0.0
+    assert 0.0 <= mx.bound[0] <= search.FLOOR * 3.0 * (1 + 1e-12)  # the triangle bound: |1| + |-1| + |1|
