@@ -8,6 +8,7 @@ lists them.
 """
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -27,6 +28,19 @@ EXCLUDED = {
 _LINE = re.compile(r"^(?P<file>[^\n:]+):(?P<line>\d+):(?P<id>misra-c2012-[\d.]+)$")
 
 
+TIMEOUT = 600.0  # s: cppcheck's analysis grows faster than the file (53 s on the PUMA 560's 8051-operation adaptive law)
+
+
+def timeout() -> float:
+    """The time limit of one cppcheck run (s): $ZETAGEN_MISRA_TIMEOUT, else TIMEOUT. verify stays bounded on any
+    controller; a run that hits it is a check not run, not a pass."""
+    try:
+        value = float(os.environ.get("ZETAGEN_MISRA_TIMEOUT", TIMEOUT))
+    except ValueError:
+        return TIMEOUT
+    return value if value > 0 else TIMEOUT
+
+
 def available() -> bool:
     return shutil.which("cppcheck") is not None
 
@@ -43,9 +57,13 @@ def findings(directory: str | Path, prefix: str) -> list[tuple[str, int, str]]:
         cmd = ["cppcheck", "--addon=misra", "--std=c99", "--language=c", "-q", f"-I{tmp}",
                "--template={file}:{line}:{id}", str(Path(tmp) / f"{prefix}.c")]
         try:
-            r = subprocess.run(cmd, capture_output=True, text=True)
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout())
         except FileNotFoundError:
             raise RuntimeError("cppcheck not found") from None
+        except subprocess.TimeoutExpired:
+            lines = (d / f"{prefix}.c").read_text().count("\n")
+            raise TimeoutError(f"cppcheck did not finish within {timeout():g} s on {prefix}.c ({lines} lines; "
+                               f"ZETAGEN_MISRA_TIMEOUT raises the limit)") from None
     out = []
     for line in r.stderr.splitlines():
         m = _LINE.match(line.strip())

@@ -315,6 +315,8 @@ def check_misra(d: Path, prefix: str) -> Check:
         return not_run("misra", "cppcheck")
     try:
         found = misra.findings(d, prefix)
+    except TimeoutError as e:  # no verdict: not run, which fails the status unless --allow-missing cppcheck
+        return not_run("misra", "cppcheck", str(e))
     except RuntimeError as e:
         return Check("misra", False, f"cppcheck did not complete: {e}")
     bad = misra.checked(found, prefix)

@@ -107,3 +107,14 @@ def test_without_cppcheck_make_or_cmake_the_checks_are_not_run(tmp_path, monkeyp
     text, status = V.summary(checks)
     assert status == 1 and "apt-get install cppcheck" in text
     assert V.summary(checks, ("make", "cmake", "cppcheck"))[1] == 0
+
+
+def test_a_cppcheck_run_past_its_time_limit_is_not_run(tmp_path, monkeypatch):
+    """verify stays bounded on any controller: a cppcheck run longer than ZETAGEN_MISRA_TIMEOUT (here 1 ms, which no
+    run of cppcheck meets: it starts a process and parses the whole header) is a check not run, naming the limit."""
+    m = generator.exact_model("bartoszewicz3")
+    gen = render(make_law("exact", m, make_gains(3, dt=0.002), None), "exact", "double", None, None)
+    write(gen, tmp_path)
+    monkeypatch.setenv("ZETAGEN_MISRA_TIMEOUT", "0.001")
+    check = check_misra(tmp_path, gen.prefix)
+    assert check.passed is None and check.missing == "cppcheck" and "did not finish within 0.001 s" in check.detail, check
