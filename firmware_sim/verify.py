@@ -143,6 +143,9 @@ def summary(checks: list[Check], allow: tuple[str, ...] = (), command: str = "ve
     for tool in dict.fromkeys(c.missing for c in missed):
         names = ", ".join(c.name for c in missed if c.missing == tool)
         verdict = "NOT CHECKED (allowed by --allow-missing)" if tool in allow else "not run"
+        if tool != "trajectory" and shutil.which(tool) is not None:  # installed, but it could not give a verdict
+            lines.append(f"  {verdict}: {names}: " + "; ".join(c.detail for c in missed if c.missing == tool))
+            continue
         how = TOOLS[tool][1] if tool == "trajectory" else "install it: " + TOOLS[tool][1]
         lines.append(f"  {verdict}: {names}: no {tool}; {how}")
     na = getattr(checks, "not_applicable", [])

@@ -118,3 +118,7 @@ def test_a_cppcheck_run_past_its_time_limit_is_not_run(tmp_path, monkeypatch):
     monkeypatch.setenv("ZETAGEN_MISRA_TIMEOUT", "0.001")
     check = check_misra(tmp_path, gen.prefix)
     assert check.passed is None and check.missing == "cppcheck" and "did not finish within 0.001 s" in check.detail, check
+    from firmware_sim.verify import summary
+
+    text, status = summary([check])
+    assert status == 1 and "did not finish within 0.001 s" in text and "no cppcheck" not in text, text  # installed: why, not "install it"
