@@ -48,6 +48,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from generator.control.sensing import CUTOFF_SAMPLES, Sensing
 from generator.errors import InputError
 
 from .loop import ClosedLoop, reference
@@ -59,7 +60,7 @@ COUNTS_PER_METRE = 1e6  # a 1 um linear scale, for prismatic joints
 # (generator.control.design), where the filter's phase lag is atan(0.2 / (2 pi 0.1)) = 17.7 degrees at
 # any T_s; of the differentiated encoder's white count noise it passes (1 - a)^2 / (1 + a) of the
 # variance (a = exp(-2 pi / 10) = 0.53: 14 %), so the noise's RMS in qd falls to 38 %
-DEFAULT_CUTOFF_SAMPLES = 10.0
+DEFAULT_CUTOFF_SAMPLES = CUTOFF_SAMPLES  # generator.control.sensing's: the chain the gain design assumes by default
 COULOMB = 0.05  # share of each joint's peak torque along the trajectory
 RIPPLE = 0.02  # share of the commanded torque
 RIPPLE_PERIOD = (2.0 * math.pi / 36.0, 0.01)  # rad (revolute), m (prismatic) of joint travel per ripple period
@@ -130,6 +131,10 @@ class Imperfections:
             raise InputError("realistic loop", "--delay", d, f"a computation delay >= 0 in s, at most one sample period "
                              f"(T_s = {Ts:g} s): a step that takes longer misses its deadline")
         return replace(self, delay=d, cutoff=self.cutoff if self.cutoff is not None else 1.0 / (DEFAULT_CUTOFF_SAMPLES * Ts))
+
+    def sensing(self) -> Sensing:
+        """The measurement chain of this loop (delay and velocity; quantization and noise are not linear)."""
+        return Sensing(self.delay, self.velocity, self.cutoff)
 
     def describe(self, robot) -> list[str]:
         """What this loop adds, line by line, for the reports (the T_s-dependent defaults filled in: `at`)."""

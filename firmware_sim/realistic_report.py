@@ -224,6 +224,23 @@ def _value(text: str, flag: str, expected: str, ok, off: bool = False):
     return v
 
 
+def chain_from_args(args: argparse.Namespace, Ts: float) -> dict:
+    """The measurement chain's fields (velocity, cutoff, delay) that --velocity-filter and --delay give, checked."""
+    kw = {}
+    if args.velocity_filter is not None:
+        word = args.velocity_filter.strip().lower()
+        if word == "none":
+            kw["velocity"] = "difference"
+        elif word == "exact":
+            kw["velocity"] = "exact"
+        else:
+            kw["cutoff"] = _value(args.velocity_filter, "--velocity-filter", "a cutoff > 0 in Hz, none or exact", lambda v: v > 0)
+    if args.delay is not None:
+        kw["delay"] = _value(args.delay, "--delay", f"a computation delay in s from 0 to one sample period (T_s = {Ts:g} s)",
+                             lambda v: 0 <= v <= Ts * (1 + 1e-12))
+    return kw
+
+
 def from_args(args: argparse.Namespace, Ts: float) -> tuple[Imperfections | None, float]:
     """The Imperfections (T_s-resolved) and tolerance of the command line; (None, tolerance) without --realistic.
     A realistic flag without --realistic, or a bad value, is an InputError naming the flag."""
@@ -238,17 +255,7 @@ def from_args(args: argparse.Namespace, Ts: float) -> tuple[Imperfections | None
     if args.counts_per_metre is not None:
         kw["counts_per_metre"] = _value(args.counts_per_metre, "--counts-per-metre", "a positive number of counts or off",
                                         lambda v: v > 0, True)
-    if args.velocity_filter is not None:
-        word = args.velocity_filter.strip().lower()
-        if word == "none":
-            kw["velocity"] = "difference"
-        elif word == "exact":
-            kw["velocity"] = "exact"
-        else:
-            kw["cutoff"] = _value(args.velocity_filter, "--velocity-filter", "a cutoff > 0 in Hz, none or exact", lambda v: v > 0)
-    if args.delay is not None:
-        kw["delay"] = _value(args.delay, "--delay", f"a computation delay in s from 0 to one sample period (T_s = {Ts:g} s)",
-                             lambda v: 0 <= v <= Ts * (1 + 1e-12))
+    kw.update(chain_from_args(args, Ts))
     for name, ok, expected in (("coulomb", lambda v: v >= 0, "a share >= 0 of the peak torque"),
                                ("ripple", lambda v: 0 <= v < 1, "a share of the command in [0, 1)"),
                                ("noise", lambda v: v >= 0, "RMS counts >= 0")):

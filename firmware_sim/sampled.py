@@ -10,12 +10,20 @@ Derivatives are central differences of the real plant and law (step 1e-6),
 so the check applies to any controller callable, the generated C included.
 The sign terms of Eq. 35 are left out (they are not linear; a boundary layer's
 saturation is kept), and adaptive estimates are frozen at their initial value.
+
+With a measurement chain (`sensing`, `generator.control.sensing.Sensing`: a computation delay
+and the velocity from the encoder's backward difference, raw or through the first-order
+filter, as `realistic.simulate` runs them) the sampled map's state grows by the last reading,
+the filter's output and the commands not yet applied, and J is the Jacobian of that map (the
+encoder's quantization and noise are not linear and are left out).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+from generator.control.sensing import Sensing
 
 from .loop import reference
 from .plant import Plant, plant_step
@@ -51,12 +59,24 @@ def _jacobian(f, x: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def check(plant: Plant, law, trajectory, Ts: float, h: float | None = None, points: int = 41) -> SampledCheck:
-    """Linearise the loop of `law` (with .step(state, ..., smooth=True) and .initial_state()) at `points` instants."""
+def _chain(sensing: Sensing, Ts: float) -> tuple[int, float, float]:
+    """(commands held, the delay's part of a sample to apply the oldest one for (s), the filter's a)."""
+    s = sensing.at(Ts)
+    whole = int(np.floor(s.delay / Ts + 1e-9))
+    rest = s.delay - whole * Ts
+    rest = 0.0 if rest < Ts * 1e-9 else rest
+    return whole + (1 if rest > 0 else 0), rest, s.pole(Ts)
+
+
+def check(plant: Plant, law, trajectory, Ts: float, h: float | None = None, points: int = 41,
+          sensing: Sensing | None = None) -> SampledCheck:
+    """Linearise the loop of `law` (with .step(state, ..., smooth=True) and .initial_state()) at `points` instants;
+    with `sensing`, the loop through that measurement chain (module docstring)."""
     n = plant.n
     h = plant_step(Ts) if h is None else h
     steps = int(round(Ts / h))
     state = law.initial_state()
+    chain = None if sensing is None else (sensing.at(Ts), *_chain(sensing, Ts))
     worst, worst_t, slow, fast = 0.0, 0.0, -np.inf, np.inf
     for t in np.linspace(0.0, float(trajectory.tf), points):
         qr, qdr, qddr = reference(trajectory, t)
@@ -66,13 +86,55 @@ def check(plant: Plant, law, trajectory, Ts: float, h: float | None = None, poin
             return law.step(state.copy(), x[:n], x[n:], qr, qdr, qddr, smooth=True)
 
         A = _jacobian(lambda x: plant.derivative(x, control(x)), xr)
-        J = _jacobian(lambda x: plant.advance(x, control(x), h, steps), xr)
+        if chain is None:
+            J = _jacobian(lambda x: plant.advance(x, control(x), h, steps), xr)
+        else:
+            J = _jacobian(_sensed_map(plant, law, state, chain, (qr, qdr, qddr), Ts, h), _sensed_point(chain, xr, control(xr), n, Ts))
         ev = np.linalg.eigvals(A).real
         slow, fast = max(slow, ev.max()), min(fast, ev.min())
         rho = float(np.abs(np.linalg.eigvals(J)).max())
         if rho > worst:
             worst, worst_t = rho, float(t)
     return SampledCheck(float(Ts), worst, float(slow), float(fast), worst_t)
+
+
+def _sensed_point(chain, xr: np.ndarray, tau: np.ndarray, n: int, Ts: float) -> np.ndarray:
+    """The operating point of the sensed map: on the reference, the last reading one sample back along qd_r, the
+    filter settled at qd_r, the commands in flight the law's torque there."""
+    s, held, _, _ = chain
+    prev, y = (xr[:n] - Ts * xr[n:], xr[n:]) if s.velocity != "exact" else (np.zeros(n), np.zeros(n))
+    return np.concatenate([xr, prev, y, np.tile(tau, held)])
+
+
+def _sensed_map(plant: Plant, law, state, chain, ref, Ts: float, h: float):
+    """z_k -> z_k+1 for z = (q, qd, last reading, filter output, commands in flight oldest first), as
+    `realistic.simulate` steps: the law reads (q, the filtered difference), its command joins the queue, and over
+    [t_k, t_k+1) the oldest command acts for the delay's rest of a sample, the next one for the remainder."""
+    s, held, rest, a = chain
+    n = plant.n
+    qr, qdr, qddr = ref
+
+    def advance(x: np.ndarray, tau: np.ndarray, span: float) -> np.ndarray:
+        k = max(1, int(np.ceil(span / h - 1e-9)))
+        return plant.advance(x, tau, span / k, k)
+
+    def f(z: np.ndarray) -> np.ndarray:
+        x, prev, y = z[:2 * n], z[2 * n:3 * n], z[3 * n:4 * n]
+        q = x[:n]
+        if s.velocity == "exact":
+            qd_m, prev2, y2 = x[n:], np.zeros(n), np.zeros(n)
+        else:
+            y2 = a * y + (1.0 - a) * (q - prev) / Ts
+            qd_m, prev2 = y2, q
+        tau = law.step(state.copy(), q, qd_m, qr, qdr, qddr, smooth=True)
+        queue = [z[(4 + i) * n:(5 + i) * n] for i in range(held)] + [tau]
+        if rest > 0:
+            x = advance(advance(x, queue[0], rest), queue[1], Ts - rest)
+        else:
+            x = advance(x, queue[0], Ts)
+        return np.concatenate([x, prev2, y2, *queue[1:]])
+
+    return f
 
 
 def stability_limit(plant: Plant, law, trajectory, lo: float = 0.0005, hi: float = 0.05, points: int = 21, tol: float = 0.02) -> float:

@@ -1,11 +1,15 @@
 """A gain design (`generator.control.design`) checked on the sampled loop: what `zetagen gains` reports.
 
 The design places the modes from the model alone; here the law built on the gains is
-linearised on the real plant along the trajectory (`sampled.check`) at T_s and at twice
-T_s (the period margin: the loop must stay stable if the step takes twice as long), and
-run in closed loop from the demo's 0.2 rad initial error, nominal and with the 1.2x
-payload, to one second past the end of the motion. Two windows are measured: the last
-second of the motion (what `zetagen demo` prints) and the second after it, at rest.
+linearised on the real plant along the trajectory (`sampled.check`), through the measurement
+chain the design was made for (`Design.sensing`: by default one sample of delay and the
+filtered encoder difference), at T_s and at twice T_s (the period margin: the loop must stay
+stable if the step takes twice as long, its delay with it), and run in closed loop through
+that chain (`realistic.simulate` with the chain's delay and velocity only: no quantization,
+noise, unmodelled friction, ripple or clamp, which `simulate --realistic` adds) from the
+demo's 0.2 rad initial error, nominal and with the 1.2x payload, to one second past the end
+of the motion. Two windows are measured: the last second of the motion (what `zetagen demo`
+prints) and the second after it, at rest.
 
 Chattering is the total variation of tau per second summed over the joints
 (`runs.summarize`, the measure of docs/paper-reproduction.md). Its limit for the robust
@@ -21,17 +25,18 @@ figures are reported, and only its nominal runs must meet TRACK_TARGET.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from generator.control.design import ROBUST, TRACK_TARGET, Design
+from generator.control.design import INITIAL_ERROR, ROBUST, TRACK_TARGET, Design
 from generator.control.factory import default_zeta, make_law
 from generator.model import ExactModel
 
-from . import sampled
+from . import realistic, sampled
+from .loop import ClosedLoop
 from .plant import Plant, plant_step
-from .runs import run
+from .runs import summarize
 
 SLOW_SHARE = 0.8  # the achieved slow mode must reach this share of the designed -lambda
 CHATTER_LIMIT = 1.5  # the robust laws' chattering, at most this times the exact law's (see the module docstring)
@@ -86,7 +91,8 @@ class Assessment:
 
     def summary(self) -> str:
         r0 = self.at_ts.spectral_radius
-        lines = [f"{self.law} law, {self.at_ts.summary()}",
+        lines = [f"{self.law} law, measurement chain: {self.design.sensing.describe(self.at_ts.Ts)}",
+                 f"{self.law} law, {self.at_ts.summary()}",
                  f"spectral radius at T_s {r0:.4f}: {'meets' if r0 <= RADIUS_TARGET else 'above'} {RADIUS_TARGET:g} "
                  f"(at least exp(slow mode x T_s) = {np.exp(self.at_ts.slow * self.at_ts.Ts):.4f}; the margin is 2 T_s)",
                  f"period margin: at 2 T_s = {2e3 * self.at_ts.Ts:g} ms the spectral radius is {self.at_twice.spectral_radius:.4f} "
@@ -104,7 +110,7 @@ class Assessment:
 
     def as_dict(self) -> dict:
         g, d = self.design.gains, self.design
-        return {"law": self.law, "dt": g.dt, "settle": d.settle, "slow_designed": -d.slow,
+        return {"law": self.law, "dt": g.dt, "settle": d.settle, "sensing": d.sensing.__dict__.copy(), "reach_scale": d.scale, "slow_designed": -d.slow,
                 "fast_modes": [-x for x in d.fast_modes], "placed": d.placed, "tracking_placed": d.tracking_placed,
                 "spectral_radius": self.at_ts.spectral_radius, "spectral_radius_at_2Ts": self.at_twice.spectral_radius,
                 "slow_mode": self.at_ts.slow, "fast_mode": self.at_ts.fast,
@@ -134,17 +140,28 @@ def assess(m: ExactModel, trajectory, design: Design, law: str = "exact", zeta: 
     g = design.gains
     built = make_law(law, m, g, trajectory, zeta=None if law == "exact" else (default_zeta(m) if zeta is None else zeta))
     plant = Plant(m)
-    at_ts = sampled.check(plant, built, trajectory, g.dt)
-    at_twice = sampled.check(plant, built, trajectory, 2.0 * g.dt, h=plant_step(2.0 * g.dt))
+    chain = design.sensing.at(g.dt)
+    twice = replace(chain, delay=2.0 * chain.delay)  # the step that takes twice as long puts its torque out later too
+    at_ts = sampled.check(plant, built, trajectory, g.dt, sensing=chain)
+    at_twice = sampled.check(plant, built, trajectory, 2.0 * g.dt, h=plant_step(2.0 * g.dt), sensing=twice)
     tf = float(trajectory.tf)
     tracking = {}
     exact = built if law == "exact" else make_law("exact", m, g, trajectory)
+    imp = replace(realistic.Imperfections.ideal(), velocity=chain.velocity, cutoff=chain.cutoff, delay=chain.delay)
     for scale in PAYLOADS:
-        cl, s = run(law, m, g, trajectory, tf + 1.0, payload=scale, law=built)
-        _, se = (cl, s) if law == "exact" else run("exact", m, g, trajectory, tf + 1.0, payload=scale, law=exact)
+        cl, s = _run(law, m, g, trajectory, tf + 1.0, scale, built, imp)
+        _, se = (cl, s) if law == "exact" else _run("exact", m, g, trajectory, tf + 1.0, scale, exact, imp)
         e = np.abs(cl.qe).max(axis=1) if len(cl.t) else np.array([np.inf])
         t = cl.t if len(cl.t) else np.array([0.0])
         motion = float(e[(t >= tf - 1.0) & (t <= tf)].max(initial=np.inf if cl.diverged else 0.0))
         rest = float(e[t > tf].max(initial=np.inf if cl.diverged else 0.0))
         tracking[scale] = Tracking(motion, rest, s.chattering, se.chattering, bool(cl.diverged))
     return Assessment(design, law, at_ts, at_twice, tracking)
+
+
+def _run(name: str, m: ExactModel, g, trajectory, t_final: float, payload: float, law, imp) -> tuple[ClosedLoop, object]:
+    """One run from INITIAL_ERROR through the chain `imp` (a resolved `realistic.Imperfections`)."""
+    p = Plant(m, payload)
+    cl = realistic.simulate(p, law.step, trajectory, imp, t_final, g.dt, plant_step(g.dt), INITIAL_ERROR,
+                            state=law.initial_state())
+    return cl, summarize(name, cl, m, g, g.dt, payload)

@@ -82,6 +82,9 @@ def _simplify(args: argparse.Namespace) -> None:
     sys.stdout.write(simplify_json(s, traj, errors, payload, fu) if args.json else simplify_text(s, traj, errors, payload, fu))
 
 
+DEFAULT_DT = 0.01  # s: T_s where neither --dt nor a gains file gives one
+
+
 def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
     """The gains of --gains: a TOML file, `paper` (the paper's printed W = 40I, P_qq = 4I, Omega = I, also
     what no --gains gives) or `designed` (`control.design` for --dt and --settle along the trajectory)."""
@@ -114,8 +117,22 @@ def _designed(args: argparse.Namespace, m, traj, law: str | None = None):
         check_period(args.dt, "command line", "--dt")
     law = law or getattr(args, "law", None) or "exact"
     zeta = getattr(args, "zeta", None)
-    return design(m, traj, 0.01 if args.dt is None else args.dt, settle, law=law if law in ("robust", "adaptive") else "exact",
-                  zeta=zeta if law in ("robust", "adaptive") else None)
+    dt = DEFAULT_DT if args.dt is None else args.dt
+    return design(m, traj, dt, settle, law=law if law in ("robust", "adaptive") else "exact",
+                  zeta=zeta if law in ("robust", "adaptive") else None, sensing=_sensing(args, dt))
+
+
+def _sensing(args: argparse.Namespace, Ts: float):
+    """The measurement chain a design is for: --delay and --velocity-filter where the command has them (`gains`, and
+    `simulate --realistic`), else the default chain (`control.sensing.Sensing`: one sample of delay, the filtered
+    encoder difference)."""
+    from firmware_sim.realistic_report import chain_from_args
+
+    from .control.sensing import Sensing
+
+    if not hasattr(args, "velocity_filter") or (hasattr(args, "realistic") and not args.realistic):
+        return Sensing()
+    return Sensing(**chain_from_args(args, Ts))
 
 
 def _gains_command(args: argparse.Namespace) -> None:
@@ -530,6 +547,11 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--law", default="exact", help="the law whose sampled loop is checked: exact (default), robust or adaptive")
     s.add_argument("--write", type=Path, metavar="FILE", help="also write the gains as a gains TOML file")
     s.add_argument("--json", action="store_true", help="print the design and its checks as JSON")
+    s.add_argument("--delay", metavar="S", help="the computation delay the loop runs with, 0 to T_s (default T_s: the "
+                   "torque goes out at the next sample)")
+    s.add_argument("--velocity-filter", metavar="HZ", help="the velocity the law gets: the encoder's difference through a "
+                   "first-order filter at HZ (default 1/(10 T_s)); none: the raw difference; exact: qd itself (with --delay "
+                   "0, the ideal sampled loop)")
     s.set_defaults(run=_gains_command)
     s = sub.add_parser("generate", help="generate the C controller for a law and zeta, with report.json")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")

@@ -13,6 +13,7 @@ from firmware_sim.plant import Plant
 from generator.control import make_gains
 from generator.control.design import design
 from generator.control.factory import make_law
+from generator.control.sensing import IDEAL, Sensing
 
 TS = 0.002  # s: the period issue 20 asks every shipped arm to be stable at
 
@@ -28,7 +29,7 @@ def test_designed_gains_meet_their_margins_on_every_shipped_arm(model):
     on the UR5 at 2 ms, diverges)."""
     m = model
     traj = generator.load_trajectory(generator.default_trajectory(m.robot.name))
-    d = design(m, traj, TS, settle=1.0)
+    d = design(m, traj, TS, settle=1.0, sensing=IDEAL)  # the ideal loop's design: the loop simulated here
     law = make_law("exact", m, d.gains, traj)
     plant = Plant(m)
     at_ts, at_twice = sampled.check(plant, law, traj, TS), sampled.check(plant, law, traj, 2 * TS, h=TS)
@@ -79,7 +80,10 @@ link = { mass = 2.0, com = [0.3, 0.0, 0.0], inertia = [0.03, 0.03, 0.05, 0.0, 0.
 
 
 @pytest.mark.parametrize("args, field", [(["--dt", "-0.002"], "--dt"), (["--dt", "0.002", "--settle", "0"], "--settle"),
-                                         (["--dt", "0.002", "--settle", "nan"], "--settle")])
+                                         (["--dt", "0.002", "--settle", "nan"], "--settle"),
+                                         (["--dt", "0.002", "--delay", "-0.001"], "--delay"),
+                                         (["--dt", "0.002", "--delay", "0.003"], "--delay"),
+                                         (["--dt", "0.002", "--velocity-filter", "0"], "--velocity-filter")])
 def test_bad_design_values_are_one_line_errors(args, field):
     r = subprocess.run([sys.executable, "-m", "generator", "gains", "bartoszewicz3", *args], cwd=ROOT, capture_output=True,
                        text=True)
@@ -92,12 +96,12 @@ def test_gains_command_writes_a_gains_file_that_loads_back(tmp_path):
     from generator.control import load_gains
 
     out = tmp_path / "g.toml"
-    r = subprocess.run([sys.executable, "-m", "generator", "gains", "bartoszewicz3", "--dt", "0.002", "--write", str(out)],
-                       cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "generator", "gains", "bartoszewicz3", "--dt", "0.002", "--write", str(out),
+                        "--delay", "0", "--velocity-filter", "exact"], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "gains: pass" in r.stdout
     m = generator.exact_model("bartoszewicz3")
-    d = design(m, generator.load_trajectory("bartoszewicz3_default"), TS)
+    d = design(m, generator.load_trajectory("bartoszewicz3_default"), TS, sensing=IDEAL)
     g = load_gains(out, 3)
     for a, b in ((g.W, d.gains.W), (g.Pqq, d.gains.Pqq), (g.Omega, d.gains.Omega)):
         assert np.array_equal(a, b)  # repr of every float: read back bit for bit
@@ -114,7 +118,7 @@ def _robust_checked(m, traj, zeta=None):
     from generator.control.factory import default_zeta
 
     zeta = default_zeta(m) if zeta is None else zeta
-    d = design(m, traj, TS, law="robust", zeta=zeta)
+    d = design(m, traj, TS, law="robust", zeta=zeta, sensing=IDEAL)  # checked and simulated on the ideal loop here
     law = make_law("robust", m, d.gains, traj, zeta)
     plant = Plant(m)
     return d, law, sampled.check(plant, law, traj, TS), sampled.check(plant, law, traj, 2 * TS, h=TS)
@@ -224,10 +228,11 @@ def test_robust_gains_file_carries_the_boundary_layer_and_dc1(tmp_path):
 
     out = tmp_path / "g.toml"
     r = subprocess.run([sys.executable, "-m", "generator", "gains", "bartoszewicz3", "--dt", str(TS), "--law", "robust",
-                        "--write", str(out)], cwd=ROOT, capture_output=True, text=True)
-    assert r.returncode == 0, r.stdout + r.stderr
+                        "--write", str(out), "--delay", "0", "--velocity-filter", "exact"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr  # the ideal loop's design passes its assessment (the chain's: below)
     g = load_gains(out, 3)
-    d = design(generator.exact_model("bartoszewicz3"), generator.load_trajectory("bartoszewicz3_default"), TS, law="robust")
+    d = design(generator.exact_model("bartoszewicz3"), generator.load_trajectory("bartoszewicz3_default"), TS, law="robust",
+               sensing=IDEAL)
     assert g.boundary_layer == d.gains.boundary_layer and g.dc1 == d.gains.dc1 == "alternative"
     assert np.array_equal(g.Omega, d.gains.Omega)
 
@@ -239,3 +244,94 @@ def test_a_bad_dc1_in_a_gains_file_is_a_one_line_error(tmp_path):
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and "dc1" in r.stderr and "sometimes" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def _chain_run(m, law, traj, t_final, qe0=0.2, chain=Sensing()):
+    """A run through the measurement chain only (delay, filtered difference): no quantization, noise, friction or clamp."""
+    from dataclasses import replace
+
+    from firmware_sim import realistic
+
+    c = chain.at(TS)
+    imp = replace(realistic.Imperfections.ideal(), velocity=c.velocity, cutoff=c.cutoff, delay=c.delay)
+    return realistic.simulate(Plant(m), law.step, traj, imp, t_final, TS, 0.001, qe0, state=law.initial_state())
+
+
+def test_designed_gains_are_stable_through_the_measurement_chain_on_every_shipped_arm(model):
+    """The design's default chain (one sample of delay, the encoder's difference through the filter at 1 / (10 T_s)):
+    the exact law on the gains designed for it is stable through that chain by the sampled-data check (its Jacobian of
+    the sensed map) at T_s and at 2 T_s with the delay doubled, and the simulated loop through the same chain
+    (`realistic.simulate`, a different code path: the nonlinear plant stepped sample by sample) converges from 0.2 rad:
+    3 s after the motion (12 time constants of the -4 1/s slow mode: e^-12 x 0.2 rad = 1e-6 rad) max |q_e| is below
+    1 % of the initial error."""
+    m = model
+    traj = generator.load_trajectory(generator.default_trajectory(m.robot.name))
+    d = design(m, traj, TS)
+    chain = Sensing().at(TS)
+    assert d.sensing == chain and 0.2 < d.scale < 0.3  # the default chain's share (generator.control.sensing: 0.256)
+    law = make_law("exact", m, d.gains, traj)
+    plant = Plant(m)
+    at_ts = sampled.check(plant, law, traj, TS, sensing=chain)
+    at_twice = sampled.check(plant, law, traj, 2 * TS, h=TS, sensing=Sensing(2 * TS, chain.velocity, chain.cutoff))
+    assert at_ts.stable and at_twice.stable, (at_ts.summary(), at_twice.summary())
+    tf = float(traj.tf)
+    run = _chain_run(m, law, traj, tf + 3.0)
+    assert not run.diverged and np.abs(run.q - run.qr)[run.t >= run.t[-1] - 1.0].max() <= 0.01 * 0.2
+
+
+def test_the_chain_turns_the_ideal_loops_robust_design_unstable_and_the_check_sees_it():
+    """bartoszewicz3's robust law on gains designed for the ideal loop: the ideal sampled-data check finds it stable, the
+    chained one unstable (spectral radius > 1), and the simulation through the chain shows what that instability of
+    the linearisation becomes where the layer's saturation bounds it: a limit cycle, its torque's total variation over
+    100x that of the gains designed for the chain (measured 3.1e5 against 405 N m/s; with the realistic loop's noise
+    and friction on top it diverged to 1 rad). On the gains designed for the chain the check is stable."""
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    chain = Sensing().at(TS)
+    tf = float(traj.tf)
+    found = {}
+    for name, sensing in (("ideal", IDEAL), ("chain", None)):
+        d = design(m, traj, TS, law="robust", zeta=2, sensing=sensing)
+        law = make_law("robust", m, d.gains, traj, 2)
+        ideal, sensed = sampled.check(Plant(m), law, traj, TS), sampled.check(Plant(m), law, traj, TS, sensing=chain)
+        run = _chain_run(m, law, traj, tf)
+        found[name] = ideal.spectral_radius, sensed.spectral_radius, run.diverged, _tv(run.tau, float(run.t[-1]))
+    assert found["ideal"][0] < 1.0 < found["ideal"][1] and found["chain"][1] < 1.0 and not found["chain"][2], found
+    assert found["ideal"][2] or found["ideal"][3] > 100 * found["chain"][3], found
+
+
+def test_the_chained_check_gives_the_decay_a_simulation_shows():
+    """A one-joint arm held at rest (constant D and G: the loop is linear about the reference), the exact law, the
+    default chain: the spectral radius rho of the sensed map (central differences of the plant and law) against the
+    decay per sample of |q_e| in a simulation through the chain (`realistic.simulate`) from 1e-4 rad, measured once
+    the fast modes have died (their radius is below rho^3 here): the two agree to 1e-4 in rho (the simulation's own
+    nonlinearity at 1e-4 rad is ~1e-8 relative; central differences 1e-6 steps, ~1e-9)."""
+    robot = """
+name = "one"
+gravity = [0.0, -9.81, 0.0]
+viscous_friction = [0.1]
+[[joints]]
+name = "a"
+type = "revolute"
+mdh = { a = 0.0, alpha = 0.0, d = 0.0, theta = 0.0 }
+limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
+link = { mass = 2.0, com = [0.3, 0.0, 0.0], inertia = [0.03, 0.03, 0.05, 0.0, 0.0, 0.0] }
+"""
+    import tempfile
+    from pathlib import Path
+
+    from generator.trajectory import parse_trajectory
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "one.toml"
+        path.write_text(robot)
+        m = generator.exact_model(str(path))
+    traj = parse_trajectory(b'kind = "quintic"\nwaypoints = [[0.5], [0.5]]\ndurations = [4.0]\n', "t.toml", "t", "toml")
+    d = design(m, traj, TS)
+    law = make_law("exact", m, d.gains, traj)
+    rho = sampled.check(Plant(m), law, traj, TS, points=3, sensing=Sensing()).spectral_radius
+    run = _chain_run(m, law, traj, 3.0, qe0=1e-4)
+    e = np.abs(run.q - run.qr)[:, 0]
+    k0, k1 = int(1.0 / TS), int(2.0 / TS)  # after 1 s the fast modes (-36 1/s and faster) are down by e^-36
+    measured = (e[k1] / e[k0]) ** (1.0 / (k1 - k0))
+    assert measured == pytest.approx(rho, abs=1e-4), (measured, rho)

@@ -113,6 +113,7 @@ import numpy as np
 
 from ..model import ExactModel
 from .gains import Gains, make_gains
+from .sensing import Sensing, share
 
 REACH = 0.2  # omega_s T_s of the heaviest configuration (see the module docstring)
 TOTAL_REACH = 0.8  # the robust laws: (K + the boundary layer's gain) T_s, the fastest mode, at most this
@@ -141,6 +142,8 @@ class Design:
     tracking_placed: float = 0.0  # 1/s, the lambda' the tracking target asks for (robust laws; 0: none asked)
     layer_bound: float | None = None  # rad, eps / P_12: the boundary layer's quasi-static bound on |q_e|
     floor: bool = True  # the layer's width covers the floor gain (False: its dC part alone is out of reach at T_s)
+    sensing: Sensing = Sensing(0.0, "exact")  # the measurement chain designed for (resolved at T_s)
+    scale: float = 1.0  # `sensing.share`: the reach constants' factor for that chain
 
     @property
     def limited(self) -> bool:
@@ -169,10 +172,11 @@ class Design:
         if self.law in ROBUST:
             text += (f"; tracking {TRACK_TARGET:g} rad with margin {TRACK_MARGIN:g} asks for lambda' = "
                      f"{self.tracking_placed:.4g} 1/s; dC1 {self.gains.dc1} (below Eq. 40); boundary layer eps = "
-                     f"{self.gains.boundary_layer:.4g} rad/s (K and the layer's gain within {TOTAL_REACH:g} / T_s"
+                     f"{self.gains.boundary_layer:.4g} rad/s (K and the layer's gain within {self.scale * TOTAL_REACH:.3g} / T_s"
                      + ("" if self.floor else "; its floor gain, the dC bound against the light links' inertia, is out of "
                         "reach at T_s and not covered") + f"; its quasi-static bound eps / P_12 = {self.layer_bound:.3g} rad)")
-        return text
+        return text + (f"; for the measurement chain {self.sensing.describe(self.gains.dt)}: the reach constants x "
+                       f"{self.scale:.3g}, that chain's share of the ideal loop's stability limit")
 
 
 def _slow_root(lam: float, omega: float) -> float:
@@ -208,7 +212,8 @@ def _gains(m: ExactModel, K: np.ndarray, placed: float, dt: float, boundary_laye
 
 
 def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: float | None = None, law: str = "exact",
-           zeta: int | None = None, payload_range=(0.8, 1.2), Ptheta=1.0, samples: int = 201) -> Design:
+           zeta: int | None = None, payload_range=(0.8, 1.2), Ptheta=1.0, samples: int = 201,
+           sensing: Sensing | None = None) -> Design:
     """Gains for T_s = dt (s) whose slow modes settle in `settle` (s), for `law`: see the module docstring.
 
     omega_s = reach / (dt mu_hi). A settling time too short for the sample period (the slowest
@@ -216,6 +221,11 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
     and the sampled-data check decides. law "robust" or "adaptive" (zeta: the law's, default
     `factory.default_zeta`) also chooses dC1, the slow modes for tracking and the boundary layer,
     from the law built on the gains (its model and its Eq. 44 bounds at `samples` instants).
+
+    sensing: the measurement chain the loop runs with (default `Sensing()`: one sample of delay, the
+    differentiated encoder through the filter at 1 / (10 T_s)); every reach constant (REACH, ROBUST_REACH,
+    TOTAL_REACH, NONLINEAR_REACH, MIN_BUDGET) and `reach` itself are shares of the ideal loop's stability
+    limit, and are scaled by `sensing.share` (`sensing.IDEAL`: 1, the ideal loop).
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"design: dt = {dt!r}: expected a sampling period > 0 in s")
@@ -226,6 +236,10 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
     reach = (ROBUST_REACH if law in ROBUST else REACH) if reach is None else reach
     if not (np.isfinite(reach) and 0 < reach < TOTAL_REACH):
         raise ValueError(f"design: reach = {reach!r}: expected 0 < omega_s T_s < {TOTAL_REACH:g}")
+    sensing = (Sensing() if sensing is None else sensing).at(float(dt))
+    scale = share(sensing, float(dt))
+    # the chain's lag takes the same share of every budget: reach and the limits below are all omega T_s figures
+    reach, total, nonlinear, budget = (scale * x for x in (reach, TOTAL_REACH, NONLINEAR_REACH, MIN_BUDGET))
     lam = 4.0 / float(settle)
     Dbar, lo, hi = inertia_spread(m, trajectory)
     omega = float(reach) / (float(dt) * hi)
@@ -238,7 +252,7 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
     placed = place(lam)
     if law not in ROBUST:
         g = _gains(m, K, placed, dt, None, payload_range, Ptheta, "k")
-        return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law)
+        return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law, sensing=sensing, scale=scale)
     from .factory import default_zeta, make_law  # the factory builds laws on gains: imported here, not at load
 
     zeta = default_zeta(m) if zeta is None else zeta
@@ -256,7 +270,7 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
         alone (`Design.floor` False: the chattering is then the simulation's to judge)."""
         a = _gmax(np.broadcast_to(np.diag((built.dB + 2.0 * built.dC).sum(axis=1)), D.shape), D).max()
         b = _gmax(np.broadcast_to(np.diag(built.dD.sum(axis=1)), D.shape), D).max()
-        if float(dt) * a >= 0.5 * (NONLINEAR_REACH - float(reach)):
+        if float(dt) * a >= 0.5 * (nonlinear - float(reach)):
             return 0.0, 0.0
         return float(a), float(b)
 
@@ -264,7 +278,7 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
         """The largest lambda' whose cascade (2 lambda') and floor (2 lambda' B) leave the layer half of what K and A
         leave of NONLINEAR_REACH."""
         a, b = floor(built)
-        return max(0.0, (NONLINEAR_REACH - float(reach) - float(dt) * a) / (4.0 * float(dt) * (1.0 + b)))
+        return max(0.0, (nonlinear - float(reach) - float(dt) * a) / (4.0 * float(dt) * (1.0 + b)))
 
     def layer_for(built, placed: float) -> tuple[np.ndarray, float]:  # rho(t) (N, n) on the reference, the width it allows
         rho = np.array([(built.dB + built.dC) @ np.abs(qd[k]) + built.dG + built.dD @ np.abs(qdd[k]) for k in range(len(t))])
@@ -272,9 +286,9 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
         top = float(dt) * float(_gmax(rho[:, :, None] * np.eye(m.n), D).max())
         # linear, at zero error (the sampled-data check's loop): K, the cascade's fast root (of x^2 + (2 lambda' + omega) x
         # + lambda' omega, below omega + 2 lambda') and diag(rho) / eps within TOTAL_REACH (lambda_max is subadditive)
-        linear = top / max(TOTAL_REACH - float(reach) - 2.0 * placed * float(dt), MIN_BUDGET)
+        linear = top / max(total - float(reach) - 2.0 * placed * float(dt), budget)
         # inside the layer, the floor a + 2 lambda' b on top, within NONLINEAR_REACH
-        inside = top / max(NONLINEAR_REACH - float(reach) - float(dt) * (a + 2.0 * placed * (1.0 + b)), MIN_BUDGET)
+        inside = top / max(nonlinear - float(reach) - float(dt) * (a + 2.0 * placed * (1.0 + b)), budget)
         return rho, max(linear, inside, 1e-9)  # a law whose bounds vanish along the motion still needs a width > 0
 
     built = make_law(law, m, _gains(m, K, placed, dt, None, payload_range, Ptheta, "alternative"), trajectory, zeta)
@@ -309,4 +323,4 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
     rho, layer = layer_for(final, placed)
     g = _gains(m, K, placed, dt, layer, payload_range, Ptheta, "alternative")
     return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law, tracking, layer / (2.0 * placed),
-                  floor(final) != (0.0, 0.0))
+                  floor(final) != (0.0, 0.0), sensing, scale)
