@@ -608,8 +608,9 @@ def parser() -> argparse.ArgumentParser:
     s.set_defaults(run=_ops)
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
-    s.add_argument("--gains", default="paper", help="paper (default: W = 40I, P_qq = 4I, Omega = I) or designed (`zetagen "
-                   "gains` for the robust law at each period tried, boundary layer included)")
+    s.add_argument("--gains", default="designed", help="designed (default: `zetagen gains` for the robust law and the default "
+                   "measurement chain at 2 ms, or 1 ms, boundary layer included) or paper (W = 40I, P_qq = 4I, Omega = I at 10 ms "
+                   "or the largest of 5, 2, 1 ms that is stable)")
     s.add_argument("--allow-missing", metavar="TOOL,...", help="TOOL is one of gcc, clang, g++, libasan, arm-none-eabi-gcc, "
                    "qemu-system-arm, make, cmake, cppcheck, trajectory; the checks that did not run for want of these do not fail the exit "
                    "status (they are still named as not checked)")

@@ -180,7 +180,13 @@ def test_demo_runs_the_whole_job(tmp_path):
     summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
     assert all(v["outcome"] == "pass" for v in summary["checks"].values()), summary["checks"]
     assert summary["status"] == 0 and "cortex-m4 build" in summary["checks"] and "no allocator" in summary["checks"]
-    assert summary["dt"] in (0.01, 0.005, 0.002, 0.001) and summary["seconds"] < 60
+    # designed gains at 2 ms, else 1 ms (the demo's time is a benchmark's figure, not a test's: the suite runs it loaded)
+    assert summary["gains"] == "designed" and summary["dt"] in (0.002, 0.001)
+    # the realistic loop's figures, and the verdict the demo prints with them, from the same numbers
+    real = summary["realistic"]
+    assert not real["diverged"] and real["tolerance"] == 1e-3
+    assert real["within"] == (real["max_error_final_second"] <= real["tolerance"])
+    assert "realistic loop from 0.2 rad" in out.stdout and ("NOT within" in out.stdout) == (not real["within"])
     assert "all checks passed" in out.stdout and "[" in out.stdout  # progress lines
     # the same loop against MuJoCo (a dependency, so installed): it tracks as the RK4 plant does, to the RK4 plant's
     # step error amplified by the sign term at most as much as verify's closed-loop check allows (1e-6 rad)

@@ -1,15 +1,19 @@
 """`zetagen demo`: the whole job on the paper's arm, with progress on the terminal.
 
-bartoszewicz3, the paper's gains, the robust law (Eq. 34 with the Eq. 44 bounds
-for a last-link mass of 0.8 to 1.2 of nominal) at zeta = 2; the sampling period
-is the paper's 10 ms if the sampled-data check finds the loop stable there,
-otherwise the largest of 5, 2, 1 ms that it finds stable. Generates the C,
-verifies it host-in-the-loop, runs it in closed loop against the plant with
-the last link at 1.2 of its mass (and, when mujoco is installed, against MuJoCo
-too: firmware_sim.mujoco_plant), and writes everything into the output folder.
+bartoszewicz3, the robust law (Eq. 34 with the Eq. 44 bounds for a last-link mass of
+0.8 to 1.2 of nominal) at zeta = 2, on gains designed for the measurement chain a drive has
+(`control.design` with `control.sensing.Sensing()`: one sample of delay, the filtered encoder
+difference) at 2 ms, or 1 ms if the sampled-data check through that chain finds 2 ms unstable;
+`--gains paper` takes the paper's printed gains at its 10 ms, or the largest of 5, 2, 1 ms that
+the ideal loop's check finds stable. Generates the C, verifies it host-in-the-loop, runs it
+in closed loop against the plant with the last link at 1.2 of its mass (and, when mujoco is
+installed, against MuJoCo too: firmware_sim.mujoco_plant), then on the realistic loop
+(`firmware_sim.realistic`: quantized encoder, the filter, the delay, unmodelled Coulomb
+friction, ripple, noise) with its tolerance, and writes everything into the output folder.
 What `verify` could not run is named with how to install it; the demo's status is
 verify's (`verify.summary`): 1 when a check failed or was not run for want of a tool
-not named in `allow`.
+not named in `allow`. The realistic loop's tracking is a figure the demo prints and writes
+(summary.json "realistic"), with whether it is within the tolerance; it does not set the status.
 """
 from __future__ import annotations
 
@@ -23,11 +27,12 @@ import numpy as np
 import generator
 from generator.control import make_gains
 from generator.control.factory import INITIAL_ERROR
+from generator.control.sensing import Sensing
 from generator.errors import InputError
 from generator.emit import write
 from generator.outputs import staged
 
-from firmware_sim import mujoco_plant, plots
+from firmware_sim import mujoco_plant, plots, realistic, realistic_report
 from firmware_sim.cbuild import CController
 from firmware_sim.loop import simulate
 from firmware_sim.plant import Plant, plant_step
@@ -40,12 +45,11 @@ from .verify import table, verify
 
 ROBOT, LAW, ZETA, PAYLOAD = "bartoszewicz3", "robust", 2, 1.2
 PERIODS = (0.01, 0.005, 0.002, 0.001)
-# designed gains: 2 ms, the period `zetagen gains bartoszewicz3 --dt 0.002 --law robust` meets the 1e-3 rad figure at
-# (at 10 ms the designed loop is stable but tracks to 0.03 rad), then 1 ms
+# designed gains: 2 ms (500 Hz, a drive's rate; the chain's design is stable there), then 1 ms
 DESIGNED_PERIODS = (0.002, 0.001)
 
 
-def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = (), gains: str = "paper") -> dict:
+def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = (), gains: str = "designed") -> dict:
     """The demo into `out`; `say` prints progress; `allow`: tools (keys of verify.TOOLS) whose absence does not
     fail the status; gains: "paper" or "designed" (`control.design` for the robust law at each period tried).
     Returns the summary written to summary.json, with "status" the exit status."""
@@ -74,7 +78,8 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
                 g = make_gains(m.n, dt=ts)
             spec = ControllerSpec.create(m.robot, LAW, g, traj, zeta=ZETA)
             law = pipeline.stages(spec).law
-            v = check(Plant(m, PAYLOAD), law, traj, ts, points=21)
+            # the designed gains are checked through the chain they were designed for, the paper's on the ideal loop
+            v = check(Plant(m, PAYLOAD), law, traj, ts, points=21, sensing=Sensing() if gains == "designed" else None)
             verdicts.append(v)
             step(v.summary())
             if v.stable:
@@ -107,6 +112,8 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
             mj = summarize(LAW, mj_run, m, law.gains, chosen, PAYLOAD)
             if len(mj_run.t) == len(cl.t):
                 mj_diff = float(np.abs(mj_run.q - cl.q).max())
+        step("the compiled controller on the realistic loop: " + "; ".join(realistic.Imperfections().at(chosen).describe(m.robot)))
+        real = realistic_report.report(m, c, LAW, law.gains, traj, realistic.Imperfections(), PAYLOAD, INITIAL_ERROR)
         plots.trajectory(cl, work / "trajectory.png", f"{ROBOT}, generated {LAW} law: desired (dashed) and actual")
         plots.torques({LAW: cl}, work / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques")
         for j in range(m.n):
@@ -119,6 +126,10 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
             "rms_error": summ.rms_error, "max_error_final_second": summ.max_error_final_second,
             "mujoco": None if mj is None else {"rms_error": mj.rms_error, "max_error_final_second": mj.max_error_final_second,
                                                "diverged": mj.diverged, "max_difference_from_rk4": mj_diff},
+            "gains": gains, "realistic": {"rms_error": real.summary.rms_error, "diverged": real.summary.diverged,
+                                          "max_error_final_second": real.summary.max_error_final_second,
+                                          "tolerance": real.tolerance, "within": real.passed,
+                                          "chattering": real.summary.chattering, "saturation_time": real.saturation_time},
             "checks": {ch.name: {"outcome": ch.outcome, "detail": ch.detail, "missing": ch.missing} for ch in checks},
             "not_applicable": dict(checks.not_applicable), "status": status, "seconds": time.perf_counter() - t0,
         }
@@ -133,6 +144,11 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
         if mj is not None:
             say(f"against MuJoCo: RMS q_e {mj.rms_error:.4f} rad, max |q_e| over the last second {mj.max_error_final_second:.4f} rad, "
                 f"max |q_MuJoCo - q_RK4| {mj_diff:.2e} rad")
+        r = real.summary
+        say(f"realistic loop from 0.2 rad with a {PAYLOAD}x last link (`zetagen simulate --realistic`): " +
+            ("DIVERGED" if r.diverged else f"RMS q_e {r.rms_error:.4f} rad, max |q_e| over the last second "
+             f"{r.max_error_final_second:.4f} rad ({'within' if real.passed else 'NOT within'} the tolerance "
+             f"{real.tolerance:g} rad), chattering {r.chattering:.4g} N m/s"))
         say(verdict)
         say(f"plots and files in {out}/")
         step("done")
