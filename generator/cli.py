@@ -349,8 +349,11 @@ def _pareto(args: argparse.Namespace) -> None:
             thresholds = [float("nan")]
         if not thresholds or not all(0 <= x < 1 for x in thresholds):
             raise InputError("command line", "--thresholds", args.thresholds, "comma-separated fractions of peak torque in [0, 1)")
+    from firmware_sim.realistic_report import from_args
+
+    imp = from_args(args, g.dt)[0]
     result = pareto(m, traj, g, args.law, args.zeta, args.initial_error, thresholds, per_coefficient=args.per_coefficient,
-                    say=lambda t: print(t, file=sys.stderr))
+                    say=lambda t: print(t, file=sys.stderr), imp=imp)
     paths = write(result, Path(args.out))
     sys.stdout.write(markdown(result))
     print(f"wrote {', '.join(str(p) for p in paths)}")
@@ -457,20 +460,28 @@ def _ops(args: argparse.Namespace) -> None:
     traj = _trajectory_for(m, args.trajectory)
     g = _gains(args, m.n, m, traj)
     _bounded(args, traj, g)
-    result = ops_sweep(m, traj, g, zetas=zetas)
+    from firmware_sim.realistic_report import from_args
+
+    imp = from_args(args, g.dt)[0]
+    result = ops_sweep(m, traj, g, zetas=zetas, imp=imp)
     if args.json:
         sys.stdout.write(json.dumps(result, indent=2, default=float) + "\n")
         return
-    head = "zeta " + " ".join(f"{k:>5}" for k in KINDS) + "  total  bound      RMS q_e   max|q_e| last 1 s"
-    print(f"{m.robot.name}: simplified law (Eq. 34, Eq. 9 bounds) at T_s = {g.dt * 1e3:g} ms along {traj.name}")
+    real = imp is not None
+    head = ("zeta " + " ".join(f"{k:>5}" for k in KINDS) + "  total  bound      RMS q_e   max|q_e| last 1 s"
+            + ("  chattering (N m/s)  saturated (s)" if real else ""))
+    print(f"{m.robot.name}: simplified law (Eq. 34, Eq. 9 bounds) at T_s = {g.dt * 1e3:g} ms along {traj.name}"
+          + (", on the realistic loop: " + "; ".join(imp.describe(m.robot)) if real else ""))
     print(head)
     for r in result["rows"]:
         o = r["ops"]
         print(f"{r['zeta']:>4} " + " ".join(f"{o[k]:>5}" for k in KINDS) + f"  {o['total']:>5}  {r['largest_bound']:<9.3g}  "
-              f"{r['rms_error']:<8.4g}  {r['max_error_last_second']:.4g}")
+              f"{r['rms_error']:<8.4g}  {r['max_error_last_second']:<17.4g}"
+              + (f"  {r['chattering']:<18.4g}  {r['saturation_time']:g}" if real else ""))
     e = result["exact"]
     # the law `generate --law exact` emits (lowering.cheapest_exact), counted and run in closed loop
-    print(f"exact law, as generate --law exact emits it ({e['form']}): {e['ops']['total']} operations, RMS q_e {e['rms_error']:.4g} rad")
+    print(f"exact law, as generate --law exact emits it ({e['form']}): {e['ops']['total']} operations, RMS q_e {e['rms_error']:.4g} rad"
+          + (f", max |q_e| last 1 s {e['max_error_last_second']:.4g} rad, chattering {e['chattering']:.4g} N m/s" if real else ""))
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -595,6 +606,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
     s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")
     s.add_argument("--out", default="zetagen-pareto", help="folder for pareto.md, pareto.json, pareto.png (default ./zetagen-pareto)")
+    add_arguments(s, margins_flag=False)
     s.set_defaults(run=_pareto)
     s = sub.add_parser("ops", help="operations per step, bound and tracking for every zeta")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -605,6 +617,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--json", action="store_true", help="print the sweep as JSON")
+    add_arguments(s, margins_flag=False)
     s.set_defaults(run=_ops)
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")

@@ -455,3 +455,32 @@ def test_simulate_realistic_json_holds_the_figures(capsys):
     assert out["imperfections"]["delay"] == TS and out["imperfections"]["cutoff"] == pytest.approx(50.0)
     assert out["passed"] == (out["summary"]["max_error_final_second"] <= out["tolerance"]) and not out["summary"]["diverged"]
     assert out["limits"] == [None, None] and out["saturation_time"] == 0.0
+
+
+def test_ops_on_the_realistic_loop_reduces_to_the_ideal_loop_when_nothing_is_added(capsys, tmp_path):
+    """`zetagen ops --realistic` with every imperfection switched off runs `realistic.simulate` on the same loop that
+    `loop.simulate` runs for the plain sweep: the RMS and last-second figures agree to rounding (1e-9 relative: the
+    same RK4 steps, the torque applied as the same held value), and each row gains a chattering column; with the
+    defaults the figures move (the Coulomb friction alone leaves planar2 centimetres off, docs/realistic-loop.md). One
+    gains file for all three (`--gains designed` would design each for its own measurement chain)."""
+    import json
+
+    gains = tmp_path / "g.toml"
+    try:  # status 1 when the design misses its tracking target on this chain (it does: the file is written either way)
+        main(["gains", "planar2", "--dt", str(TS), "--write", str(gains)])
+    except SystemExit:
+        pass
+    capsys.readouterr()
+    base = ["ops", "planar2", "--zeta-sweep", "--zetas", "1,2", "--gains", str(gains), "--json"]
+    off = ["--realistic", "--counts-per-rev", "off", "--counts-per-metre", "off", "--velocity-filter", "exact", "--delay", "0",
+           "--coulomb", "0", "--ripple", "0", "--noise", "0", "--no-saturation"]
+    runs = {}
+    for name, extra in (("ideal", []), ("off", off), ("realistic", ["--realistic"])):
+        assert main(base + extra) == 0
+        runs[name] = json.loads(capsys.readouterr().out)
+    for a, b in zip(runs["ideal"]["rows"] + [runs["ideal"]["exact"]], runs["off"]["rows"] + [runs["off"]["exact"]]):
+        assert b["rms_error"] == pytest.approx(a["rms_error"], rel=1e-9)
+        assert b["max_error_last_second"] == pytest.approx(a["max_error_last_second"], rel=1e-9)
+        assert b["chattering"] > 0 and b["saturation_time"] == 0.0
+    assert runs["off"]["loop"] == "realistic" and runs["ideal"]["loop"] == "ideal"
+    assert runs["realistic"]["exact"]["max_error_last_second"] > 10 * runs["ideal"]["exact"]["max_error_last_second"]

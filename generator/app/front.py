@@ -38,6 +38,7 @@ class Candidate:
     terms: int
     rms: float | None = None  # closed-loop RMS |q_e| from the initial error set (rad), when simulated
     rms_from_rest: float | None = None  # the same from zero initial error
+    chattering: float | None = None  # N m / s, total variation of tau per second from the initial error, when simulated
 
     def describe(self) -> str:
         what = f"pruned at {self.threshold:g} of peak torque" if self.threshold is not None else "the paper's selection"

@@ -7,6 +7,12 @@ from rest on the trajectory, where what remains is the model error and the
 sampling alone. Both are RMS |q_e| over the trajectory, all joints. The
 tracking front is on the second: from 0.2 rad the initial transient, the same
 for every law (about 0.13 rad on the PUMA 560), dominates the first.
+
+With `imp` (`zetagen pareto --realistic`) both runs are on the realistic loop
+(`firmware_sim.realistic`: quantized encoder, filtered difference, delay, the torque
+limits, unmodelled Coulomb friction and ripple, noise), and each candidate also gets
+the torque's chattering from the initial error (total variation per second), the
+third column issue 20 asks the pruning to be judged on.
 """
 from __future__ import annotations
 
@@ -19,6 +25,7 @@ from generator.control import ExactLaw
 from generator.control.factory import INITIAL_ERROR
 from generator.lowering import cheapest_exact
 from generator.app.front import candidates, front
+from generator.app.ops import loop_figures
 
 from firmware_sim.loop import simulate
 from firmware_sim.plant import Plant, plant_step
@@ -37,8 +44,9 @@ def paper_zetas(m) -> list[int]:
 
 
 def pareto(m, trajectory, gains, law: str = "robust", zeta: int | None = None, qe0: float = INITIAL_ERROR, thresholds=None,
-           zetas=None, per_coefficient: bool = False, say=None) -> dict:
-    """{"candidates", "front_bound", "front_rms", "exact", "peak", ...}: see the module docstring."""
+           zetas=None, per_coefficient: bool = False, say=None, imp=None) -> dict:
+    """{"candidates", "front_bound", "front_rms", "exact", "peak", ...}: see the module docstring; imp the realistic
+    loop's `Imperfections` (None: the ideal loop)."""
     from generator.app.front import THRESHOLDS
 
     mo, cands = candidates(m, trajectory, gains, law, zeta, qe0, thresholds=THRESHOLDS if thresholds is None else thresholds,
@@ -50,22 +58,30 @@ def pareto(m, trajectory, gains, law: str = "robust", zeta: int | None = None, q
         cl = simulate(plant, lw.step, trajectory, trajectory.tf, gains.dt, h, e0, state=lw.initial_state())
         return float("inf") if cl.diverged else float(np.sqrt(np.mean(cl.qe**2)))
 
+    def runs(lw) -> tuple[float, float, float | None]:  # RMS from qe0, RMS from rest, chattering from qe0 (realistic)
+        if imp is None:
+            return rms(lw, qe0), rms(lw, 0.0), None
+        a = loop_figures(m, lw, trajectory, gains, float(trajectory.tf), qe0, imp)
+        b = loop_figures(m, lw, trajectory, gains, float(trajectory.tf), 0.0, imp)
+        return a["rms_error"], b["rms_error"], a["chattering"]
+
     for c in cands:
-        c.rms, c.rms_from_rest = rms(c.law, qe0), rms(c.law, 0.0)
+        c.rms, c.rms_from_rest, c.chattering = runs(c.law)
         if say:
             say(f"{c.ops['total']} operations: RMS q_e {c.rms:.4g} rad from {qe0:g} rad, {c.rms_from_rest:.3g} rad from rest")
     exact_law, built = cheapest_exact(m, gains)
+    e_rms, _, e_tv = runs(exact_law)
     exact = {"ops": dict(built.program.ops(), cycles=built.program.cycles()), "form": built.form,
-             "rms": rms(exact_law, qe0), "rms_from_rest": rms(ExactLaw(m, gains, exact_law.coriolis), 0.0)}
+             "rms": e_rms, "rms_from_rest": runs(ExactLaw(m, gains, exact_law.coriolis))[1], "chattering": e_tv}
     return {"robot": m.robot.name, "trajectory": trajectory.name, "law": law, "dt": gains.dt, "qe0": qe0,
             "peak": mo.peak, "candidates": cands, "front_bound": front(cands, "relative_bound"),
-            "front_rms": front(cands, "rms_from_rest"), "exact": exact}
+            "front_rms": front(cands, "rms_from_rest"), "exact": exact, "loop": "ideal" if imp is None else "realistic"}
 
 
 def _row(c, on_bound: bool, on_rms: bool) -> dict:
     return {"threshold": c.threshold, "zeta": c.zeta, "rho": c.rho, "terms": c.terms, "form": c.form,
             "ops": {k: int(v) for k, v in c.ops.items()}, "torque_bound": c.torque_bound.tolist(),
-            "relative_bound": c.relative_bound, "rms": c.rms, "rms_from_rest": c.rms_from_rest,
+            "relative_bound": c.relative_bound, "rms": c.rms, "rms_from_rest": c.rms_from_rest, "chattering": c.chattering,
             "front_bound": on_bound, "front_rms": on_rms}
 
 
@@ -80,17 +96,20 @@ def rows(result: dict) -> list[dict]:
 def markdown(result: dict) -> str:
     """The table: one line per candidate, the fronts marked."""
     ex = result["exact"]
+    real = result.get("loop") == "realistic"
     out = [f"Pareto front of `{result['law']}` controllers for {result['robot']} along `{result['trajectory']}` "
-           f"(T_s = {result['dt'] * 1e3:g} ms). Exact law: {ex['ops']['total']} operations, RMS q_e {ex['rms']:.4g} rad from "
-           f"{result['qe0']:g} rad initial error, {ex['rms_from_rest']:.3g} rad from rest.", "",
+           f"(T_s = {result['dt'] * 1e3:g} ms{', on the realistic loop' if real else ''}). Exact law: {ex['ops']['total']} "
+           f"operations, RMS q_e {ex['rms']:.4g} rad from {result['qe0']:g} rad initial error, {ex['rms_from_rest']:.3g} rad "
+           f"from rest" + (f", chattering {ex['chattering']:.4g} N m/s." if real else "."), "",
            "| operations | est. cycles | model | rho | terms | certified torque error (% of peak, worst joint) | "
-           "RMS q_e from initial error (rad) | RMS q_e from rest (rad) | front |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "RMS q_e from initial error (rad) | RMS q_e from rest (rad) | " + ("chattering (N m/s) | " if real else "") + "front |",
+           "|---|---|---|---|---|---|---|---|---|" + ("---|" if real else "")]
     for r in rows(result):
         model = f"pruned at {r['threshold']:g}" if r["threshold"] is not None else f"paper, zeta = {r['zeta']}"
         marks = "/".join(k for k, on in (("bound", r["front_bound"]), ("RMS from rest", r["front_rms"])) if on)
+        tv = f"{r['chattering']:.4g} | " if real else ""
         out.append(f"| {r['ops']['total']} | {r['ops']['cycles']} | {model} | {r['rho']} | {r['terms']} | "
-                   f"{100 * r['relative_bound']:.3g} | {r['rms']:.4g} | {r['rms_from_rest']:.3g} | {marks} |")
+                   f"{100 * r['relative_bound']:.3g} | {r['rms']:.4g} | {r['rms_from_rest']:.3g} | {tv}{marks} |")
     return "\n".join(out) + "\n"
 
 
