@@ -59,7 +59,7 @@ def rows() -> list[str]:
     with tempfile.TemporaryDirectory() as tmp:
         for label, law, options in CONTROLLERS:
             b = pipeline.build(ControllerSpec.create(m.robot, law, g, traj, **options))
-            d = Path(tmp) / law / str(len(out))
+            d = Path(tmp) / f"c{len(out)}"
             write(b.generated, d)
             c = CController(d, b.generated.prefix, "double")
             r = RR.report(m, c, label, g, traj, imp)
