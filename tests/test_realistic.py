@@ -484,3 +484,21 @@ def test_ops_on_the_realistic_loop_reduces_to_the_ideal_loop_when_nothing_is_add
         assert b["chattering"] > 0 and b["saturation_time"] == 0.0
     assert runs["off"]["loop"] == "realistic" and runs["ideal"]["loop"] == "ideal"
     assert runs["realistic"]["exact"]["max_error_last_second"] > 10 * runs["ideal"]["exact"]["max_error_last_second"]
+
+
+def test_pareto_on_the_realistic_loop_judges_chattering_too(tmp_path, capsys):
+    """`zetagen pareto --realistic` (planar2, one pruning threshold, designed gains): the table and pareto.json carry
+    each candidate's chattering from the initial error on the realistic loop, and the figures are of that loop:
+    finite (the designed loop does not diverge), and the exact law's RMS from rest is centimetres, the Coulomb
+    friction's band (docs/realistic-loop.md), where the ideal loop from rest leaves the model error alone (~1e-4)."""
+    import json
+
+    assert main(["pareto", "planar2", "--law", "robust", "--realistic", "--gains", "designed", "--dt", str(TS),
+                 "--thresholds", "0.05", "--out", str(tmp_path / "p")]) == 0
+    text = capsys.readouterr().out
+    assert "on the realistic loop" in text and "| chattering (N m/s) |" in text
+    data = json.loads((tmp_path / "p" / "pareto.json").read_text())
+    rows = data["candidates"]
+    assert data["loop"] == "realistic"
+    assert rows and all(0 < r["chattering"] < float("inf") and r["rms_from_rest"] < 0.2 for r in rows)
+    assert 1e-3 < data["exact"]["rms_from_rest"] < 0.2 and data["exact"]["chattering"] > 0

@@ -161,7 +161,7 @@ def write(result: dict, out: Path) -> list[Path]:
     names = ["pareto.md", "pareto.json", "pareto.png"]
     with staged(out) as tmp:
         (tmp / names[0]).write_text(markdown(result))
-        summary = {k: result[k] for k in ("robot", "trajectory", "law", "dt", "qe0")}
+        summary = {k: result[k] for k in ("robot", "trajectory", "law", "dt", "qe0", "loop")}
         summary.update(peak=result["peak"].tolist(), exact=result["exact"], candidates=rows(result))
         (tmp / names[1]).write_text(json.dumps(summary, indent=2) + "\n")
         plot(result, tmp / names[2])
