@@ -284,7 +284,8 @@ def _generate(args: argparse.Namespace) -> None:
     check_dir(args.out)  # before the minutes of work, not after
     options = dict(workspace=args.workspace, zeta=args.zeta, budget=args.budget, max_ops=args.max_ops,
                    per_coefficient=args.per_coefficient, scalar=args.scalar, trig=args.trig, tables=args.tables, dc1=args.dc1,
-                   prefix=args.prefix, boundary_layer=args.boundary_layer, reference=args.reference)
+                   prefix=args.prefix, boundary_layer=args.boundary_layer, reference=args.reference,
+                   velocity_filter=args.velocity_filter)
     check_options(args.law, args.trajectory, **options)
     m = model_of(args.robot)  # the pipeline's model stage: built once for the command and the build
     if args.zeta is not None and not 1 <= args.zeta <= m.p:
@@ -559,6 +560,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--per-coefficient", action="store_true", help="with --budget or --max-ops: prune the paper's per-coefficient selection")
     s.add_argument("--reference", action="store_true", help="also emit P_reference(t, qr, qdr, qddr): the trajectory in C "
                    "(double or float; holds an end point at rest outside [0, t_f])")
+    s.add_argument("--velocity-filter", metavar="HZ", help="also emit P_step_encoder, which takes the encoder's q alone and "
+                   "estimates qd: the backward difference through a first-order filter at HZ, or `none` for the raw "
+                   "difference (default: off, the caller passes qd to P_step)")
     s.add_argument("--out", required=True, help="output directory")
     s.set_defaults(run=_generate)
     s = sub.add_parser("pareto", help="operations per step against certified bound and tracking: the pruned controllers' front")

@@ -19,8 +19,9 @@ from .control import SimplifiedLaw
 from .lowering import TABLES, Built, build
 from .errors import InputError
 from .fixed import FixedPrinter, analyse, envelope, lut_error, quantise
-from .ir import KINDS
+from .ir import CYCLES, KINDS
 from .printer import Printer
+from .sensing import Drive
 from .report import environment
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,30}")
@@ -103,7 +104,7 @@ def _ops_line(ops: dict) -> str:
 def render(law, law_name: str, scalar: str = "double", prefix: str | None = None, trajectory=None,
            exact_ops: dict | None = None, built: Built | None = None, selection: dict | None = None,
            trig: str = "libm", envelope_q: dict | None = None, tables: str = "auto", reference: bool = False,
-           record: dict | None = None) -> Generated:
+           record: dict | None = None, velocity_filter: float | str | None = None) -> Generated:
     """Lower the law, print it, and prepare every file and the report (nothing is written).
 
     trajectory: the one the law was designed along (recorded for `verify`; None over the
@@ -115,7 +116,10 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     tables: the basis form as table stages, "auto" (above `lowering.TABLE` nonzeros), "always" or
     "never" (fixed point is always straight-line: its range analysis is per statement);
     reference: also P_reference(t, qr, qdr, qddr), the trajectory in C (`generator.reference`; double or float);
-    record: more entries for report.json (the pipeline's spec and its digest).
+    record: more entries for report.json (the pipeline's spec and its digest);
+    velocity_filter: also P_step_encoder, which takes q alone and estimates qd by the backward difference through a
+    first-order filter at this cutoff (Hz; "none": the raw difference; None: off), `sensing.Drive`. Where the robot
+    file gives limits.effort, the step clamps tau to it and reports it in its state (always: `sensing`).
     """
     m = law.model if hasattr(law, "model") else law.simplified.model
     prefix = check_prefix(prefix or default_prefix(m.robot.name))
@@ -123,6 +127,10 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         raise InputError("command line", "--tables", tables, " or ".join(TABLES))
     if scalar == "q":
         tables = "never"
+    drive = Drive.of(m.robot, law.gains.dt, velocity_filter)
+    if drive.filtered and scalar == "q":
+        raise InputError("command line", "--velocity-filter", velocity_filter, "off with --scalar q (the filter runs in "
+                         "double or float; a fixed-point part passes qd to P_step)")
     ref = None
     if reference:
         from . import reference as refc
@@ -157,7 +165,10 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         basis = list(m.basis)
         zeta_out = m.p
     ops = prog.ops()
-    ops["cycles"] = prog.cycles()
+    for k, v in drive.clamp_ops().items():  # the clamp's comparisons are the step's too
+        ops[k] += v
+        ops["total"] += v
+    ops["cycles"] = prog.cycles() + sum(CYCLES[k] * v for k, v in drive.clamp_ops().items())
     pruning = None
     if simplified is not None and "pruning" in simplified.bounds:
         pruning = dict(simplified.bounds["pruning"], rho="constant" if law.rho_max is not None else "state")
@@ -172,6 +183,8 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
               "dc1": getattr(law, "dc1", None), "tables": tables}
     if ref is not None:  # only then: the digest of a controller without it stays what it was
         inputs["reference"] = trajectory.digest.hex()
+    if drive.report() is not None:  # likewise (a robot without limits.effort, no filter)
+        inputs["drive"] = drive.report()
     digest = _digest(inputs)
     ntheta = built.state_size
     if fixed is not None:
@@ -183,6 +196,14 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     if fixed is not None:
         members.append("uint32_t saturation; /* set to 1 when a value saturated (outside the envelope); the caller clears it */")
     init = ["s->saturation = 0u;"] if fixed is not None else ([] if ntheta else ["s->reserved = 0;"])
+    if fixed is not None:
+        ftau = fixed.plan.output_frac["tau"]
+        # the limit in tau's Q format, within int32 (a limit beyond it: the step saturates there first)
+        constant = lambda v: f"INT32_C({max(-2147483647, min(2147483647, quantise(v, ftau)))})"  # noqa: E731
+    else:
+        constant = printer.constant
+    members += drive.members(real)
+    init = [line for line in init if line != "s->reserved = 0;" or not members] + drive.init_lines(constant)
     ctx = {
         "version": __version__, "prefix": prefix, "macro": prefix.upper(), "guard": prefix.upper() + "_H", "robot": m.robot.name,
         "n": m.n, "law": law_name, "zeta": zeta_out, "scalar": scalar, "dt": repr(float(g.dt)), "form": built.form, "digest": digest,
@@ -195,6 +216,13 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "reference": [] if ref is None else [""] + refc.lines(ref, prefix, scalar),
         "reference_doc": [] if ref is None else refc.documentation(ref, prefix),
         "reference_decl": [] if ref is None else [refc.declaration(prefix, m.n)],
+        "drive_state": bool(drive.clamped),  # the clamp writes s in the step
+        "drive_stdint": fixed is None and bool(drive.clamped or drive.filtered),
+        "clamp": drive.clamp_lines(constant),
+        "encoder": drive.encoder_functions(prefix, real, constant),
+        "drive_decl": drive.declarations(prefix, real),
+        "drive_doc": drive.documentation(prefix, prefix.upper()),
+        "drive_defines": [] if not drive.filtered else [f"#define {prefix.upper()}_VELOCITY_A {constant(drive.a).replace(f'{prefix.upper()}_LIT', '')}"],
     }
     env = environment()
     files = {f"{prefix}.h": env.get_template("controller.h.j2").render(**ctx),
@@ -214,11 +242,13 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
         "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
-        "fixed": None if fixed is None else _fixed_report(fixed), "trig": trig, "dc1": getattr(law, "dc1", None),
+        "fixed": None if fixed is None else _fixed_report(fixed, drive.clamp_ops()), "trig": trig, "dc1": getattr(law, "dc1", None),
         "tables": tables, **(record or {}),
     }
     if ref is not None:
         report["reference"] = ref.summary(prefix)
+    if drive.report() is not None:
+        report["drive"] = drive.report()
     files["report.json"] = report_text(report)
     return Generated(prefix, files, report, built)
 
@@ -228,9 +258,14 @@ def report_text(report: dict) -> str:
     return json.dumps(report, indent=2, sort_keys=True) + "\n"
 
 
-def _fixed_report(fp: FixedPrinter) -> dict:
-    """Formats, ranges, headroom and error bounds of a fixed-point step, and its operation counts."""
+def _fixed_report(fp: FixedPrinter, extra: dict | None = None) -> dict:
+    """Formats, ranges, headroom and error bounds of a fixed-point step, and its operation counts (with `extra`:
+    the clamp's comparisons)."""
     plan = fp.plan
+    counts = dict(fp.counts)
+    for k, v in (extra or {}).items():
+        if v:
+            counts[k] = counts.get(k, 0) + v
     head = plan.headroom()
     return {
         "inputs": plan.input_frac, "outputs": plan.output_frac,
@@ -241,7 +276,7 @@ def _fixed_report(fp: FixedPrinter) -> dict:
         "variables": [{"name": f"t{i.out}", "op": i.op, "range": list(r), "frac": f, "headroom_bits": h}
                       for i, r, f, h in zip(plan.program.body, plan.ranges, plan.frac, head)],
         "min_headroom_bits": min(head, default=float("inf")),
-        "ops": dict(fp.counts, total=sum(fp.counts.values())),
+        "ops": dict(counts, total=sum(counts.values())),
     }
 
 

@@ -165,9 +165,10 @@ def build(spec: ControllerSpec, fresh: bool = False, ops_exact: dict | None = No
     record = {"spec": s.as_dict(), "spec_digest": s.digest}
     if s.law == "exact":
         gen = render(st.law, s.law, s.scalar, s.prefix, st.trajectory, ops_exact, built=st.built, trig=s.trig,
-                     tables=s.tables, reference=s.reference, record=record)
+                     tables=s.tables, reference=s.reference, record=record, velocity_filter=s.velocity_filter)
     else:
         gen = render(st.law, s.law, s.scalar, s.prefix, st.trajectory, ops_exact if ops_exact is not None else exact_ops(st.law),
-                     selection=st.selection, trig=s.trig, tables=s.tables, reference=s.reference, record=record)
+                     selection=st.selection, trig=s.trig, tables=s.tables, reference=s.reference, record=record,
+                     velocity_filter=s.velocity_filter)
     return Build(*(getattr(st, f) for f in Stages.__dataclass_fields__), generated=gen)
 

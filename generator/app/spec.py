@@ -23,6 +23,7 @@ from ..control.gains import Gains, check_period, make_gains
 from ..emit import check_prefix, default_prefix
 from ..errors import InputError
 from ..lowering import TABLES
+from ..sensing import check_velocity_filter
 
 SCALARS = ("double", "float", "q")
 TRIGS = ("libm", "lut")
@@ -56,7 +57,8 @@ _GAIN_FIELDS = ("W", "Pqq", "Omega", "Ptheta", "dt", "payload_range")
 def check_options(law: str, trajectory=None, workspace: bool = False, zeta=None, budget=None, max_ops=None,
                   per_coefficient: bool = False, threshold=None, rho: str = "state", coriolis=None, scalar: str = "double",
                   trig=None, tables: str = "auto", dc1: str | None = "k", prefix=None, boundary_layer=None,
-                  initial_error: float = INITIAL_ERROR, reference: bool = False, source: str = "command line") -> None:
+                  initial_error: float = INITIAL_ERROR, reference: bool = False, velocity_filter=None,
+                  source: str = "command line") -> None:
     """The one-line error of the first option of a spec that is bad alone or with the others (the gains are
     `make_gains`'), before any work: the checks a spec runs at construction, for the command line to run first."""
     src = source
@@ -104,6 +106,11 @@ def check_options(law: str, trajectory=None, workspace: bool = False, zeta=None,
         raise InputError(src, "--initial-error", initial_error, "a number >= 0 (rad)")
     if prefix is not None:
         check_prefix(prefix, src)
+    if velocity_filter is not None:
+        check_velocity_filter(velocity_filter, src)
+        if scalar == "q":
+            raise InputError(src, "--velocity-filter", velocity_filter, "off with --scalar q (the filter runs in double or "
+                             "float; a fixed-point part passes qd to P_step)")
     if reference:
         from ..reference import check as reference_applies
 
@@ -137,7 +144,8 @@ class ControllerSpec:
     Eq. 35's saturation (None: sign), payload_range: the last link's mass scales of Eq. 44; scalar: double,
     float or q; trig: libm or lut (None: lut for q); tables: auto, always or never; dc1: k or alternative;
     prefix: the C prefix (None: from the robot's name); reference: also the trajectory in C (`P_reference`);
-    initial_error: |q_e(0)| in rad that E_q is built for.
+    initial_error: |q_e(0)| in rad that E_q is built for; velocity_filter: also P_step_encoder, qd from the
+    encoder's q by a first-order filter at this cutoff in Hz ("none": the raw difference; None: off, `sensing`).
     """
 
     robot: str
@@ -166,11 +174,13 @@ class ControllerSpec:
     reference: bool = False
     robot_digest: str = ""
     initial_error: float = INITIAL_ERROR
+    velocity_filter: float | str | None = None
     source: str = field(default="command line", compare=False)  # where it came from, for its errors; not what it describes
 
     def __post_init__(self) -> None:
         if self.trig is None:
             object.__setattr__(self, "trig", "lut" if self.scalar == "q" else "libm")
+        object.__setattr__(self, "velocity_filter", check_velocity_filter(self.velocity_filter, self.source))
         for name in ("zeta", "max_ops"):  # numpy's integers too, held as int (the spec goes to JSON)
             v = getattr(self, name)
             if isinstance(v, numbers.Integral) and not isinstance(v, bool):
@@ -226,6 +236,8 @@ class ControllerSpec:
     def as_dict(self) -> dict:
         """The spec as JSON-ready values (what report.json's "spec" holds); `source` is left out."""
         d = {k: _listed(v) for k, v in asdict(self).items() if k != "source"}
+        if d["velocity_filter"] is None:  # off: the spec (and report.json) of a controller without it stays what it was
+            del d["velocity_filter"]
         return {"format": FORMAT, **d}
 
     @property
@@ -239,7 +251,7 @@ class ControllerSpec:
 
     def law_key(self) -> str:
         """What the law depends on (not the C's scalar type, trig and table forms or prefix): the law stage's memo key."""
-        skip = {"scalar", "trig", "tables", "prefix", "source", "budget", "max_ops", "reference"}
+        skip = {"scalar", "trig", "tables", "prefix", "source", "budget", "max_ops", "reference", "velocity_filter"}
         return json.dumps({k: v for k, v in self.as_dict().items() if k not in skip}, sort_keys=True)
 
     @classmethod
