@@ -30,7 +30,11 @@ _LIMIT = 2**31 - 1
 
 
 class CController:
-    """The compiled controller: `initial_state()` and `step(state, q, qd, qr, qdr, qddr) -> tau` like the Python laws."""
+    """The compiled controller: `initial_state()` and `step(state, q, qd, qr, qdr, qddr) -> tau` like the Python laws.
+
+    A controller generated with --velocity-filter also has `step_encoder(state, q, qr, qdr, qddr) -> tau` (qd
+    estimated in the C), `encoder_start`, `velocity(state)` and `encoder_a` (the filter's a; None without one);
+    one whose robot gives limits.effort reports its clamp: `torque_saturated(state)`."""
 
     def __init__(self, directory: str | Path, prefix: str, scalar: str = "double", extra_args: list[str] | None = None,
                  build_dir: str | Path | None = None) -> None:
@@ -57,6 +61,12 @@ class CController:
         self._tau = self.ffi.new(f"{prefix}_real[{self.n}]")
         # fixed point: the Q formats of the arguments (x holds x * 2^-FRAC), from the header
         self.frac = {k.lower(): int(v) for k, v in re.findall(rf"#define {prefix.upper()}_FRAC_(\w+) (\d+)", header)}
+        a = re.search(rf"#define {prefix.upper()}_VELOCITY_A \(([^)]*)\)", header)
+        self.encoder_a = float(a.group(1)) if a else None  # the C's filter coefficient (sensing.Drive.a)
+        self.clamps = "torque_saturated;" in header
+        if self.encoder_a is not None:
+            self._step_encoder = getattr(self.lib, f"{prefix}_step_encoder")
+            self._encoder_start = getattr(self.lib, f"{prefix}_encoder_start")
 
     def initial_state(self):
         s = self.ffi.new(f"{self.prefix}_state *")
@@ -90,6 +100,28 @@ class CController:
         args = [np.ascontiguousarray(x, dtype=self._dtype) for x in (q, qd, qr, qdr, qddr)]
         self._step(state, *(self._arg(a) for a in args), self._tau)
         return np.array(list(self._tau), dtype=float)
+
+    def step_encoder(self, state, q, qr, qdr, qddr) -> np.ndarray:
+        """P_step_encoder: tau (n,) from the encoder's q alone (the C estimates qd; `velocity` reads it)."""
+        if self.encoder_a is None:
+            raise ValueError(f"{self.prefix} was generated without --velocity-filter: it has no {self.prefix}_step_encoder")
+        self._step_encoder(state, *(self._arg(x) for x in (q, qr, qdr, qddr)), self._tau)
+        return np.array(list(self._tau), dtype=float)
+
+    def encoder_start(self, state, q_prev, qd) -> None:
+        """P_encoder_start: the encoder's reading of the sample before the first step and the estimate there."""
+        if self.encoder_a is None:
+            raise ValueError(f"{self.prefix} was generated without --velocity-filter: it has no {self.prefix}_encoder_start")
+        self._encoder_start(state, self._arg(q_prev), self._arg(qd))
+
+    def velocity(self, state) -> np.ndarray:
+        """(n,) the C's velocity estimate after its last step_encoder (rad/s, m/s)."""
+        return np.array(list(state.velocity), dtype=float)
+
+    def torque_saturated(self, state) -> np.ndarray:
+        """(n,) bool: the joints whose torque the last step clamped to limits.effort (none without limits)."""
+        bits = int(state.torque_saturated) if self.clamps else 0
+        return np.array([bool(bits >> i & 1) for i in range(self.n)])
 
     def to_fixed(self, x, name: str) -> np.ndarray:
         """An argument in its Q format, rounded to nearest (and clipped to the int32 range)."""

@@ -271,13 +271,21 @@ def _advance(p: Plant, x: np.ndarray, tau: np.ndarray, span: float, h: float) ->
 
 
 def simulate(p: Plant, step, trajectory, imp: Imperfections, t_final: float | None = None, Ts: float = 0.01,
-             h: float = 0.001, qe0=0.2, qde0=0.0, state=None, limit: float = 1e3) -> RealisticLoop:
+             h: float = 0.001, qe0=0.2, qde0=0.0, state=None, limit: float = 1e3, sensing=None,
+             clamped=None) -> RealisticLoop:
     """Run the realistic loop (module docstring) from q(0) = q_r(0) + qe0, qd(0) = qd_r(0) + qde0 to t_final (s).
 
     `p` is the plant (`plant(...)` for Coulomb friction and ripple, or any `Plant`); `step(state, q, qd, qr, qdr,
     qddr) -> tau` the law or the compiled C. The delay may here exceed T_s (whole samples plus a rest: the margin
     search goes past one sample); `Imperfections.at` refuses that for a user's loop. Stops early (diverged)
     when |q_e| exceeds `limit` rad or anything becomes non-finite.
+
+    sensing: a controller that differentiates and filters the encoder itself (a `cbuild.CController` generated
+    with --velocity-filter): it gets q_m alone (`step_encoder`), its filter's memory set at the start to the
+    encoder's as `Encoder.start` sets it (`encoder_start`), and its estimate is recorded as qd_m; `step` is then
+    not called. Its filter must be the loop's (imp's velocity and cutoff give its a). clamped: `clamped(state)
+    -> (n,) bool`, the joints the controller clamped itself on this step (`CController.torque_saturated`), counted
+    as saturated with those the drive clamps (a command the C clamped to the limit is within it for the drive).
     """
     if imp.delay is None or (imp.velocity == "filtered" and imp.cutoff is None):
         imp = imp.at(Ts)
@@ -295,6 +303,11 @@ def simulate(p: Plant, step, trajectory, imp: Imperfections, t_final: float | No
     qr, qdr, _ = reference(trajectory, 0.0)
     x = np.concatenate([qr + qe0, qdr + qde0])
     enc.start(x[:n], x[n:])
+    if sensing is not None:
+        if imp.velocity == "exact" or sensing.encoder_a != enc.a:
+            raise ValueError(f"realistic.simulate: the controller filters with a = {sensing.encoder_a!r}, the loop asks for "
+                             f"{imp.velocity} velocity (a = {enc.a!r})")
+        sensing.encoder_start(state, enc.prev, enc.y)
     zero = np.zeros(n)
     commands: list[np.ndarray] = []
     diverged, last = False, count
@@ -304,10 +317,17 @@ def simulate(p: Plant, step, trajectory, imp: Imperfections, t_final: float | No
         if not np.all(np.isfinite(x)) or np.abs(q - qr).max() > limit:
             diverged, last = True, k
             break
-        qm, qdm = enc.read(q, qd)
-        raw = np.asarray(step(state, qm, qdm, qr, qdr, qddr), dtype=float)
+        if sensing is None:
+            qm, qdm = enc.read(q, qd)
+            raw = np.asarray(step(state, qm, qdm, qr, qdr, qddr), dtype=float)
+        else:  # the noise drawn as enc.read draws it: the same seed, the same readings
+            qm = enc.position(np.asarray(q, float))
+            raw = np.asarray(sensing.step_encoder(state, qm, qr, qdr, qddr), dtype=float)
+            qdm = sensing.velocity(state)
         tau = np.clip(raw, -lim, lim)
         sat[k] = np.abs(raw) > lim
+        if clamped is not None:
+            sat[k] |= np.asarray(clamped(state), dtype=bool)
         for key, val in zip(keys, (q, qd, qr, qdr, qddr, tau, qm, qdm, raw)):
             out[key][k] = val
         if not np.all(np.isfinite(raw)):

@@ -108,11 +108,16 @@ class Report:
 
 def loop(m, controller, trajectory, imp: Imperfections, Ts: float, payload: float = 1.0, qe0: float = INITIAL_ERROR,
          t_final: float | None = None) -> realistic.RealisticLoop:
-    """One realistic run of `controller` (a law or a `CController`: `.step`, `.initial_state()`); imp resolved."""
+    """One realistic run of `controller` (a law or a `CController`: `.step`, `.initial_state()`); imp resolved.
+    A compiled controller with its own velocity filter gets the encoder's q alone (`realistic.simulate`'s sensing),
+    unless imp reads qd exactly; its own clamp's report counts as saturation."""
     h = plant_step(Ts)
     t_final = float(trajectory.tf) + SETTLE if t_final is None else t_final
     p = realistic.plant(m, trajectory, imp, payload)
-    return realistic.simulate(p, controller.step, trajectory, imp, t_final, Ts, h, qe0, state=controller.initial_state())
+    own = getattr(controller, "encoder_a", None) is not None and imp.velocity != "exact"
+    clamped = controller.torque_saturated if getattr(controller, "clamps", False) else None
+    return realistic.simulate(p, controller.step, trajectory, imp, t_final, Ts, h, qe0, state=controller.initial_state(),
+                              sensing=controller if own else None, clamped=clamped)
 
 
 def _passes(run: realistic.RealisticLoop, tolerance: float) -> bool:

@@ -52,6 +52,7 @@ from generator.app.pipeline import build, stages
 from generator.app.spec import ControllerSpec
 from generator.control.factory import INITIAL_ERROR
 from generator.emit import report_text
+from generator.sensing import ClampedLaw, clamp, clamped
 
 from firmware_sim.cbuild import STRICT, CController
 from firmware_sim.loop import simulate
@@ -348,22 +349,34 @@ def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Gene
         from generator.printer import table_trig
 
         sin, cos = table_trig()
+    limits = law.limits if isinstance(law, ClampedLaw) else None  # the step clamps to limits.effort: so does its reference
+    base = law.law if limits is not None else law
     worst = moved = 0.0
+    bits = near = 0
+    tol = TOLERANCE[scalar]
     for q, qd, qr, qdr, qddr in states:
-        cs, ps = c.initial_state(), law.initial_state()
+        cs, ps = c.initial_state(), base.initial_state()
         a = c.step(cs, q, qd, qr, qdr, qddr)
-        b = law.step(ps, q, qd, qr, qdr, qddr)
+        b = base.step(ps, q, qd, qr, qdr, qddr)
         if program is not None:
             vals = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
             out = ir.evaluate(program, vals, sin=sin, cos=cos)
             moved = max(moved, float(np.abs(np.array(out["tau"]) - b).max() / max(1.0, np.abs(b).max())))
             b, ps = np.array(out["tau"]), np.array(out.get("theta_next", ps))
+        if limits is not None:
+            # a torque within the comparison's tolerance of its limit may fall either side of it in the C
+            edge = np.abs(np.abs(b) - limits) <= 2 * tol * max(1.0, np.abs(b).max())
+            b, over = clamp(b, limits)
+            bits += int(np.any((c.torque_saturated(cs) != over) & ~edge))
+            near += int(edge.any())
         worst = max(worst, float(np.abs(a - b).max() / max(1.0, np.abs(b).max())))
         if ps.size:
             worst = max(worst, float(np.abs(c.theta(cs) - ps).max() / max(1.0, np.abs(ps).max())))
-    tol = TOLERANCE[scalar]
     against = "" if program is None else f" against the IR with the sine table (which moves them {moved:.2e} from the libm law's)"
-    return Check("torques", worst <= tol, f"{len(states)} states, worst relative difference {worst:.2e}{against} (limit {tol:g})")
+    clamp_note = "" if limits is None else (f"; clamped to limits.effort as the law's torque clamped, torque_saturated wrong in "
+                                            f"{bits} states ({near} with a torque at its limit within the tolerance, not counted)")
+    return Check("torques", worst <= tol and bits == 0,
+                 f"{len(states)} states, worst relative difference {worst:.2e}{against} (limit {tol:g}){clamp_note}")
 
 
 def _loop_trajectory(m, traj):
@@ -564,7 +577,10 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str, plant: str = "rk4")
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks.append(check_model(report, m))
     checks += check_compilers(d, prefix, scalar)
-    host = ["torques", "closed loop"] + (["reference"] if report.get("reference") else []) + (["mujoco loop"] if plant == "mujoco" else [])  # the checks that run the compiled C
+    # the checks that run the compiled C
+    host = (["torques", "closed loop"] + (["reference"] if report.get("reference") else [])
+            + (["realistic C"] if (report.get("drive") or {}).get("velocity_filter") else [])
+            + (["mujoco loop"] if plant == "mujoco" else []))
     if shutil.which("gcc") is None:  # cffi builds the host controller with the C compiler Python was built with, gcc
         return checks + [not_run(name, "gcc") for name in ["host build", *host]] + [check_sampled(law, traj, m)]
     try:
@@ -574,19 +590,22 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str, plant: str = "rk4")
         return (checks + [Check("host build", False, f"cffi could not build the controller: {first}")]
                 + [Check(name, False, "no host build") for name in host] + [check_sampled(law, traj, m)])
     rng = np.random.default_rng(0)
+    sampled_law, law = law, clamped(law, m.robot)  # the C's step clamps to limits.effort; the linearisation is the law's
     if scalar == "q":
         checks.append(check_fixed_torques(c, law, gen.built.program, report, rng))
-        checks.append(check_sampled(law, traj, m))
+        checks.append(check_sampled(sampled_law, traj, m))
         doubles = _double_loops(law, traj, m)  # both checks read the double law's loops
         checks.append(check_fixed_loop(c, law, traj, m, doubles))
         checks.append(check_fixed_ranges(law, gen.built.program, doubles, report))
         return checks + _plant_checks(plant, c, law, traj, m, scalar)
     trig = report.get("trig", "libm")
     checks.append(check_torques(c, law, traj, m, scalar, rng, gen.built.program if trig == "lut" else None))
-    checks.append(check_sampled(law, traj, m))
+    checks.append(check_sampled(sampled_law, traj, m))
     checks.append(check_closed_loop(c, law, traj, m, scalar, trig))
     if report.get("reference"):
         checks.append(check_reference(c, traj, report))
+    if c.encoder_a is not None:
+        checks.append(check_realistic_c(c, m, traj, report))
     return checks + _plant_checks(plant, c, law, traj, m, scalar, trig)
 
 
@@ -879,7 +898,7 @@ def check_realistic(report_json: dict, directory, imp=None, tolerance: float | N
         c = CController(directory, report_json["prefix"], report_json["scalar"])
     except Exception as e:  # code that does not build: the host build check says why
         return Check("realistic loop", False, f"no host build: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
-    imp = Imperfections() if imp is None else imp
+    imp = filter_of(report_json, Imperfections() if imp is None else imp)
     r = report(m, c, report_json["law"], law.gains, traj, imp, tolerance=tolerance, with_margins=True)
     s = r.summary
     head = "DIVERGED" if s.diverged else (f"RMS q_e {s.rms_error:.3g} rad, max |q_e| last second {s.max_error_final_second:.3g} rad "
@@ -888,3 +907,58 @@ def check_realistic(report_json: dict, directory, imp=None, tolerance: float | N
            else "no saturation (no limits.effort)" if r.imperfections.saturation else "saturation off")
     return Check("realistic loop", r.passed, f"{head}; chattering {s.chattering:.3g} N m/s; {sat}; margins: "
                  + "; ".join(mg.text() for mg in r.margins))
+
+
+# The two loops of "realistic C" run the same compiled P_step on the same readings; they differ only in where qd is
+# formed. In double the C's filter is Encoder.read's operations in its order (sensing), so the runs agree to the
+# last bit unless the compiler contracts a y + (1 - a) u into a fused multiply-add (1 ulp of qd a step, ~1e-16
+# relative, which the loop keeps far below 1e-9 rad unless it moves an encoder reading across a count boundary:
+# 2.4e-5 rad at 2^18 counts/rev, which this limit would catch). In float the C filters in float and the Python
+# loop in double: qd differs by float rounding (6e-8 relative), and the loop's q by what the "closed loop" check
+# allows float (1e-2 rad).
+REALISTIC_C_TOLERANCE = {"double": 1e-9, "float": 1e-2}
+
+
+def check_realistic_c(c: CController, m, traj, report: dict) -> Check:
+    """The "realistic C" check (a controller generated with --velocity-filter): the realistic loop (the default
+    imperfections, its filter the C's) run twice with the compiled controller: the C given the encoder's q alone
+    (P_step_encoder: its own filter and clamp) and the Python loop's filter and drive feeding P_step. The runs'
+    q, the velocity estimates and the saturated samples must agree (REALISTIC_C_TOLERANCE)."""
+    from firmware_sim import realistic
+    from firmware_sim.realistic import Imperfections
+
+    traj = _loop_trajectory(m, traj)
+    if traj is None:
+        return not_run("realistic C", "trajectory", "a workspace model of a robot without a shipped trajectory")
+    dt = float(report["dt"])
+    imp = filter_of(report, Imperfections()).at(dt)
+    p = realistic.plant(m, traj, imp)
+    h = plant_step(dt)
+    runs = [realistic.simulate(p, c.step, traj, imp, float(traj.tf), dt, h, INITIAL_ERROR, state=c.initial_state(),
+                               sensing=own, clamped=c.torque_saturated if c.clamps else None) for own in (c, None)]
+    a, b = runs
+    if a.diverged or b.diverged or len(a.t) != len(b.t):
+        return Check("realistic C", False, f"diverged: C's filter {a.diverged}, Python's {b.diverged}")
+    dq = float(np.abs(a.q - b.q).max())
+    dv = float(np.abs(a.qdm - b.qdm).max() / max(1.0, np.abs(b.qdm).max()))
+    same_sat = bool(np.array_equal(a.saturated, b.saturated))
+    tol = REALISTIC_C_TOLERANCE[report["scalar"]]
+    cut = report["drive"]["velocity_filter"]["cutoff_hz"]
+    what = "the raw difference" if cut == "none" else f"the filter at {cut:g} Hz"
+    sat = (f"saturated samples {'the same' if same_sat else 'DIFFER'} ({int(a.saturated.any(axis=1).sum())} in the C's run)"
+           if c.clamps else "no limits.effort")
+    return Check("realistic C", dq <= tol and (same_sat or report["scalar"] != "double"),
+                 f"{report['prefix']}_step_encoder ({what}) against the Python loop's filter over {len(a.t)} samples: "
+                 f"max |q_C - q_Python| {dq:.2e} rad (limit {tol:g}), qd estimates {dv:.2e} apart (relative); {sat}")
+
+
+def filter_of(report: dict, imp):
+    """imp with the velocity filter of the generated C (report.json's "drive"), when it has one and imp does not
+    read qd exactly: a controller that filters the encoder itself runs the realistic loop with its own filter."""
+    from dataclasses import replace as dc_replace
+
+    f = (report.get("drive") or {}).get("velocity_filter")
+    if f is None or imp.velocity == "exact":
+        return imp
+    cut = f["cutoff_hz"]
+    return dc_replace(imp, velocity="difference", cutoff=None) if cut == "none" else dc_replace(imp, velocity="filtered", cutoff=float(cut))
