@@ -105,14 +105,17 @@ class CController:
         """P_step_encoder: tau (n,) from the encoder's q alone (the C estimates qd; `velocity` reads it)."""
         if self.encoder_a is None:
             raise ValueError(f"{self.prefix} was generated without --velocity-filter: it has no {self.prefix}_step_encoder")
-        self._step_encoder(state, *(self._arg(x) for x in (q, qr, qdr, qddr)), self._tau)
+        # held here while the call runs: _arg's cast does not keep a converted copy alive
+        args = [np.ascontiguousarray(x, dtype=self._dtype) for x in (q, qr, qdr, qddr)]
+        self._step_encoder(state, *(self._arg(a) for a in args), self._tau)
         return np.array(list(self._tau), dtype=float)
 
     def encoder_start(self, state, q_prev, qd) -> None:
         """P_encoder_start: the encoder's reading of the sample before the first step and the estimate there."""
         if self.encoder_a is None:
             raise ValueError(f"{self.prefix} was generated without --velocity-filter: it has no {self.prefix}_encoder_start")
-        self._encoder_start(state, self._arg(q_prev), self._arg(qd))
+        args = [np.ascontiguousarray(x, dtype=self._dtype) for x in (q_prev, qd)]
+        self._encoder_start(state, *(self._arg(a) for a in args))
 
     def velocity(self, state) -> np.ndarray:
         """(n,) the C's velocity estimate after its last step_encoder (rad/s, m/s)."""

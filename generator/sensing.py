@@ -127,7 +127,9 @@ class Drive:
         return out
 
     def encoder_functions(self, prefix: str, real: str, constant) -> list[str]:
-        """P_encoder_start and P_step_encoder (C lines), or nothing without a filter."""
+        """P_encoder_start and P_step_encoder (C lines), or nothing without a filter. The step's body is then the
+        static P_law, which P_step and P_step_encoder call (MISRA C:2012 8.7: no external function that its own
+        file calls)."""
         if not self.filtered:
             return []
         P, n = prefix, self.n
@@ -162,7 +164,7 @@ class Drive:
                 "        s->encoder_prev[i] = q[i];",
                 f"        {update}",
                 "    }",
-                f"    {P}_step(s, q, s->velocity, qr, qdr, qddr, tau);",
+                f"    {P}_law(s, q, s->velocity, qr, qdr, qddr, tau);",
                 "}"]
 
     def declarations(self, prefix: str, real: str) -> list[str]:
