@@ -33,6 +33,7 @@ def check_velocity_filter(value, source: str = "command line") -> float | str | 
     Anything else is an InputError naming the field."""
     if value is None:
         return None
+    given = value  # named in the error as the user wrote it
     if isinstance(value, str):
         if value.strip().lower() == "none":
             return "none"
@@ -42,7 +43,7 @@ def check_velocity_filter(value, source: str = "command line") -> float | str | 
             raise InputError(source, "--velocity-filter", value, "a cutoff frequency > 0 in Hz, or none (the raw "
                              "backward difference)") from None
     if (isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or not value > 0):
-        raise InputError(source, "--velocity-filter", value, "a cutoff frequency > 0 in Hz, or none (the raw backward difference)")
+        raise InputError(source, "--velocity-filter", given, "a cutoff frequency > 0 in Hz, or none (the raw backward difference)")
     return float(value)
 
 
