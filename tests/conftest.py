@@ -83,6 +83,9 @@ def executed_ops(law, law_name: str, ops: dict, out, built=None, tables: str = "
 
     gen = render(law, law_name, "double", None, None, built=built, tables=tables)
     write(gen, out)
+    # a robot with limits.effort: the step's C also runs the clamp's comparisons (generator.sensing), not the IR's
+    extra = (gen.report.get("drive") or {}).get("clamp_ops", {})
+    ops = dict(ops, **{k: ops[k] + v for k, v in extra.items()}, total=ops["total"] + sum(extra.values()))
     return check_op_count(out, dict(gen.report, ops=ops))
 
 

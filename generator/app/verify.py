@@ -327,6 +327,11 @@ def check_misra(d: Path, prefix: str) -> Check:
                  f"{', '.join(sorted({r for r, _ in misra.EXCLUDED}))}; docs/c-api.md)")
 
 
+def as_the_c(c: CController, law, m):
+    """The reference for the compiled step: the law, clamped to limits.effort where the C clamps (`sensing`)."""
+    return clamped(law, m.robot) if c.clamps and not isinstance(law, ClampedLaw) else law
+
+
 def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Generator, program=None) -> Check:
     """C against Python at trajectory points (with errors added) and 1000 random states.
 
@@ -349,6 +354,7 @@ def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Gene
         from generator.printer import table_trig
 
         sin, cos = table_trig()
+    law = as_the_c(c, law, m)
     limits = law.limits if isinstance(law, ClampedLaw) else None  # the step clamps to limits.effort: so does its reference
     base = law.law if limits is not None else law
     worst = moved = 0.0
@@ -401,6 +407,7 @@ def check_sampled(law, traj, m) -> Check:
 
 
 def check_closed_loop(c: CController, law, traj, m, scalar: str, trig: str = "libm") -> Check:
+    law = as_the_c(c, law, m)
     traj = _loop_trajectory(m, traj)
     if traj is None:
         return not_run("closed loop", "trajectory", "a workspace model of a robot without a shipped trajectory")
