@@ -14,9 +14,13 @@ Checks:
   text/data/bss sizes, and no allocator in the object (nm); for fixed point (cortex-m3) also no
   floating-point runtime;
 - torques: the C step against the Python law on the trajectory and on 1000 random states
-  (1e-10 relative in double, 1e-4 in float);
+  (1e-10 relative in double, 1e-4 in float); where the robot file gives limits.effort, against the law's torque
+  clamped to it, and the C's torque_saturated bits against the joints the law's torque exceeds it on;
 - sampled loop: the linearised sampled-data check of the law at its T_s;
 - closed loop: the C controller in the reference simulation against the Python law;
+- realistic C (a controller generated with --velocity-filter): the realistic loop run with P_step_encoder (the
+  C's own filter and clamp, given the encoder's q alone) against the same loop with the Python loop's filter and
+  drive feeding P_step (`check_realistic_c`);
 - sanitizers: the closed loop with the controller built with -fsanitize=address,undefined;
 - make / cmake: a program that includes the C library's headers and P.h, built by a Makefile that includes
   P.mk and by a CMakeLists.txt that includes P.cmake, as their comments tell a user to, and run once;
