@@ -134,12 +134,13 @@ def test_the_clamp_clamps_beyond_the_limit_sets_the_bit_and_clears_it_next_step(
 
 
 @needs("g++")
-def test_the_clamps_comparisons_are_counted_in_the_step(clamped_c):
+def test_the_clamps_comparisons_and_the_filters_operations_are_counted(clamped_c):
     from generator.app.verify import check_op_count, load
 
     report, d = load(clamped_c)
+    assert report["drive"]["velocity_filter"]["ops"] == {"add": 4, "mul": 4, "div": 2}  # 2 joints: u's sub and div, a y + b u
     r = check_op_count(d, report)
-    assert r.passed, r.detail
+    assert r.passed and "planar2lim_step_encoder 86, the step's and the filter's 86" in r.detail, r.detail
 
 
 @needs("gcc")

@@ -27,7 +27,7 @@ Checks:
 - misra: cppcheck's misra addon finds nothing in P.c and P.h outside the rules `misra.EXCLUDED` names;
 - reference (a controller generated with --reference): P_reference against the Python trajectory at every
   control sample, within what rounding allows (`firmware_sim.refcheck`);
-- operation count: an instrumented build (the C compiled as C++ over a counting scalar)
+- operation count: an instrumented build (the C compiled as C++ over a counting scalar; with --velocity-filter also one P_step_encoder)
   executes exactly the counts of report.json in one step;
 - with a target: the firmware build, the closed loop through QEMU, and the instructions of one step
   against report.json's counts and the sampling period (`check_instructions`).
@@ -501,6 +501,12 @@ def check_op_count(d: Path, report: dict) -> Check:
         return not_run("operation count", "g++")
     prefix, n = report["prefix"], report["n"]
     counting = resources.files("firmware_sim").joinpath("counting.hpp")
+    filt = (report.get("drive") or {}).get("velocity_filter")
+    # with --velocity-filter, one P_step_encoder too: the step's counts plus the filter's (sensing.Drive.filter_ops)
+    encoder = (f"""    zg_n = zg_counts();
+    {prefix}_step_encoder(&s, q, qr, qdr, qddr, tau);
+    std::printf("%lu %lu %lu %lu %lu %lu %lu %lu\\n", zg_n.add, zg_n.mul, zg_n.div, zg_n.sqrt_, zg_n.sin_, zg_n.cos_, zg_n.call, zg_n.cmp);
+""" if filt else "")
     with tempfile.TemporaryDirectory() as tmp:
         shutil.copy(str(counting), f"{tmp}/counting.hpp")
         args = ", ".join(["zgc q[N]", "qd[N]", "qr[N]", "qdr[N]", "qddr[N]", "tau[N]"])
@@ -517,7 +523,7 @@ int main() {{
     zg_n = zg_counts();
     {prefix}_step(&s, q, qd, qr, qdr, qddr, tau);
     std::printf("%lu %lu %lu %lu %lu %lu %lu %lu\\n", zg_n.add, zg_n.mul, zg_n.div, zg_n.sqrt_, zg_n.sin_, zg_n.cos_, zg_n.call, zg_n.cmp);
-    return 0;
+{encoder}    return 0;
 }}
 """
         Path(f"{tmp}/harness.cpp").write_text(harness)
@@ -530,8 +536,15 @@ int main() {{
     dynamic = dict(zip(kinds, counts))
     static = {k: report["ops"][k] for k in kinds}
     same = dynamic == static
-    return Check("operation count", same, f"executed {sum(counts)} operations in one step, report.json says {report['ops']['total']}"
-                 + ("" if same else f": {dynamic} vs {static}"))
+    detail = (f"executed {sum(counts[:8])} operations in one step, report.json says {report['ops']['total']}"
+              + ("" if same else f": {dynamic} vs {static}"))
+    if filt:
+        enc = dict(zip(kinds, counts[8:]))
+        expect = {k: static[k] + filt["ops"].get(k, 0) for k in kinds}
+        same = same and enc == expect
+        detail += (f"; {prefix}_step_encoder {sum(counts[8:])}, the step's and the filter's {sum(expect.values())}"
+                   + ("" if enc == expect else f": {enc} vs {expect}"))
+    return Check("operation count", same, detail)
 
 
 def verify(directory: str | Path, target: str | None = None, plant: str = "rk4", realistic=None) -> Verification:
