@@ -226,3 +226,17 @@ def test_the_loop_refuses_a_controller_whose_filter_is_not_its_own(filtered):
     imp = realistic.Imperfections(cutoff=20.0)
     with pytest.raises(ValueError, match="filters with a"):
         realistic.simulate(Plant(m), c.step, traj, imp, 0.01, TS, 0.001, state=c.initial_state(), sensing=c)
+
+
+@needs("gcc")
+def test_verify_realistic_runs_a_filtering_controller_on_its_own_filter(filtered, monkeypatch):
+    from firmware_sim import realistic_report as RR
+    from firmware_sim.realistic import Imperfections
+    from generator.app.verify import check_realistic, load
+
+    monkeypatch.setattr(RR, "DELAY_STEPS", 1)  # the margins' searches cut short: the wiring, not the margins
+    monkeypatch.setattr(RR, "NOISE_CAP", 1.0)
+    monkeypatch.setattr(RR, "PAYLOAD_CAP", 1.25)
+    report, d = load(filtered)
+    r = check_realistic(report, d, Imperfections(cutoff=20.0), tolerance=0.05)  # the loop's cutoff gives way to the C's
+    assert r.passed and r.detail.startswith("planar2_step_encoder given the encoder's q alone"), r.detail

@@ -929,6 +929,8 @@ def check_realistic(report_json: dict, directory, imp=None, tolerance: float | N
                                           f"(tolerance {tolerance:g})")
     sat = (f"saturated {r.saturation_time:.3g} s" if np.isfinite(r.limits).any() and r.imperfections.saturation
            else "no saturation (no limits.effort)" if r.imperfections.saturation else "saturation off")
+    if c.encoder_a is not None and imp.velocity != "exact":  # realistic_report.loop leaves the filter to the C
+        head = f"{report_json['prefix']}_step_encoder given the encoder's q alone: " + head
     return Check("realistic loop", r.passed, f"{head}; chattering {s.chattering:.3g} N m/s; {sat}; margins: "
                  + "; ".join(mg.text() for mg in r.margins))
 
