@@ -12,6 +12,8 @@ once, unlimited, the plant's friction exactly the model's). Here, at each sample
    1 / (1 + s / (2 pi f_c)) sampled at T_s, unit gain at DC, no sample of delay (an exponential
    moving average, as a drive runs it); with the difference's half sample its phase is the
    continuous filter's, -atan(f / f_c), to second order in 2 pi f T_s (tests/test_realistic.py);
+   a controller generated with --velocity-filter does this itself (P_step_encoder, `generator.sensing`): given it
+   as `sensing`, the loop hands it q_m alone;
 3. the law computes tau_k from (q_m, qd_m) and the drive clamps it to +-`limits.effort` of the
    robot file (no clamp on a joint without one);
 4. tau_k is applied from t_k + d to t_k+1 + d (d the computation delay, default one sample: the

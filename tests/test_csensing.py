@@ -240,3 +240,14 @@ def test_verify_realistic_runs_a_filtering_controller_on_its_own_filter(filtered
     report, d = load(filtered)
     r = check_realistic(report, d, Imperfections(cutoff=20.0), tolerance=0.05)  # the loop's cutoff gives way to the C's
     assert r.passed and r.detail.startswith("planar2_step_encoder given the encoder's q alone"), r.detail
+
+
+def test_no_byte_identity_case_has_a_torque_limit():
+    """Why tests/data/reference_c was not regenerated for the clamp: none of its robots gives limits.effort, so the
+    clamp leaves their C as it was (test_byte_identity compares it)."""
+    from generator.robot import load_robot
+
+    cases = (ROOT / "tests" / "data" / "reference_c" / "cases.txt").read_text().splitlines()
+    robots = {line.split()[1] for line in cases if line.strip()}
+    assert robots == {"bartoszewicz3", "planar2", "puma560_3"}
+    assert all(np.isinf(load_robot(r).effort_limits).all() for r in robots)
