@@ -14,16 +14,20 @@ Checks:
   text/data/bss sizes, and no allocator in the object (nm); for fixed point (cortex-m3) also no
   floating-point runtime;
 - torques: the C step against the Python law on the trajectory and on 1000 random states
-  (1e-10 relative in double, 1e-4 in float);
+  (1e-10 relative in double, 1e-4 in float); where the robot file gives limits.effort, against the law's torque
+  clamped to it, and the C's torque_saturated bits against the joints the law's torque exceeds it on;
 - sampled loop: the linearised sampled-data check of the law at its T_s;
 - closed loop: the C controller in the reference simulation against the Python law;
+- realistic C (a controller generated with --velocity-filter): the realistic loop run with P_step_encoder (the
+  C's own filter and clamp, given the encoder's q alone) against the same loop with the Python loop's filter and
+  drive feeding P_step (`check_realistic_c`);
 - sanitizers: the closed loop with the controller built with -fsanitize=address,undefined;
 - make / cmake: a program that includes the C library's headers and P.h, built by a Makefile that includes
   P.mk and by a CMakeLists.txt that includes P.cmake, as their comments tell a user to, and run once;
 - misra: cppcheck's misra addon finds nothing in P.c and P.h outside the rules `misra.EXCLUDED` names;
 - reference (a controller generated with --reference): P_reference against the Python trajectory at every
   control sample, within what rounding allows (`firmware_sim.refcheck`);
-- operation count: an instrumented build (the C compiled as C++ over a counting scalar)
+- operation count: an instrumented build (the C compiled as C++ over a counting scalar; with --velocity-filter also one P_step_encoder)
   executes exactly the counts of report.json in one step;
 - with a target: the firmware build, the closed loop through QEMU, and the instructions of one step
   against report.json's counts and the sampling period (`check_instructions`).
@@ -52,6 +56,7 @@ from generator.app.pipeline import build, stages
 from generator.app.spec import ControllerSpec
 from generator.control.factory import INITIAL_ERROR
 from generator.emit import report_text
+from generator.drive import ClampedLaw, clamp, clamped
 
 from firmware_sim.cbuild import STRICT, CController
 from firmware_sim.loop import simulate
@@ -326,6 +331,11 @@ def check_misra(d: Path, prefix: str) -> Check:
                  f"{', '.join(sorted({r for r, _ in misra.EXCLUDED}))}; docs/c-api.md)")
 
 
+def as_the_c(c: CController, law, m):
+    """The reference for the compiled step: the law, clamped to limits.effort where the C clamps (`generator.drive`)."""
+    return clamped(law, m.robot) if c.clamps and not isinstance(law, ClampedLaw) else law
+
+
 def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Generator, program=None) -> Check:
     """C against Python at trajectory points (with errors added) and 1000 random states.
 
@@ -348,22 +358,35 @@ def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Gene
         from generator.printer import table_trig
 
         sin, cos = table_trig()
+    law = as_the_c(c, law, m)
+    limits = law.limits if isinstance(law, ClampedLaw) else None  # the step clamps to limits.effort: so does its reference
+    base = law.law if limits is not None else law
     worst = moved = 0.0
+    bits = near = 0
+    tol = TOLERANCE[scalar]
     for q, qd, qr, qdr, qddr in states:
-        cs, ps = c.initial_state(), law.initial_state()
+        cs, ps = c.initial_state(), base.initial_state()
         a = c.step(cs, q, qd, qr, qdr, qddr)
-        b = law.step(ps, q, qd, qr, qdr, qddr)
+        b = base.step(ps, q, qd, qr, qdr, qddr)
         if program is not None:
             vals = {"q": q, "qd": qd, "qr": qr, "qdr": qdr, "qddr": qddr, "theta": law.initial_state()}
             out = ir.evaluate(program, vals, sin=sin, cos=cos)
             moved = max(moved, float(np.abs(np.array(out["tau"]) - b).max() / max(1.0, np.abs(b).max())))
             b, ps = np.array(out["tau"]), np.array(out.get("theta_next", ps))
+        if limits is not None:
+            # a torque within the comparison's tolerance of its limit may fall either side of it in the C
+            edge = np.abs(np.abs(b) - limits) <= 2 * tol * max(1.0, np.abs(b).max())
+            b, over = clamp(b, limits)
+            bits += int(np.any((c.torque_saturated(cs) != over) & ~edge))
+            near += int(edge.any())
         worst = max(worst, float(np.abs(a - b).max() / max(1.0, np.abs(b).max())))
         if ps.size:
             worst = max(worst, float(np.abs(c.theta(cs) - ps).max() / max(1.0, np.abs(ps).max())))
-    tol = TOLERANCE[scalar]
     against = "" if program is None else f" against the IR with the sine table (which moves them {moved:.2e} from the libm law's)"
-    return Check("torques", worst <= tol, f"{len(states)} states, worst relative difference {worst:.2e}{against} (limit {tol:g})")
+    clamp_note = "" if limits is None else (f"; clamped to limits.effort as the law's torque clamped, torque_saturated wrong in "
+                                            f"{bits} states ({near} with a torque at its limit within the tolerance, not counted)")
+    return Check("torques", worst <= tol and bits == 0,
+                 f"{len(states)} states, worst relative difference {worst:.2e}{against} (limit {tol:g}){clamp_note}")
 
 
 def _loop_trajectory(m, traj):
@@ -388,6 +411,7 @@ def check_sampled(law, traj, m) -> Check:
 
 
 def check_closed_loop(c: CController, law, traj, m, scalar: str, trig: str = "libm") -> Check:
+    law = as_the_c(c, law, m)
     traj = _loop_trajectory(m, traj)
     if traj is None:
         return not_run("closed loop", "trajectory", "a workspace model of a robot without a shipped trajectory")
@@ -477,6 +501,12 @@ def check_op_count(d: Path, report: dict) -> Check:
         return not_run("operation count", "g++")
     prefix, n = report["prefix"], report["n"]
     counting = resources.files("firmware_sim").joinpath("counting.hpp")
+    filt = (report.get("drive") or {}).get("velocity_filter")
+    # with --velocity-filter, one P_step_encoder too: the step's counts plus the filter's (drive.Drive.filter_ops)
+    encoder = (f"""    zg_n = zg_counts();
+    {prefix}_step_encoder(&s, q, qr, qdr, qddr, tau);
+    std::printf("%lu %lu %lu %lu %lu %lu %lu %lu\\n", zg_n.add, zg_n.mul, zg_n.div, zg_n.sqrt_, zg_n.sin_, zg_n.cos_, zg_n.call, zg_n.cmp);
+""" if filt else "")
     with tempfile.TemporaryDirectory() as tmp:
         shutil.copy(str(counting), f"{tmp}/counting.hpp")
         args = ", ".join(["zgc q[N]", "qd[N]", "qr[N]", "qdr[N]", "qddr[N]", "tau[N]"])
@@ -493,7 +523,7 @@ int main() {{
     zg_n = zg_counts();
     {prefix}_step(&s, q, qd, qr, qdr, qddr, tau);
     std::printf("%lu %lu %lu %lu %lu %lu %lu %lu\\n", zg_n.add, zg_n.mul, zg_n.div, zg_n.sqrt_, zg_n.sin_, zg_n.cos_, zg_n.call, zg_n.cmp);
-    return 0;
+{encoder}    return 0;
 }}
 """
         Path(f"{tmp}/harness.cpp").write_text(harness)
@@ -506,8 +536,15 @@ int main() {{
     dynamic = dict(zip(kinds, counts))
     static = {k: report["ops"][k] for k in kinds}
     same = dynamic == static
-    return Check("operation count", same, f"executed {sum(counts)} operations in one step, report.json says {report['ops']['total']}"
-                 + ("" if same else f": {dynamic} vs {static}"))
+    detail = (f"executed {sum(counts[:8])} operations in one step, report.json says {report['ops']['total']}"
+              + ("" if same else f": {dynamic} vs {static}"))
+    if filt:
+        enc = dict(zip(kinds, counts[8:]))
+        expect = {k: static[k] + filt["ops"].get(k, 0) for k in kinds}
+        same = same and enc == expect
+        detail += (f"; {prefix}_step_encoder {sum(counts[8:])}, the step's and the filter's {sum(expect.values())}"
+                   + ("" if enc == expect else f": {enc} vs {expect}"))
+    return Check("operation count", same, detail)
 
 
 def verify(directory: str | Path, target: str | None = None, plant: str = "rk4", realistic=None) -> Verification:
@@ -564,7 +601,10 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str, plant: str = "rk4")
     checks.append(Check("regenerate", same, "byte-identical" if same else "the files differ from what the inputs generate"))
     checks.append(check_model(report, m))
     checks += check_compilers(d, prefix, scalar)
-    host = ["torques", "closed loop"] + (["reference"] if report.get("reference") else []) + (["mujoco loop"] if plant == "mujoco" else [])  # the checks that run the compiled C
+    # the checks that run the compiled C
+    host = (["torques", "closed loop"] + (["reference"] if report.get("reference") else [])
+            + (["realistic C"] if (report.get("drive") or {}).get("velocity_filter") else [])
+            + (["mujoco loop"] if plant == "mujoco" else []))
     if shutil.which("gcc") is None:  # cffi builds the host controller with the C compiler Python was built with, gcc
         return checks + [not_run(name, "gcc") for name in ["host build", *host]] + [check_sampled(law, traj, m)]
     try:
@@ -574,19 +614,22 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str, plant: str = "rk4")
         return (checks + [Check("host build", False, f"cffi could not build the controller: {first}")]
                 + [Check(name, False, "no host build") for name in host] + [check_sampled(law, traj, m)])
     rng = np.random.default_rng(0)
+    sampled_law, law = law, clamped(law, m.robot)  # the C's step clamps to limits.effort; the linearisation is the law's
     if scalar == "q":
         checks.append(check_fixed_torques(c, law, gen.built.program, report, rng))
-        checks.append(check_sampled(law, traj, m))
+        checks.append(check_sampled(sampled_law, traj, m))
         doubles = _double_loops(law, traj, m)  # both checks read the double law's loops
         checks.append(check_fixed_loop(c, law, traj, m, doubles))
         checks.append(check_fixed_ranges(law, gen.built.program, doubles, report))
         return checks + _plant_checks(plant, c, law, traj, m, scalar)
     trig = report.get("trig", "libm")
     checks.append(check_torques(c, law, traj, m, scalar, rng, gen.built.program if trig == "lut" else None))
-    checks.append(check_sampled(law, traj, m))
+    checks.append(check_sampled(sampled_law, traj, m))
     checks.append(check_closed_loop(c, law, traj, m, scalar, trig))
     if report.get("reference"):
         checks.append(check_reference(c, traj, report))
+    if c.encoder_a is not None:
+        checks.append(check_realistic_c(c, m, traj, report))
     return checks + _plant_checks(plant, c, law, traj, m, scalar, trig)
 
 
@@ -879,12 +922,69 @@ def check_realistic(report_json: dict, directory, imp=None, tolerance: float | N
         c = CController(directory, report_json["prefix"], report_json["scalar"])
     except Exception as e:  # code that does not build: the host build check says why
         return Check("realistic loop", False, f"no host build: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
-    imp = Imperfections() if imp is None else imp
+    imp = filter_of(report_json, Imperfections() if imp is None else imp)
     r = report(m, c, report_json["law"], law.gains, traj, imp, tolerance=tolerance, with_margins=True)
     s = r.summary
     head = "DIVERGED" if s.diverged else (f"RMS q_e {s.rms_error:.3g} rad, max |q_e| last second {s.max_error_final_second:.3g} rad "
                                           f"(tolerance {tolerance:g})")
     sat = (f"saturated {r.saturation_time:.3g} s" if np.isfinite(r.limits).any() and r.imperfections.saturation
            else "no saturation (no limits.effort)" if r.imperfections.saturation else "saturation off")
+    if c.encoder_a is not None and imp.velocity != "exact":  # realistic_report.loop leaves the filter to the C
+        head = f"{report_json['prefix']}_step_encoder given the encoder's q alone: " + head
     return Check("realistic loop", r.passed, f"{head}; chattering {s.chattering:.3g} N m/s; {sat}; margins: "
                  + "; ".join(mg.text() for mg in r.margins))
+
+
+# The two loops of "realistic C" run the same compiled P_step on the same readings; they differ only in where qd is
+# formed. In double the C's filter is Encoder.read's operations in its order (sensing), so the runs agree to the
+# last bit unless the compiler contracts a y + (1 - a) u into a fused multiply-add (1 ulp of qd a step, ~1e-16
+# relative, which the loop keeps far below 1e-9 rad unless it moves an encoder reading across a count boundary:
+# 2.4e-5 rad at 2^18 counts/rev, which this limit would catch). In float the C filters in float and the Python
+# loop in double: qd differs by float rounding (6e-8 relative), and the loop's q by what the "closed loop" check
+# allows float (1e-2 rad).
+REALISTIC_C_TOLERANCE = {"double": 1e-9, "float": 1e-2}
+
+
+def check_realistic_c(c: CController, m, traj, report: dict) -> Check:
+    """The "realistic C" check (a controller generated with --velocity-filter): the realistic loop (the default
+    imperfections, its filter the C's) run twice with the compiled controller: the C given the encoder's q alone
+    (P_step_encoder: its own filter and clamp) and the Python loop's filter and drive feeding P_step. The runs'
+    q, the velocity estimates and the saturated samples must agree (REALISTIC_C_TOLERANCE)."""
+    from firmware_sim import realistic
+    from firmware_sim.realistic import Imperfections
+
+    traj = _loop_trajectory(m, traj)
+    if traj is None:
+        return not_run("realistic C", "trajectory", "a workspace model of a robot without a shipped trajectory")
+    dt = float(report["dt"])
+    imp = filter_of(report, Imperfections()).at(dt)
+    p = realistic.plant(m, traj, imp)
+    h = plant_step(dt)
+    runs = [realistic.simulate(p, c.step, traj, imp, float(traj.tf), dt, h, INITIAL_ERROR, state=c.initial_state(),
+                               drive=own, clamped=c.torque_saturated if c.clamps else None) for own in (c, None)]
+    a, b = runs
+    if a.diverged or b.diverged or len(a.t) != len(b.t):
+        return Check("realistic C", False, f"diverged: C's filter {a.diverged}, Python's {b.diverged}")
+    dq = float(np.abs(a.q - b.q).max())
+    dv = float(np.abs(a.qdm - b.qdm).max() / max(1.0, np.abs(b.qdm).max()))
+    same_sat = bool(np.array_equal(a.saturated, b.saturated))
+    tol = REALISTIC_C_TOLERANCE[report["scalar"]]
+    cut = report["drive"]["velocity_filter"]["cutoff_hz"]
+    what = "the raw difference" if cut == "none" else f"the filter at {cut:g} Hz"
+    sat = (f"saturated samples {'the same' if same_sat else 'DIFFER'} ({int(a.saturated.any(axis=1).sum())} in the C's run)"
+           if c.clamps else "no limits.effort")
+    return Check("realistic C", dq <= tol and (same_sat or report["scalar"] != "double"),
+                 f"{report['prefix']}_step_encoder ({what}) against the Python loop's filter over {len(a.t)} samples: "
+                 f"max |q_C - q_Python| {dq:.2e} rad (limit {tol:g}), qd estimates {dv:.2e} apart (relative); {sat}")
+
+
+def filter_of(report: dict, imp):
+    """imp with the velocity filter of the generated C (report.json's "drive"), when it has one and imp does not
+    read qd exactly: a controller that filters the encoder itself runs the realistic loop with its own filter."""
+    from dataclasses import replace as dc_replace
+
+    f = (report.get("drive") or {}).get("velocity_filter")
+    if f is None or imp.velocity == "exact":
+        return imp
+    cut = f["cutoff_hz"]
+    return dc_replace(imp, velocity="difference", cutoff=None) if cut == "none" else dc_replace(imp, velocity="filtered", cutoff=float(cut))
