@@ -232,7 +232,7 @@ def _value(text: str, flag: str, expected: str, ok, off: bool = False):
 def chain_from_args(args: argparse.Namespace, Ts: float) -> dict:
     """The measurement chain's fields (velocity, cutoff, delay) that --velocity-filter and --delay give, checked."""
     kw = {}
-    if args.velocity_filter is not None:
+    if getattr(args, "velocity_filter", None) is not None:
         word = args.velocity_filter.strip().lower()
         if word == "none":
             kw["velocity"] = "difference"
@@ -240,7 +240,7 @@ def chain_from_args(args: argparse.Namespace, Ts: float) -> dict:
             kw["velocity"] = "exact"
         else:
             kw["cutoff"] = _value(args.velocity_filter, "--velocity-filter", "a cutoff > 0 in Hz, none or exact", lambda v: v > 0)
-    if args.delay is not None:
+    if getattr(args, "delay", None) is not None:  # `generate` has --velocity-filter (the C's) and no --delay
         kw["delay"] = _value(args.delay, "--delay", f"a computation delay in s from 0 to one sample period (T_s = {Ts:g} s)",
                              lambda v: 0 <= v <= Ts * (1 + 1e-12))
     return kw

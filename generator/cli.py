@@ -123,9 +123,9 @@ def _designed(args: argparse.Namespace, m, traj, law: str | None = None):
 
 
 def _sensing(args: argparse.Namespace, Ts: float):
-    """The measurement chain a design is for: --delay and --velocity-filter where the command has them (`gains`, and
-    `simulate --realistic`), else the default chain (`control.sensing.Sensing`: one sample of delay, the filtered
-    encoder difference)."""
+    """The measurement chain a design is for: --delay and --velocity-filter where the command has them (`gains`,
+    `simulate --realistic`, and `generate`'s --velocity-filter, the C's own filter), else the default chain
+    (`control.sensing.Sensing`: one sample of delay, the filtered encoder difference)."""
     from firmware_sim.realistic_report import chain_from_args
 
     from .control.sensing import Sensing

@@ -238,7 +238,8 @@ def test_verify_realistic_runs_a_filtering_controller_on_its_own_filter(filtered
     monkeypatch.setattr(RR, "NOISE_CAP", 1.0)
     monkeypatch.setattr(RR, "PAYLOAD_CAP", 1.25)
     report, d = load(filtered)
-    r = check_realistic(report, d, Imperfections(cutoff=20.0), tolerance=0.05)  # the loop's cutoff gives way to the C's
+    # the loop's cutoff gives way to the C's; 0.1 rad: above planar2's Coulomb band (0.069 rad, docs/realistic-loop.md)
+    r = check_realistic(report, d, Imperfections(cutoff=20.0), tolerance=0.1)
     assert r.passed and r.detail.startswith("planar2_step_encoder given the encoder's q alone"), r.detail
 
 
