@@ -20,6 +20,7 @@ Deterministic (the noise is seeded); the page holds no timing.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -36,6 +37,7 @@ from generator.app import pipeline  # noqa: E402
 from generator.app.spec import ControllerSpec  # noqa: E402
 from generator.control.design import design  # noqa: E402
 from generator.emit import write  # noqa: E402
+from generator.errors import InputError  # noqa: E402
 
 ROBOT, TS = "puma560", 0.002
 TOLERANCES = (1e-3, 5e-2)
@@ -58,7 +60,15 @@ def rows() -> list[str]:
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, law, options in CONTROLLERS:
-            b = pipeline.build(ControllerSpec.create(m.robot, law, g, traj, **options))
+            try:
+                b = pipeline.build(ControllerSpec.create(m.robot, law, g, traj, **options))
+            except InputError as e:  # on these gains no pruned controller may be that cheap: take the cheapest, and say so
+                cheapest = re.search(r"the cheapest takes (\d+)", str(e))
+                if cheapest is None:
+                    raise
+                options = dict(options, max_ops=int(cheapest.group(1)))
+                label = f"robust, --max-ops {cheapest.group(1)} (none within {CONTROLLERS[-1][2]['max_ops']})"
+                b = pipeline.build(ControllerSpec.create(m.robot, law, g, traj, **options))
             d = Path(tmp) / f"c{len(out)}"
             write(b.generated, d)
             c = CController(d, b.generated.prefix, "double")

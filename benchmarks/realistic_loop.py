@@ -2,7 +2,7 @@
 shipped arms with gains designed for T_s = 2 ms (generator.control.design, settle 1 s), the exact law; the
 same for bartoszewicz3's robust law.
 
-    python benchmarks/realistic_loop.py            # rewrites the blocks imperfections, band, robust of docs/realistic-loop.md
+    python benchmarks/realistic_loop.py            # rewrites the blocks imperfections, band, robust, chain of docs/realistic-loop.md
     python benchmarks/realistic_loop.py --no-write # prints it
 
 `robot_rows(name)` and `band_row(name)` are what tests/test_docs.py recomputes for planar2 and compares
@@ -119,6 +119,38 @@ def robust_block() -> str:
     return "\n".join(head + robot_rows("bartoszewicz3", "robust", cases)) + "\n"
 
 
+def chain_block() -> str:
+    """bartoszewicz3's robust law (zeta 2, the demo's) at 2 ms on gains designed for the ideal loop and for the default
+    measurement chain (generator.control.sensing): the sampled-data check on the ideal loop and through the chain, and
+    the realistic loop with every default imperfection from 0.2 rad with the 1.2x payload (the demo's run)."""
+    from firmware_sim import sampled
+    from firmware_sim.plant import Plant
+    from generator.control.sensing import IDEAL, Sensing, share
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default", m.robot)
+    chain = Sensing().at(TS)
+    head = [f"The default chain's share of the ideal loop's stability limit: {fmt(share(chain, TS))} "
+            f"(`generator.control.sensing.share`, {chain.describe(TS)}).", "",
+            "| gains designed for | spectral radius, ideal loop | spectral radius through the chain | "
+            "max \\|q_e\\| last second, realistic loop, payload 1x / 1.2x (rad) | chattering, 1x / 1.2x (N m/s) | "
+            "max \\|τ\\|, 1x / 1.2x (N m) |", "|---|---|---|---|---|---|"]
+    rows = []
+    for label, sensing in (("the ideal loop (`--delay 0 --velocity-filter exact`)", IDEAL), ("the default chain", None)):
+        g = design(m, traj, TS, law="robust", zeta=2, sensing=sensing).gains
+        law = make_law("robust", m, g, traj, 2)
+        ideal = sampled.check(Plant(m), law, traj, TS).spectral_radius
+        sensed = sampled.check(Plant(m), law, traj, TS, sensing=chain).spectral_radius
+        runs = [RR.report(m, law, "robust", g, traj, D, payload).summary for payload in (1.0, 1.2)]
+
+        def both(f) -> str:
+            return " / ".join("diverged" if r.diverged else fmt(f(r)) for r in runs)
+
+        rows.append(f"| {label} | {fmt(ideal, 4)} | {fmt(sensed, 4)} | {both(lambda r: r.max_error_final_second)} | "
+                    f"{both(lambda r: r.chattering)} | {both(lambda r: r.max_torque)} |")
+    return "\n".join(head + rows) + "\n"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-write", action="store_true", help="print, do not rewrite docs/realistic-loop.md")
@@ -128,9 +160,11 @@ def main() -> int:
         print(text)
         print(band_block())
         print(robust_block())
+        print(chain_block())
     else:
-        write_blocks("realistic-loop.md", {"imperfections": text, "band": band_block(), "robust": robust_block()})
-        print("wrote docs/realistic-loop.md (blocks imperfections, band, robust)")
+        write_blocks("realistic-loop.md", {"imperfections": text, "band": band_block(), "robust": robust_block(),
+                                           "chain": chain_block()})
+        print("wrote docs/realistic-loop.md (blocks imperfections, band, robust, chain)")
     return 0
 
 
