@@ -67,7 +67,6 @@ class ExactModel:
             "G": ca.Function("G", [s.q], [G]),
             "h": ca.Function("h", [s.q], [h]),
             "tau": ca.Function("tau", [s.q, s.qd, s.qdd], [tau]),
-            "Y": ca.Function("Y", [s.q, s.qd, s.qdd], [ca.jacobian(s.tau, s.theta)]),
             "kinetic": ca.Function("kinetic", [s.q, s.qd], [ke]),
             "potential": ca.Function("potential", [s.q], [pe]),
         }
@@ -92,6 +91,11 @@ class ExactModel:
         for k, a in enumerate(arrays):
             if a.ndim not in (1, 2) or a.shape[-1] != self.n or (a.ndim == 2) != batch or (batch and a.shape[0] != arrays[0].shape[0]):
                 raise ValueError(f"{name}: argument {k + 1} has shape {a.shape}; expected ({self.n},) or (N, {self.n}) like the others")
+        if name == "Y" and "Y" not in self._f:
+            # the regressor is built on first use: its Jacobian is half the cost of building the model (0.8 s of
+            # the PUMA 560's 1.7 s) and few callers ask for it
+            s = self.symbolic
+            self._f[name] = ca.Function(name, [s.q, s.qd, s.qdd], [ca.jacobian(s.tau, s.theta)])
         f = self._f[name]
         if not batch:
             return np.array(f(*arrays)), None
