@@ -66,14 +66,14 @@ def simulate(plant: Plant, step, trajectory, t_final: float | None = None, Ts: f
     for k in range(count):
         qr, qdr, qddr = reference(trajectory, t[k])
         q, qd = x[:n], x[n:]
-        if not np.all(np.isfinite(x)) or np.abs(q - qr).max() > limit:
+        if not np.isfinite(x).all() or np.abs(q - qr).max() > limit:
             diverged, last = True, k
             break
         tau = np.asarray(step(state, q, qd, qr, qdr, qddr), dtype=float)
         for key, val in (("q", q), ("qd", qd), ("qr", qr), ("qdr", qdr), ("qddr", qddr), ("tau", tau)):
             out[key][k] = val
         states.append(None if state is None else np.array(state, copy=True))
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             diverged, last = True, k + 1
             break
         if k + 1 < count:

@@ -32,7 +32,7 @@ def checked_state(plant: str, n: int, x, tau) -> tuple[np.ndarray, np.ndarray]:
     tau = np.asarray(tau, dtype=float)
     if x.shape != (2 * n,) or tau.shape != (n,):
         raise ValueError(f"{plant}: x has shape {x.shape}, tau {tau.shape}; expected ({2 * n},) and ({n},)")
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(tau))):
+    if not (np.isfinite(x).all() and np.isfinite(tau).all()):
         raise ValueError(f"{plant}: x = {x.tolist()} or tau = {tau.tolist()} is not finite")
     return x, tau
 

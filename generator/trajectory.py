@@ -147,13 +147,20 @@ class _Fourier:
     a: np.ndarray  # (n, K)
     b: np.ndarray  # (n, K)
 
-    def __call__(self, t: np.ndarray) -> Samples:
+    @cached_property
+    def _tables(self) -> tuple[np.ndarray, ...]:
+        # what every call multiplies by, made once: a closed loop samples the reference once per step, and
+        # remaking these was a third of each sample's time; the same arrays (views alike), so the same products
         w = self.omega * np.arange(1, self.a.shape[1] + 1)  # (K,) rad/s
+        return w, (self.a / w).T, (self.b / w).T, self.a.T, self.b.T, (self.a * w).T, (self.b * w).T
+
+    def __call__(self, t: np.ndarray) -> Samples:
+        w, a_w, b_w, a, b, aw, bw = self._tables
         x = t[:, None] * w
         s, c = np.sin(x), np.cos(x)  # (N, K)
-        q = self.q0 + s @ (self.a / w).T - c @ (self.b / w).T
-        qd = c @ self.a.T + s @ self.b.T
-        qdd = -s @ (self.a * w).T + c @ (self.b * w).T
+        q = self.q0 + s @ a_w - c @ b_w
+        qd = c @ a + s @ b
+        qdd = -s @ aw + c @ bw
         return q, qd, qdd
 
     def sup(self, order: int, tf: float = 0.0, samples: int = 20001) -> np.ndarray:

@@ -15,7 +15,7 @@ def check_inputs(law: str, n: int, **arrays: np.ndarray) -> list[np.ndarray]:
         a = np.asarray(value, dtype=float)
         if a.shape != (n,):
             raise ValueError(f"{law}: {name} has shape {a.shape}; expected ({n},)")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():  # the method: np.all's dispatch costs as much again, per step
             raise ValueError(f"{law}: {name} = {a.tolist()} has a non-finite entry")
         out.append(a)
     return out

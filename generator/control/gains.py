@@ -12,6 +12,7 @@ Missing keys take the paper's values: W = 40I, P_qq = 4I, Omega = I, P_theta = I
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -56,15 +57,18 @@ class Gains:
     def n(self) -> int:
         return self.W.shape[0]
 
-    @property
+    # Solved once per Gains (the fields never change) and read-only: a law's step reads P_12 twice, and
+    # solving it again each step was a tenth of a simulated loop's time.
+    @cached_property
     def P12(self) -> np.ndarray:
-        """P_12 = P_qq^-1 Omega (Eq. 12)."""
-        return np.linalg.solve(self.Pqq, self.Omega)
+        """P_12 = P_qq^-1 Omega (Eq. 12), (n, n), read-only."""
+        return _frozen(np.linalg.solve(self.Pqq, self.Omega))
 
-    @property
+    @cached_property
     def feedback(self) -> np.ndarray:
-        """The feedback matrix K = W + P_qq Omega^-1 P_qq of Eq. 16 (named so: K is the basis coefficients' matrix here)."""
-        return self.W + self.Pqq @ np.linalg.solve(self.Omega, self.Pqq)
+        """The feedback matrix K = W + P_qq Omega^-1 P_qq of Eq. 16 (named so: K is the basis coefficients' matrix here),
+        (n, n), read-only."""
+        return _frozen(self.W + self.Pqq @ np.linalg.solve(self.Omega, self.Pqq))
 
     def Ptheta(self, size: int) -> np.ndarray:
         """P_theta (size, size) for a law with `size` parameters."""
@@ -99,6 +103,11 @@ def load_gains(path: str | Path, n: int) -> Gains:
         raise InputError(source, unknown[0], doc[unknown[0]], f"one of {', '.join(sorted(KEYS))}")
     kw = {k: doc[k] for k in ("W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range", "dc1") if k in doc}
     return make_gains(n, source=source, **kw)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 def _positive(value, source: str, field: str) -> float:
