@@ -32,6 +32,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Iterator
 
 import casadi
 import numpy as np
@@ -71,7 +72,7 @@ def _imports(name: str, package: Path) -> set[str]:
     no module and is left out: following __init__.py would pull in the whole package."""
     here = Path(name).parent.parts  # the package the module is in, for its relative imports
     out = set()
-    for node in ast.walk(ast.parse((package / name).read_bytes())):
+    for node in _statements(ast.parse((package / name).read_bytes()).body):
         if isinstance(node, ast.ImportFrom) and node.level:
             parts = list(here[: len(here) - (node.level - 1)] if node.level > 1 else here)
             if node.module:
@@ -92,6 +93,20 @@ def _imports(name: str, package: Path) -> set[str]:
                     if found and found != "__init__.py":
                         out.add(found)
     return out
+
+
+def _statements(body: list) -> "Iterator[ast.stmt]":
+    """Every statement of a module, nested ones (in functions, classes, if/try/with/loops/match) included.
+
+    An import is a statement, and no expression holds one, so this finds what ast.walk finds while visiting
+    only the statements: a fifth of a module's nodes, and the walk was most of the code digest's time, which
+    every process that reads the cache pays once."""
+    for node in body:
+        yield node
+        for field in ("body", "orelse", "finalbody", "handlers", "cases"):
+            inner = getattr(node, field, None)
+            if isinstance(inner, list):
+                yield from _statements(inner)
 
 
 @functools.cache
