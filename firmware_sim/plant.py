@@ -7,11 +7,13 @@ of RK4 steps is one compiled CasADi call.
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 
+from generator import cache
 from generator.model import ExactModel
 from generator.recursive import forward_dynamics
 
@@ -19,6 +21,13 @@ from generator.recursive import forward_dynamics
 # s: the plant's RK4 step is the largest whole fraction of T_s not above this (a ZOH interval is a whole number
 # of steps); the closed-loop checks, the sweeps and the benchmarks all integrate with it
 PLANT_STEP = 0.001
+
+
+# The CasADi functions of the plants made in this process, by what they are functions of (the robot's content, B and
+# the payload scale; a plant with an actuation is never shared): a run, a sampled-data check and verify's loops each
+# make a Plant, and building the recursion symbolically is 0.13 s CPU on a six-joint arm, far more than a short run.
+PLANTS = 16
+_BUILT: OrderedDict = OrderedDict()
 
 
 def plant_step(Ts: float, finest: float = PLANT_STEP) -> float:
@@ -46,6 +55,18 @@ def rk4_step(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float) -> 
     return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def _functions(model: ExactModel, payload_scale: float, actuation) -> tuple:
+    """The forward dynamics, xdot, one RK4 step and the (empty) table of ZOH intervals by steps, as CasADi functions."""
+    n = model.n
+    f = forward_dynamics(model.robot, model.B)
+    x, tau, h = ca.SX.sym("x", 2 * n), ca.SX.sym("tau", n), ca.SX.sym("h")
+    s = ca.DM(payload_scale)
+    applied = (lambda z: tau) if actuation is None else (lambda z: actuation(z, tau))
+    xdot = ca.Function("xdot", [x, tau], [f(x, applied(x), s)])
+    step = ca.Function("rk4", [x, tau, h], [rk4_step(lambda z: f(z, applied(z), s), x, h)])
+    return f, xdot, step, {}
+
+
 class Plant:
     """The arm with state x = [q, qd] (2n,), its last link (with payload) at `payload_scale` times its nominal mass.
 
@@ -63,15 +84,17 @@ class Plant:
         self.model = model
         self.n = model.n
         self.payload_scale = float(payload_scale)
-        self._f = forward_dynamics(model.robot, model.B)
-        x, tau, h = ca.SX.sym("x", 2 * self.n), ca.SX.sym("tau", self.n), ca.SX.sym("h")
-        s = ca.DM(self.payload_scale)
-        applied = (lambda z: tau) if actuation is None else (lambda z: actuation(z, tau))
-        xdot = self._f(x, applied(x), s)
-        self._xdot = ca.Function("xdot", [x, tau], [xdot])
-        step = rk4_step(lambda z: self._f(z, applied(z), s), x, h)
-        self._step = ca.Function("rk4", [x, tau, h], [step])
-        self._advance: dict[int, ca.Function] = {}
+        key = None if actuation is not None else (cache.key(model.robot), model.B.tobytes(), self.payload_scale)
+        built = _BUILT.get(key) if key is not None else None
+        if built is None:
+            built = _functions(model, self.payload_scale, actuation)
+            if key is not None and PLANTS > 0:
+                _BUILT[key] = built
+                while len(_BUILT) > PLANTS:
+                    _BUILT.popitem(last=False)
+        elif key is not None:
+            _BUILT.move_to_end(key)
+        self._f, self._xdot, self._step, self._advance = built
 
     def derivative(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """xdot = [qd, qdd] (2n,)."""

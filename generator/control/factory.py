@@ -60,6 +60,7 @@ def _make_simplified(name: str, m: ExactModel, gains: Gains, trajectory, zeta=No
     q0 = None if workspace else trajectory.sample(0.0)[0]
     bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
     where = {"workspace": True} if workspace else {"trajectory": trajectory}
+    mo = None  # the motion (prune.motion) once made, for the constant rho too
     if threshold is not None:
         from ..prune import motion, prune, significance
 
@@ -87,7 +88,7 @@ def _make_simplified(name: str, m: ExactModel, gains: Gains, trajectory, zeta=No
             raise ValueError("make_law: rho = 'constant' bounds the braces along a trajectory")
         from ..prune import motion
 
-        mo = motion(m, trajectory)
+        mo = motion(m, trajectory) if mo is None else mo
         rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi)
     elif rho != "state":
         raise ValueError(f"make_law: rho = {rho!r}: expected 'state' or 'constant'")
