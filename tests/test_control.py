@@ -2,7 +2,7 @@
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import PRISMATIC_ROBOT, ROBOTS, dynamics_rounding, random_states, term_scale
+from conftest import PRISMATIC_ROBOT, ROBOTS, ROOT, dynamics_rounding, random_states, term_scale
 
 import generator
 from firmware_sim.loop import simulate
@@ -65,6 +65,50 @@ def test_plant_interval_is_repeated_steps(arm):
     for _ in range(7):
         y = p.step(y, tau, 1e-3)
     assert np.array_equal(p.advance(x, tau, 1e-3, 7), y)
+
+
+
+def test_plants_share_their_functions_only_by_content(arm, tmp_path):
+    """Plants of one robot's content and payload scale share their CasADi functions (firmware_sim.plant._BUILT), so a
+    second plant costs no symbolic build; and the shared functions give, bit for bit, what a plant built alone gives
+    (with the memo off). Another payload scale, another robot content or an actuation get their own."""
+    import firmware_sim.plant as P
+
+    m, _ = arm
+    x = np.r_[0.3, -0.2, 0.5, 0.1, 0.0, -0.3]
+    tau = np.array([1.0, 20.0, 5.0])
+    a, b = Plant(m, 1.2), Plant(generator.exact_model("bartoszewicz3"), 1.2)  # another model object, the same content
+    assert a._step is b._step and a._advance is b._advance
+    mp = pytest.MonkeyPatch()
+    mp.setattr(P, "PLANTS", 0)
+    mp.setattr(P, "_BUILT", type(P._BUILT)())
+    try:
+        alone = Plant(m, 1.2)
+        assert alone._step is not a._step
+        assert np.array_equal(alone.advance(x, tau, 1e-3, 3), b.advance(x, tau, 1e-3, 3))
+    finally:
+        mp.undo()
+    assert Plant(m, 1.0)._step is not a._step
+    text = (ROOT / "generator" / "robots" / "bartoszewicz3.toml").read_text()
+    assert text.count("viscous_friction = [0.0, 0.0, 0.0]") == 1
+    other = tmp_path / "bartoszewicz3.toml"  # the same arm with viscous friction: another content, another B
+    other.write_text(text.replace("viscous_friction = [0.0, 0.0, 0.0]", "viscous_friction = [0.5, 0.5, 0.5]"))
+    c = Plant(generator.exact_model(str(other)), 1.2)
+    assert c._step is not a._step and not np.array_equal(c.advance(x, tau, 1e-3, 3), a.advance(x, tau, 1e-3, 3))
+    assert Plant(m, 1.2, actuation=lambda z, t: t)._step is not a._step
+
+
+def test_gains_solve_p12_and_k_once_and_read_only():
+    """A step reads P_12 (and the laws K) from the gains: solved once, the value Eq. 12 and 16 give, and read-only
+    (a caller writing into the shared array would change every later step of every law on these gains)."""
+    g = make_gains(3, W=[[40.0, 1.0, 0.0], [1.0, 30.0, 0.0], [0.0, 0.0, 20.0]], Pqq=[[4.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 2.0]],
+                   Omega=[[2.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    assert g.P12 is g.P12 and g.feedback is g.feedback
+    assert np.array_equal(g.P12, np.linalg.solve(g.Pqq, g.Omega))
+    assert np.array_equal(g.feedback, g.W + g.Pqq @ np.linalg.solve(g.Omega, g.Pqq))
+    for a in (g.P12, g.feedback):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0, 0] = 1.0
 
 
 def test_all_laws_agree_when_nothing_is_simplified(model):
