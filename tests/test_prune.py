@@ -53,6 +53,8 @@ def test_pruned_bounds_hold_at_fresh_points(case):
     u = rng.normal(size=(N, m.n))
     u *= (rng.uniform(size=(N, 1)) ** (1 / m.n)) / np.linalg.norm(u, axis=1, keepdims=True)  # uniform in the unit ball
     q_tube = qr + u @ errors.shape.T
+    # the basis at the fresh points, once for every threshold (what varies with it is only dK)
+    phi_r, phi_tube = m.phi(qr), m.phi(q_tube)
     memo: dict = {}  # as prune.candidates shares it: a row's error already bounded at a larger threshold is not searched again
     for th in (0.2, 0.05, 0.01, 0.001):
         s = P.prune(base, th, sig, errors, memo=memo)
@@ -64,15 +66,15 @@ def test_pruned_bounds_hold_at_fresh_points(case):
             assert np.count_nonzero(kept) < np.count_nonzero(m.K)
         dK = m.K - s.K
         # proved bounds: a fresh point may only reach them within the rounding of evaluating it (1e-9 relative)
-        on_traj = np.abs(m.phi(qr) @ dK.T).max(axis=0)
+        on_traj = np.abs(phi_r @ dK.T).max(axis=0)
         assert np.all(on_traj <= s.bounds["alpha"] * (1 + 1e-9) + 1e-12)
-        in_tube = np.abs(m.phi(q_tube) @ dK.T).max(axis=0)
+        in_tube = np.abs(phi_tube @ dK.T).max(axis=0)
         assert np.all(in_tube <= s.bounds["Dalpha"] * (1 + 1e-9) + 1e-12)
         # the tube holds the trajectory: its bound is above what was found along it
         assert np.all(s.bounds["Dalpha"] >= s.bounds["alpha_found"] * (1 - 1e-9))
         tb = P.torque_bound(m, s.bounds["Dalpha"], mo)
         # the torque error of the pruned model: its coefficients against the exact ones, through Eq. 1
-        D, h, G = generator.model.assemble(m, m.phi(q_tube) @ dK.T)
+        D, h, G = generator.model.assemble(m, phi_tube @ dK.T)
         err = np.einsum("kij,kj->ki", D, qddr) + np.einsum("kijl,kj,kl->ki", h, qdr, qdr) + G
         # the motion's peaks are sampled at 2001 instants; 1e-3 covers what lies between samples
         assert np.all(np.abs(err).max(axis=0) <= tb * (1 + 1e-3) + 1e-12)
