@@ -59,6 +59,20 @@ def _jacobian(f, x: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
+def _jacobians(plant: Plant, control, x: np.ndarray, h: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The Jacobians of the continuous loop and of the sampled map at x, by `_jacobian`'s central differences, with the
+    law evaluated once per perturbed state for both (what the two separate differences computed twice)."""
+    ca, cj = [], []
+    for i in range(len(x)):
+        d = np.zeros_like(x)
+        d[i] = EPS
+        up, dn = x + d, x - d
+        u_up, u_dn = control(up), control(dn)
+        ca.append((plant.derivative(up, u_up) - plant.derivative(dn, u_dn)) / (2 * EPS))
+        cj.append((plant.advance(up, u_up, h, steps) - plant.advance(dn, u_dn, h, steps)) / (2 * EPS))
+    return np.stack(ca, axis=1), np.stack(cj, axis=1)
+
+
 def _chain(sensing: Sensing, Ts: float) -> tuple[int, float, float]:
     """(commands held, the delay's part of a sample to apply the oldest one for (s), the filter's a)."""
     s = sensing.at(Ts)
@@ -85,10 +99,10 @@ def check(plant: Plant, law, trajectory, Ts: float, h: float | None = None, poin
         def control(x: np.ndarray) -> np.ndarray:
             return law.step(state.copy(), x[:n], x[n:], qr, qdr, qddr, smooth=True)
 
-        A = _jacobian(lambda x: plant.derivative(x, control(x)), xr)
-        if chain is None:
-            J = _jacobian(lambda x: plant.advance(x, control(x), h, steps), xr)
+        if chain is None:  # one law evaluation per perturbed state serves both Jacobians
+            A, J = _jacobians(plant, control, xr, h, steps)
         else:
+            A = _jacobian(lambda x: plant.derivative(x, control(x)), xr)
             J = _jacobian(_sensed_map(plant, law, state, chain, (qr, qdr, qddr), Ts, h), _sensed_point(chain, xr, control(xr), n, Ts))
         ev = np.linalg.eigvals(A).real
         slow, fast = max(slow, ev.max()), min(fast, ev.min())
