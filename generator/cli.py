@@ -295,6 +295,7 @@ def _paper(args: argparse.Namespace) -> None:
 def _generate(args: argparse.Namespace) -> None:
     from .app.generate import generate
     from .app.pipeline import model_of
+    from .emit import describe
     from .app.spec import ControllerSpec, check_options
     from .outputs import check_dir
 
@@ -315,10 +316,10 @@ def _generate(args: argparse.Namespace) -> None:
                                  **options)
     if traj is not None:
         _bounded(args, traj, g)  # verify runs the closed loop along it
-    b, paths = generate(spec, args.out, args.force, say=lambda line: print(line, file=sys.stderr))
+    b, paths = generate(spec, args.out, args.force, say=lambda line: print(line, file=sys.stderr), overwrite=args.overwrite)
     ops = b.generated.report["ops"]
     print(f"wrote {', '.join(str(p) for p in paths)}")
-    print(f"{args.law}, zeta = {b.generated.report['zeta']}, form {b.generated.report['form']}: {ops['total']} operations per step "
+    print(f"{describe(b.generated.report)}: {ops['total']} operations per step "
           f"(exact law: {b.generated.report['ops_exact']['total']})")
 
 
@@ -587,6 +588,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--prefix", help="C symbol prefix (default: the robot's name)")
     s.add_argument("--force", action="store_true", help="generate even if the sampled loop is predicted unstable")
+    s.add_argument("--overwrite", action="store_true", help="replace another controller in --out (another robot, prefix or "
+                   "spec): its generated files are removed (default: refused, naming them)")
     s.add_argument("--budget", help="prune to the cheapest controller whose certified torque error is within this: "
                    "a percentage of each joint's peak torque on the trajectory (1%%) or N m (2.5Nm)")
     s.add_argument("--max-ops", type=int, metavar="N", help="prune to at most N operations per step (the smallest bound within)")

@@ -93,6 +93,38 @@ class Generated:
     built: Built
 
 
+# The C forms a step can be lowered to (`lowering`), as the header, the CLI and the package README name them.
+FORMS = {"slotine-li": "Slotine–Li recursion", "recursive": "Newton–Euler recursion with the Christoffel C",
+         "lagrange": "Lagrange–Euler expressions", "lagrange-regressor": "Lagrange–Euler regressor",
+         "basis-direct": "basis expansion, each function by its own cos and sin",
+         "basis-recurrence": "basis expansion, the functions by angle-sum recurrences",
+         "basis-table": "basis expansion as loops over constant tables"}
+
+
+def evaluates_basis(form: str) -> bool:
+    """Whether a step of this form evaluates the basis functions phi_l(q): only the basis expansion's forms do; the
+    recursions and the Lagrange-Euler expressions take sin and cos of the joints and never form phi."""
+    return form.startswith("basis-")
+
+
+def describe(report: dict) -> str:
+    """The controller of a report.json in one phrase naming its law and the form its step takes, e.g. "exact law,
+    Slotine–Li recursion" or "robust law, zeta = 2, 6 functions evaluated (the 2 selected and 4 that the coefficients
+    of at most zeta terms keep exactly), basis expansion, ...". Why more functions than zeta: a coefficient with at most zeta terms is not
+    simplified (Eq. 8's set a has only those with more), so its own functions stay."""
+    law, form = report["law"], report["form"]
+    name = FORMS.get(form, form)
+    if not evaluates_basis(form):
+        return f"{law} law, {name}"
+    used = report["basis_evaluated"]
+    if law in ("exact", "exact-adaptive"):
+        return f"{law} law, all p = {len(used)} basis functions, {name}"
+    chosen = len(set(report["selected"]) & set(used))
+    why = f"the {chosen} selected" + (f" and {len(used) - chosen} that the coefficients of at most zeta terms keep exactly"
+                                      if len(used) > chosen else "")
+    return f"{law} law, zeta = {report['zeta']}, {len(used)} functions evaluated ({why}), {name}"
+
+
 def _digest(parts: dict) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=lambda a: np.asarray(a).tolist()).encode()).hexdigest()
 
@@ -162,7 +194,8 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         basis = [m.basis[l] for l in simplified.used_functions()]
         zeta_out = simplified.zeta
     else:
-        basis = list(m.basis)
+        # the exact laws' recursions and Lagrange-Euler forms evaluate no phi_l: the header lists none of them
+        basis = list(m.basis) if evaluates_basis(built.form) else []
         zeta_out = m.p
     ops = prog.ops()
     for k, v in drive.clamp_ops().items():  # the clamp's comparisons are the step's too
@@ -204,10 +237,11 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         constant = printer.constant
     members += drive.members(real)
     init = [line for line in init if line != "s->reserved = 0;" or not members] + drive.init_lines(constant)
+    # form_name: ASCII, as all of the C is
     ctx = {
         "version": __version__, "prefix": prefix, "macro": prefix.upper(), "guard": prefix.upper() + "_H", "robot": m.robot.name,
         "n": m.n, "law": law_name, "zeta": zeta_out, "scalar": scalar, "dt": repr(float(g.dt)), "form": built.form, "digest": digest,
-        "basis": basis, "ops_line": _ops_line(ops), "ntheta": ntheta,
+        "basis": basis, "basis_form": evaluates_basis(built.form), "form_name": FORMS.get(built.form, built.form).replace("–", "-"), "ops_line": _ops_line(ops), "ntheta": ntheta,
         "state_members": members or ["int reserved; /* this law keeps no state */"], "init_lines": init,
         "theta0_rows": [" ".join(theta0[i : i + 4]) for i in range(0, len(theta0), 4)],
         "body": body, "writes": writes, "helpers": helpers, "includes": includes,
