@@ -8,7 +8,7 @@ Layers, lowest first (a module may import its own layer and those below it):
   model    the robot, its exact model and basis, the trajectory, the simplification and its bounds,
            the pruning's mathematics, and the utilities they share (generator/*.py but those below);
   laws     the control laws and their gains and registry (generator/control);
-  codegen  the IR, the lowering, the printers and what emits the files (ir, lowering, printer, fixed, reference, sensing, emit, report);
+  codegen  the IR, the lowering, the printers and what emits the files (ir, lowering, printer, fixed, reference, sensing, emit, package, report);
   host     the plant, the sampled loop and its check, the C builds and the emulator (firmware_sim);
   app      the commands' workflows over the pipeline (generator/app, generator/cli.py, generator/__main__.py).
 Every import counts, also one inside a function; `if TYPE_CHECKING:` blocks do not (annotations only, never run).
@@ -21,7 +21,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CODEGEN = {"generator.ir", "generator.lowering", "generator.printer", "generator.fixed", "generator.emit", "generator.report",
-           "generator.reference", "generator.drive"}
+           "generator.reference", "generator.drive", "generator.package"}
 ORDER = ("model", "laws", "codegen", "host", "app")
 
 

@@ -295,7 +295,7 @@ def _paper(args: argparse.Namespace) -> None:
 def _generate(args: argparse.Namespace) -> None:
     from .app.generate import generate
     from .app.pipeline import model_of
-    from .emit import describe
+    from .package import describe
     from .app.spec import ControllerSpec, check_options
     from .outputs import check_dir
 

@@ -22,6 +22,7 @@ from .fixed import FixedPrinter, analyse, envelope, lut_error, quantise
 from .ir import CYCLES, KINDS
 from .printer import Printer
 from .drive import Drive
+from .package import FORMS, evaluates_basis, readme
 from .report import environment
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,30}")
@@ -91,38 +92,6 @@ class Generated:
     files: dict[str, str]  # file name -> text
     report: dict
     built: Built
-
-
-# The C forms a step can be lowered to (`lowering`), as the header, the CLI and the package README name them.
-FORMS = {"slotine-li": "Slotine–Li recursion", "recursive": "Newton–Euler recursion with the Christoffel C",
-         "lagrange": "Lagrange–Euler expressions", "lagrange-regressor": "Lagrange–Euler regressor",
-         "basis-direct": "basis expansion, each function by its own cos and sin",
-         "basis-recurrence": "basis expansion, the functions by angle-sum recurrences",
-         "basis-table": "basis expansion as loops over constant tables"}
-
-
-def evaluates_basis(form: str) -> bool:
-    """Whether a step of this form evaluates the basis functions phi_l(q): only the basis expansion's forms do; the
-    recursions and the Lagrange-Euler expressions take sin and cos of the joints and never form phi."""
-    return form.startswith("basis-")
-
-
-def describe(report: dict) -> str:
-    """The controller of a report.json in one phrase naming its law and the form its step takes, e.g. "exact law,
-    Slotine–Li recursion" or "robust law, zeta = 2, 6 functions evaluated (the 2 selected and 4 that the coefficients
-    of at most zeta terms keep exactly), basis expansion, ...". Why more functions than zeta: a coefficient with at most zeta terms is not
-    simplified (Eq. 8's set a has only those with more), so its own functions stay."""
-    law, form = report["law"], report["form"]
-    name = FORMS.get(form, form)
-    if not evaluates_basis(form):
-        return f"{law} law, {name}"
-    used = report["basis_evaluated"]
-    if law in ("exact", "exact-adaptive"):
-        return f"{law} law, all p = {len(used)} basis functions, {name}"
-    chosen = len(set(report["selected"]) & set(used))
-    why = f"the {chosen} selected" + (f" and {len(used) - chosen} that the coefficients of at most zeta terms keep exactly"
-                                      if len(used) > chosen else "")
-    return f"{law} law, zeta = {report['zeta']}, {len(used)} functions evaluated ({why}), {name}"
 
 
 def _digest(parts: dict) -> str:
@@ -275,7 +244,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "model": cache.fingerprint(m.decomposition, m.n),  # which decomposition the C was printed from, for verify
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
-        "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
+        "files": sorted([*files, "README.md"]) + ["report.json"], "pruning": pruning, "selection": selection,
         "fixed": None if fixed is None else _fixed_report(fixed, drive.clamp_ops()), "trig": trig, "dc1": getattr(law, "dc1", None),
         "tables": tables, **(record or {}),
     }
@@ -283,6 +252,9 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         report["reference"] = ref.summary(prefix)
     if drive.report() is not None:
         report["drive"] = drive.report()
+    report["joints"] = _joints(m.robot)
+    report["error_set"] = _error_set(getattr(law, "errors", None))
+    files["README.md"] = readme(report)
     files["report.json"] = report_text(report)
     return Generated(prefix, files, report, built)
 
@@ -312,6 +284,22 @@ def _fixed_report(fp: FixedPrinter, extra: dict | None = None) -> dict:
         "min_headroom_bits": min(head, default=float("inf")),
         "ops": dict(counts, total=sum(counts.values())),
     }
+
+
+def _joints(robot) -> list[dict]:
+    """Each joint's name, kind and the limits a controller's bounds and clamp assume (rad or m, per s, N m or N)."""
+    return [{"name": j.name, "kind": j.kind, "position": [float(j.position_limits[0]), float(j.position_limits[1])],
+             "velocity": float(j.velocity_limit), "effort": None if j.effort_limit is None else float(j.effort_limit)}
+            for j in robot.joints]
+
+
+def _error_set(errors) -> dict | None:
+    """E_q (Eqs. 41-43), the tracking-error set a simplified law's bounds are taken over: V_max, the largest |q_e,i| in
+    it (rad or m, (n,)), Eq. 43's ratio (meant << 1) and the adaptive laws' parameter term; None without one."""
+    if errors is None:
+        return None
+    return {"V_max": float(errors.V_max), "radius": [float(r) for r in errors.radius], "margin": float(errors.margin),
+            "V_theta": float(errors.V_theta), "payload": None if errors.payload is None else [float(x) for x in errors.payload]}
 
 
 def _where(thing) -> str:

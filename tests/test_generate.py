@@ -207,7 +207,7 @@ def test_cli_generate_and_verify(tmp_path):
 
     out = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.003", "--prefix", "arm2", "--out", str(tmp_path / "g"))
     assert out.returncode == 0, out.stderr
-    assert {p.name for p in (tmp_path / "g").iterdir()} == {"arm2.h", "arm2.c", "arm2.mk", "arm2.cmake", "report.json"}
+    assert {p.name for p in (tmp_path / "g").iterdir()} == {"arm2.h", "arm2.c", "arm2.mk", "arm2.cmake", "README.md", "report.json"}
     v = zetagen("verify", str(tmp_path / "g"))
     assert v.returncode == 0, v.stdout + v.stderr
     assert "all checks passed" in v.stdout
