@@ -194,7 +194,14 @@ def load_robot(name_or_path: str | Path, base: str | None = None, tip: str | Non
         return parse_robot(res.read_bytes(), f"{text}.toml (shipped)")
     path = Path(text)
     if not path.is_file():
-        raise InputError(text, "robot", text, f"a path to a robot .toml file or a shipped name ({', '.join(shipped_robots())})")
+        names = ", ".join(shipped_robots())
+        if path.is_dir():
+            why = "a robot .toml file (this is a folder)"
+        elif path.suffix or len(path.parts) > 1:  # meant as a path: say so first, the shipped names after
+            why = f"an existing robot .toml file (no such file: {text}) or a shipped name ({names})"
+        else:
+            why = f"a shipped name ({names}) or a robot .toml file (no such shipped robot or file: {text})"
+        raise InputError(text, "robot", text, why)
     return parse_robot(validate.read_bytes(path, str(path), "robot file"), str(path))
 
 

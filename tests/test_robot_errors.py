@@ -324,7 +324,22 @@ def test_cli_nonexistent_path_exits_2_with_one_line(tmp_path):
     line = assert_one_error_line(run_inspect(str(path)))
     assert "no_such_robot.toml" in line
     assert line.startswith(f"zetagen: error: {path}: robot = "), line
-    assert "expected a path to a robot .toml file" in line
+    assert f"expected an existing robot .toml file (no such file: {path}) or a shipped name (" in line, line
+
+
+@pytest.mark.parametrize("name, expected", [
+    ("pumaa", "expected a shipped name (bartoszewicz3, panda, planar2, puma560, puma560_3, ur5) or a robot .toml file "
+              "(no such shipped robot or file: pumaa)"),
+    (".", "expected a robot .toml file (this is a folder)"),
+])
+def test_cli_unknown_robot_name_or_a_folder_says_which(name, expected):
+    """A bare name that is neither shipped nor a file is taken as a misspelt shipped name (those come first);
+    a folder is named as one (not "no such file")."""
+    from generator.robot import shipped_robots
+
+    assert ", ".join(shipped_robots()) == "bartoszewicz3, panda, planar2, puma560, puma560_3, ur5"  # the list above
+    line = assert_one_error_line(run_inspect(name))  # from the repository: "." is a folder
+    assert line.endswith(expected), line
 
 
 @pytest.mark.parametrize("limits, value, expected", [
