@@ -58,8 +58,8 @@ def _times_i(x: float) -> str:
     return "I" if x == 1 else f"{_num(x)} I"
 
 
-def _matrix(a) -> str:
-    """A gain as "40 I", "diag(40, 20, 10)" or its rows."""
+def _matrix(a, key: str = "") -> str:
+    """A gain as "40 I", "diag(40, 20, 10)", or for a full matrix its diagonal and where its entries are."""
     a = np.asarray(a, dtype=float)
     if a.ndim == 0:
         return _times_i(float(a))
@@ -68,7 +68,8 @@ def _matrix(a) -> str:
     if np.count_nonzero(a - np.diag(np.diag(a))) == 0:
         d = np.diag(a)
         return _times_i(float(d[0])) if np.all(d == d[0]) else f"diag({', '.join(_num(x) for x in d)})"
-    return "[" + "; ".join(", ".join(_num(x) for x in row) for row in a) + "]"
+    n = a.shape[0]
+    return (f"a full {n} × {n} matrix (report.json's `gains.{key}`), diagonal ({', '.join(_num(x) for x in np.diag(a))})")
 
 
 def _units(joints: list[dict]) -> dict[str, str]:
@@ -157,9 +158,9 @@ def readme(r: dict) -> str:
             arg("qr", "reference positions, at the same instant", units["q"]), arg("qdr", "reference velocities", units["qd"]),
             arg("qddr", "reference accelerations", units["qdd"]), arg("tau", "out: joint torques (forces)", units["tau"])]
     gains = [("T_s (`" + M + "_DT`)", f"{_num(r['dt'])} s: call the step every T_s (the law was designed and checked for it)"),
-             ("W", _matrix(g["W"])), ("P_qq", _matrix(g["Pqq"])), ("Ω", _matrix(g["Omega"]))]
+             ("W", _matrix(g["W"], "W")), ("P_qq", _matrix(g["Pqq"], "Pqq")), ("Ω", _matrix(g["Omega"], "Omega"))]
     if r["law"] in ("exact-adaptive", "adaptive"):
-        gains.append(("P_θ", _matrix(g["Ptheta"])))
+        gains.append(("P_θ", _matrix(g["Ptheta"], "Ptheta")))
     if r["bounds"] is not None:
         gains.append(("boundary layer", "none (sign)" if g["boundary_layer"] is None else f"{_num(g['boundary_layer'])} rad/s"))
         gains.append(("ΔC₁ form", "k I, k = " + _num(r["bounds"]["k"]) if r.get("dc1") != "alternative"
