@@ -56,6 +56,7 @@ from generator.app.pipeline import build, stages
 from generator.app.spec import ControllerSpec
 from generator.control.factory import INITIAL_ERROR
 from generator.emit import report_text
+from generator.package import readme
 from generator.drive import ClampedLaw, clamp, clamped
 
 from firmware_sim.cbuild import STRICT, CController
@@ -591,6 +592,7 @@ def regenerated(report: dict):
         gen.report.pop("spec", None)
         gen.report.pop("spec_digest", None)
         gen.files["report.json"] = report_text(gen.report)
+        gen.files["README.md"] = readme(gen.report)  # written from report.json: from the same entries
     return b.law, b.model, b.trajectory, gen
 
 
