@@ -120,6 +120,8 @@ def simplify_data(s, traj, errors=None, payload=None, friction_uncertainty=0.0) 
         "coefficients": rows,
         "simplified_count": len(s.simplified),
         "functions_evaluated": len(s.used_functions()),
+        # why more than zeta: a coefficient of at most zeta terms is not simplified (Eq. 8), so its functions stay
+        "functions_kept_exact": len(set(s.used_functions()) - {int(l) for l in s.selected}),
         "terms": int(np.count_nonzero(s.K)),
         "exact_terms": int(np.count_nonzero(m.K)),
         "largest_bound": float(b["alpha"].max()),

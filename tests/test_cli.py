@@ -82,6 +82,13 @@ def test_simplify_json_matches_the_api():
     text = zetagen("simplify", "bartoszewicz3", "--zeta", "3").stdout
     for e in data["selected"]:
         assert e["function"] in text
+    # why more functions than zeta (issue 22): those of the coefficients with at most zeta terms, which Eq. 8 keeps
+    # exact, counted here from the exact model's K rows that are not simplified
+    exact_rows = [r for r in range(m.K.shape[0]) if r not in s.simplified]
+    kept = set(np.flatnonzero(np.any(m.K[exact_rows] != 0, axis=0))) - set(s.selected)
+    assert all(np.count_nonzero(m.K[r]) <= 3 for r in exact_rows) and kept
+    assert (f"{len(s.used_functions())} basis functions evaluated (3 selected and {len(kept)} that the coefficients of at "
+            "most zeta terms keep exactly)") in text
 
 
 def test_simplify_zeta_out_of_range_exits_2():
