@@ -51,14 +51,20 @@ def generated_files(folder: Path) -> dict[str, list[str]]:
     return found
 
 
+def _shown(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def _differences(asked: dict, done: dict, pruned: bool) -> list[str]:
-    """The fields in which the spec asked for differs from report.json's, as "field: there -> here"."""
+    """The fields in which the spec asked for differs from report.json's, as "dt 0.003 there, 0.002 here" (a long
+    value, a gain matrix, cut to 40 characters)."""
     out = [] if asked.get("robot_digest") == done.get("robot_digest") else ["the robot file changed since"]
     for k in sorted(set(asked) | set(done)):
         a, d = asked.get(k), done.get(k)
         if a == d or (k in _RESOLVED and (a is None or pruned)) or k in ("format", "robot_digest"):
             continue
-        out.append(f"{k} {json.dumps(d)} there, {json.dumps(a)} here")
+        out.append(f"{k} {_shown(d)} there, {_shown(a)} here")
     return out
 
 
