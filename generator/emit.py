@@ -22,6 +22,7 @@ from .fixed import FixedPrinter, analyse, envelope, lut_error, quantise
 from .ir import CYCLES, KINDS
 from .printer import Printer
 from .drive import Drive
+from .package import FORMS, evaluates_basis, readme
 from .report import environment
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,30}")
@@ -162,7 +163,8 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         basis = [m.basis[l] for l in simplified.used_functions()]
         zeta_out = simplified.zeta
     else:
-        basis = list(m.basis)
+        # the exact laws' recursions and Lagrange-Euler forms evaluate no phi_l: the header lists none of them
+        basis = list(m.basis) if evaluates_basis(built.form) else []
         zeta_out = m.p
     ops = prog.ops()
     for k, v in drive.clamp_ops().items():  # the clamp's comparisons are the step's too
@@ -204,10 +206,11 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         constant = printer.constant
     members += drive.members(real)
     init = [line for line in init if line != "s->reserved = 0;" or not members] + drive.init_lines(constant)
+    # form_name: ASCII, as all of the C is
     ctx = {
         "version": __version__, "prefix": prefix, "macro": prefix.upper(), "guard": prefix.upper() + "_H", "robot": m.robot.name,
         "n": m.n, "law": law_name, "zeta": zeta_out, "scalar": scalar, "dt": repr(float(g.dt)), "form": built.form, "digest": digest,
-        "basis": basis, "ops_line": _ops_line(ops), "ntheta": ntheta,
+        "basis": basis, "basis_form": evaluates_basis(built.form), "form_name": FORMS.get(built.form, built.form).replace("–", "-"), "ops_line": _ops_line(ops), "ntheta": ntheta,
         "state_members": members or ["int reserved; /* this law keeps no state */"], "init_lines": init,
         "theta0_rows": [" ".join(theta0[i : i + 4]) for i in range(0, len(theta0), 4)],
         "body": body, "writes": writes, "helpers": helpers, "includes": includes,
@@ -241,7 +244,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "model": cache.fingerprint(m.decomposition, m.n),  # which decomposition the C was printed from, for verify
         "domain": getattr(simplified, "domain", None),
         "bounds": _bounds(law, m), "state_size": ntheta, "ops": ops, "ops_exact": exact_ops if exact_ops is not None else ops,
-        "files": sorted(files) + ["report.json"], "pruning": pruning, "selection": selection,
+        "files": sorted([*files, "README.md"]) + ["report.json"], "pruning": pruning, "selection": selection,
         "fixed": None if fixed is None else _fixed_report(fixed, drive.clamp_ops()), "trig": trig, "dc1": getattr(law, "dc1", None),
         "tables": tables, **(record or {}),
     }
@@ -249,6 +252,9 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         report["reference"] = ref.summary(prefix)
     if drive.report() is not None:
         report["drive"] = drive.report()
+    report["joints"] = _joints(m.robot)
+    report["error_set"] = _error_set(getattr(law, "errors", None))
+    files["README.md"] = readme(report)
     files["report.json"] = report_text(report)
     return Generated(prefix, files, report, built)
 
@@ -278,6 +284,22 @@ def _fixed_report(fp: FixedPrinter, extra: dict | None = None) -> dict:
         "min_headroom_bits": min(head, default=float("inf")),
         "ops": dict(counts, total=sum(counts.values())),
     }
+
+
+def _joints(robot) -> list[dict]:
+    """Each joint's name, kind and the limits a controller's bounds and clamp assume (rad or m, per s, N m or N)."""
+    return [{"name": j.name, "kind": j.kind, "position": [float(j.position_limits[0]), float(j.position_limits[1])],
+             "velocity": float(j.velocity_limit), "effort": None if j.effort_limit is None else float(j.effort_limit)}
+            for j in robot.joints]
+
+
+def _error_set(errors) -> dict | None:
+    """E_q (Eqs. 41-43), the tracking-error set a simplified law's bounds are taken over: V_max, the largest |q_e,i| in
+    it (rad or m, (n,)), Eq. 43's ratio (meant << 1) and the adaptive laws' parameter term; None without one."""
+    if errors is None:
+        return None
+    return {"V_max": float(errors.V_max), "radius": [float(r) for r in errors.radius], "margin": float(errors.margin),
+            "V_theta": float(errors.V_theta), "payload": None if errors.payload is None else [float(x) for x in errors.payload]}
 
 
 def _where(thing) -> str:
