@@ -23,7 +23,7 @@ from ..control.gains import Gains, check_period, make_gains
 from ..emit import check_prefix, default_prefix
 from ..errors import InputError
 from ..lowering import TABLES
-from ..sensing import check_velocity_filter
+from ..drive import check_velocity_filter
 
 SCALARS = ("double", "float", "q")
 TRIGS = ("libm", "lut")
