@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from . import geometry
 from .robot import Robot
 
 LINK_PARAMS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
@@ -70,7 +71,7 @@ def parameter_layout(robot: Robot) -> tuple[list[str], np.ndarray, list[tuple[in
     values: list[float] = []
     for i, (body, frame) in enumerate(zip(robot.bodies(), robot.link_frames), start=1):
         # theta is expressed in the frame the file used for the link (F_i), B_i = frame . F_i
-        in_file_frame = body.transformed(np.linalg.inv(frame))
+        in_file_frame = body.transformed(geometry.inverse(frame))
         names += [f"{p}{i}" for p in LINK_PARAMS]
         values += list(in_file_frame.parameters())
     names += [f"Ia{i}" for i in range(1, n + 1)]

@@ -15,6 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from . import geometry
 from .robot import Body, Robot
 
 # pseudo-inertia entries below this fraction of the largest are rounding noise of the
@@ -35,52 +36,65 @@ def base_bodies(robot: Robot) -> list[Body]:
     the axis), for a prismatic one its mass. The torques D a + C v + G are unchanged
     for every (q, qd, a, v), and so is the recursion's C~ of `slotine_li_terms`; only
     the number of nonzero constants drops.
+
+    The moves are exact rational arithmetic on the bodies' and placements' doubles
+    (`geometry.exact`), rounded once at the end: an inertia entry the regrouping zeroes
+    is then exactly 0 (I_yy = S_xx + S_zz with S_zz = -S_xx exactly), not the 2e-16
+    that floating-point subtraction leaves and the C would multiply by.
     """
-    J = [b.pseudo.copy() for b in robot.bodies()]
+    J = [geometry.exact(b.pseudo) for b in robot.bodies()]
     for i in reversed(range(robot.n)):
         joint = robot.joints[i]
-        ax = np.asarray(joint.axis, float)
-        moved = np.zeros((4, 4))
+        ax = geometry.exact(joint.axis)
+        moved = J[i] * 0
         if joint.kind == "revolute":
             S = J[i][:3, :3]
-            inertia = np.trace(S) * np.eye(3) - S
-            k = np.flatnonzero(np.abs(ax) == 1.0)
-            lam = 0.0
+            inertia = S.trace() * _eye3() - S
+            k = np.flatnonzero(np.abs(np.asarray(joint.axis, float)) == 1.0)
+            lam = 0
             if len(k) == 1:
                 # lam a a^T lowers the two inertias across a coordinate axis k by lam: zero the one
                 # that leaves more zeros; on a tie, none if one is zero already (the parent stays
                 # as it is), else Khalil's (YY for z)
                 across = [inertia[j, j] for j in (int(k[0] + 2) % 3, int(k[0] + 1) % 3)]
-                lam = max(across, key=lambda x: (across.count(x), x == 0.0))
-            moved[:3, :3] = lam * np.outer(ax, ax)
-            moved[:3, 3] = moved[3, :3] = (ax @ J[i][:3, 3]) * ax
+                lam = max(across, key=lambda x: (across.count(x), x == 0))
+            moved[:3, :3] = lam * ax * ax.T
+            along = (ax.T * J[i][:3, 3])[0, 0] * ax
+            moved[:3, 3], moved[3, :3] = along, along.T
             moved[3, 3] = J[i][3, 3]
         else:
             moved[:3, :3] = J[i][:3, :3]
         J[i] = J[i] - moved
         if i > 0:
-            T = joint.placement
-            J[i - 1] = J[i - 1] + T @ moved @ T.T
+            T = geometry.exact(joint.placement)
+            J[i - 1] = J[i - 1] + T * moved * T.T
     J[0] = _first_link(robot, J[0])
-    scale = max(float(np.abs(x).max()) for x in J)
-    return [Body(np.where(np.abs(x) <= _NOISE * scale, 0.0, x)) for x in J]
+    out = [geometry.rounded(x) for x in J]
+    scale = max(float(np.abs(x).max()) for x in out)
+    return [Body(np.where(np.abs(x) <= _NOISE * scale, 0.0, x)) for x in out]
 
 
-def _first_link(robot: Robot, J: np.ndarray) -> np.ndarray:
-    """The first link's pseudo-inertia reduced to what its joint torque sees (the base does not move)."""
+def _eye3():
+    return geometry.exact(np.eye(3))
+
+
+def _first_link(robot: Robot, J):
+    """The first link's pseudo-inertia (exact, `geometry.exact`) reduced to what its joint torque sees (the base
+    does not move)."""
     joint = robot.joints[0]
-    ax = np.asarray(joint.axis, float)
-    out = np.zeros((4, 4))
+    ax = geometry.exact(joint.axis)
+    out = J * 0
     if joint.kind == "prismatic":
         out[3, 3] = J[3, 3]
         return out
     # tau_1 = a^T I_o a qdd_1 + a . (h x R^T (-g)): the inertia about the axis, and h across it
-    c = ax @ (np.trace(J[:3, :3]) * np.eye(3) - J[:3, :3]) @ ax
-    out[:3, :3] = 0.5 * c * np.eye(3) - c * np.outer(ax, ax)  # I_o = c a a^T
-    g_axis = np.cross(np.asarray(robot.gravity, float), joint.placement[:3, :3] @ ax)
+    c = (ax.T * (J[:3, :3].trace() * _eye3() - J[:3, :3]) * ax)[0, 0]
+    out[:3, :3] = c / 2 * _eye3() - c * ax * ax.T  # I_o = c a a^T
+    g_axis = np.cross(np.asarray(robot.gravity, float), joint.placement[:3, :3] @ np.asarray(joint.axis, float))
     if np.abs(g_axis).max() > 0.0:
         h = J[:3, 3]
-        out[:3, 3] = out[3, :3] = h - (ax @ h) * ax
+        across = h - (ax.T * h)[0, 0] * ax
+        out[:3, 3], out[3, :3] = across, across.T
     return out
 
 

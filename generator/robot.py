@@ -73,9 +73,14 @@ class Body:
 
     @property
     def inertia_origin(self) -> np.ndarray:
-        """(3, 3) rotational inertia tensor about the frame origin, kg m^2."""
+        """(3, 3) rotational inertia tensor about the frame origin, kg m^2: tr(S) 1 - S.
+
+        Each diagonal entry is the sum of the other two of S (I_xx = S_yy + S_zz), rounded once: through
+        tr(S) - S_xx it is rounded twice, and an inertia the regrouping zeroes exactly (S_zz = -S_xx,
+        `recursive.base_bodies`) would come out as 3e-17, a constant the C would multiply by."""
         s = self.pseudo[:3, :3]
-        return np.trace(s) * np.eye(3) - s
+        d = np.array([s[1, 1] + s[2, 2], s[0, 0] + s[2, 2], s[0, 0] + s[1, 1]])
+        return np.diag(d) - (s - np.diag(np.diag(s)))
 
     def transformed(self, t: np.ndarray) -> "Body":
         """The same body described in a frame A, given t = (this frame expressed in A)."""
@@ -371,8 +376,8 @@ class _Parser:
             norm = big * np.linalg.norm(unit)
             if not norm >= 1e-9:
                 raise self.err(f"{f}.axis", axis.tolist(), "a nonzero vector")
-            axis = unit / np.linalg.norm(unit)
-            pre, after = geometry.transform(geometry.rpy(*r), xyz), np.eye(4)
+            axis = geometry.unit_axis(axis)
+            pre, after = geometry.placement(xyz, *r), np.eye(4)
 
         lim = jd["limits"]
         self.table(lim, f"{f}.limits", {"position", "velocity", "acceleration", "effort"}, {"position", "velocity", "acceleration"})
@@ -403,7 +408,7 @@ class _Parser:
         joint = Joint(
             name=name,
             kind=kind,
-            placement=_frozen(prev_frame @ pre),
+            placement=_frozen(geometry.compose(prev_frame, pre)),  # exactly, rounded once (geometry)
             axis=_frozen(axis),
             position_limits=(float(pos[0]), float(pos[1])),
             velocity_limit=float(vel),

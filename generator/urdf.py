@@ -114,7 +114,7 @@ def _origin(el, where: str, source: str) -> np.ndarray:
         return np.eye(4)
     xyz = _floats(o.get("xyz"), 3, f"{where}/origin@xyz", source, [0, 0, 0])
     rpy = _floats(o.get("rpy"), 3, f"{where}/origin@rpy", source, [0, 0, 0])
-    return geometry.transform(geometry.rpy(*rpy), xyz)
+    return geometry.placement(xyz, *rpy)
 
 
 def _pseudo(link, source: str) -> np.ndarray:
@@ -220,7 +220,7 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
                     raise InputError(source, f"joint[{jn}]", joints[jn].get("type"),
                                      f"fixed: a moving joint branching off the chain at link {at} is not a serial arm")
                 with np.errstate(all="ignore"):  # an overflow shows in J, checked above
-                    stack.append((joints[jn].find("child").get("link"), Ta @ _origin(joints[jn], f"joint[{jn}]", source)))
+                    stack.append((joints[jn].find("child").get("link"), geometry.compose(Ta, _origin(joints[jn], f"joint[{jn}]", source))))
         return J
 
     out_joints = []
@@ -236,7 +236,7 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
         last = k == len(chain) - 1
         if t == "fixed":
             with np.errstate(all="ignore"):  # an overflow is caught where the placement is used
-                pending = pending @ T
+                pending = geometry.compose(pending, T)
             if current is not None:
                 current["J"] = current["J"] + rigid(child, pending, last)
             continue
@@ -259,7 +259,7 @@ def urdf_to_toml(path: str | Path, base: str | None = None, tip: str | None = No
         if dyn is not None:
             damping = _attr(dyn, "damping", f"joint[{jn}]/dynamics", source, 0.0)
         with np.errstate(all="ignore"):
-            placement = pending @ T
+            placement = geometry.compose(pending, T)
         _finite(placement, f"joint[{jn}]/origin", source)
         pending = np.eye(4)
         current = {"name": jn, "kind": kind, "placement": placement, "axis": axis, "limits": (lo, hi, vel, effort),
