@@ -4,8 +4,8 @@ A joint's constant transform (DH or modified-DH alpha, a, d, theta; a placement'
 xyz and rpy) is built in SymPy: an angle within `SNAP` of a multiple of pi/2 is
 that multiple exactly (k pi/2), so its cosine and sine are the integers 0 and
 +-1, not cos(pi/2) = 6.1e-17 in floating point; every other number is the exact
-value of its double. The products are exact rational arithmetic, rounded once
-to the nearest double at the end. A rotation made only of such angles is then a
+decimal its double prints as (what the file wrote). The products are exact
+rational arithmetic, rounded once to the nearest double at the end. A rotation made only of such angles is then a
 signed permutation with entries exactly 0 and +-1, and a product with it moves
 each translation component unchanged, so the symbolic model built on these
 constants (`dynamics`, `recursive`) holds exact zeros and ones, and CasADi's
@@ -42,12 +42,18 @@ def snap_angle(a: float) -> tuple[int, bool]:
 
 
 def _exact(x: float):
-    """The exact rational value of the double x (SymPy)."""
-    return _sympy().Rational(float(x))
+    """The double x as the decimal it prints as (its shortest round-trip digits, what a file writes), as an exact
+    SymPy rational: 0.3 - 0.1 - 0.2 is then 0, where the doubles' own values leave 2.8e-17. It rounds back to x.
+    A non-finite x (an overflowed product upstream) stays non-finite, for the caller's check to name it."""
+    sp = _sympy()
+    x = float(x)
+    if not math.isfinite(x):
+        return sp.nan if math.isnan(x) else (sp.oo if x > 0 else -sp.oo)
+    return sp.Rational(repr(x))
 
 
 def _cos_sin(a: float):
-    """cos a and sin a as SymPy numbers: exactly 0 / +-1 at a snapped multiple of pi/2, else the doubles' values."""
+    """cos a and sin a as SymPy numbers: exactly 0 / +-1 at a snapped multiple of pi/2, else libm's doubles."""
     sp = _sympy()
     k, snapped = snap_angle(a)
     if snapped:
@@ -87,7 +93,7 @@ def _homogeneous(rotation=None, translation=None):
 
 
 def _of(m: np.ndarray):
-    """A numpy matrix as SymPy, each double exactly."""
+    """A numpy matrix as SymPy, each double as its decimal (`_exact`)."""
     return _sympy().Matrix([[_exact(x) for x in row] for row in np.asarray(m, dtype=float)])
 
 
@@ -97,8 +103,9 @@ def _numeric(m) -> np.ndarray:
 
 
 def exact(m: np.ndarray):
-    """A numpy matrix (r, c) or vector (r,) as a SymPy Matrix of the exact values of its doubles (a vector as
-    a column), for exact arithmetic on constants (`recursive.base_bodies`); `rounded` goes back."""
+    """A numpy matrix (r, c) or vector (r,) as a SymPy Matrix of exact rationals, each the decimal its double
+    prints as (a vector as a column), for exact arithmetic on constants (`recursive.base_bodies`); `rounded`
+    goes back, to the same doubles if nothing was computed."""
     m = np.asarray(m, dtype=float)
     return _of(m.reshape(-1, 1) if m.ndim == 1 else m)
 
@@ -134,9 +141,8 @@ def transform(rotation: np.ndarray | None = None, translation=None) -> np.ndarra
 
 
 def compose(*transforms: np.ndarray) -> np.ndarray:
-    """The product of (4, 4) transforms, each taken as its exact doubles, rounded once: a fixed joint's 0.3 m
-    and a next one's -0.1 m and -0.2 m give 2.8e-17 in floating point, exactly 0 here (the decimals' doubles
-    cancel exactly when their sum is exact; otherwise the result is the correctly rounded one)."""
+    """The product of (4, 4) transforms, each entry taken as the decimal it prints as, rounded once: a fixed
+    joint's 0.3 m and the next ones' -0.1 m and -0.2 m give -2.8e-17 in floating point, exactly 0 here."""
     sp = _sympy()
     out = sp.eye(4)
     for t in transforms:
