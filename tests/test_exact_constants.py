@@ -20,7 +20,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from conftest import ROBOTS
+from conftest import ROBOTS, ROOT
 
 import generator
 from generator import geometry
@@ -152,3 +152,48 @@ def test_the_panda_exact_law_has_no_residue():
     prog = build(law).program
     constants = program_constants(prog)
     assert constants and residues(constants) == []
+
+
+def _float_rpy(r, p, y):
+    """URDF rpy in plain floating point (numpy's cos and sin, three rounded products): the transforms before."""
+    def rx(a):
+        return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+
+    def ry(a):
+        return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+    def rz(a):
+        return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+    return rz(y) @ ry(p) @ rx(r)
+
+
+@pytest.mark.parametrize("name,tol", [("ur5", 1e-10), ("panda", 1e-14)])
+def test_the_snapped_model_is_the_same_physics(name, tol):
+    """The torques of the recursion with the exact placements against those with the placements in plain
+    floating point, as the file's rpy give them (the model before): the UR5's rpy of 1.57079632679 is snapped by
+    4.9e-12 rad, which moves its torques by 8.7e-12 of each joint's peak (measured); 1e-10 is 20 times the snap.
+    The Panda's rpy are pi/2 as doubles: only the 6.1e-17 residues go, which moves nothing beyond rounding
+    (measured 7.3e-16; 1e-14 is the rounding of a seven-link recursion with margin)."""
+    import dataclasses
+    import tomllib
+
+    import casadi as ca
+
+    from generator.recursive import inverse_dynamics
+
+    robot = load_robot(name)
+    doc = tomllib.loads((ROOT / "generator" / "robots" / f"{name}.toml").read_text())
+    joints = []
+    for j, jd in zip(robot.joints, doc["joints"]):
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = _float_rpy(*jd["origin"]["rpy"]), jd["origin"]["xyz"]
+        joints.append(dataclasses.replace(j, placement=t))
+    before = dataclasses.replace(robot, joints=tuple(joints))
+    assert not np.array_equal(before.joints[1].placement, robot.joints[1].placement)
+    q, qd, qdd = (ca.SX.sym(k, robot.n) for k in ("q", "qd", "qdd"))
+    rng = np.random.default_rng(21)
+    Q, QD, QDD = (rng.uniform(-2, 2, (100, robot.n)) for _ in range(3))
+    tau = [np.array(ca.Function("f", [q, qd, qdd], [inverse_dynamics(r, q, qd, qdd)]).map(100)(Q.T, QD.T, QDD.T)).T
+           for r in (robot, before)]
+    assert np.all(np.abs(tau[0] - tau[1]).max(axis=0) / np.abs(tau[1]).max(axis=0) <= tol)

@@ -15,7 +15,7 @@
  *   sin(2*q2 + q3)
  *   cos(2*q2 + 2*q3)
  *   sin(2*q2 + 2*q3)
- * operations per step: add 4353, mul 5483, div 0, sqrt 0, sin 3, cos 3, call 0, cmp 0; total 9842
+ * operations per step: add 3979, mul 5083, div 0, sqrt 0, sin 3, cos 3, call 0, cmp 0; total 9068
  *
  * Call bartoszewicz3_init once, then bartoszewicz3_step every 0.002 s with the measured joint
  * positions q (rad) and velocities qd (rad/s) and the reference qr, qdr, qddr; tau is in N m.
