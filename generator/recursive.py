@@ -39,8 +39,8 @@ def base_bodies(robot: Robot) -> list[Body]:
 
     The moves are exact rational arithmetic on the bodies' and placements' doubles
     (`geometry.exact`), rounded once at the end: an inertia entry the regrouping zeroes
-    is then exactly 0 (I_yy = S_xx + S_zz with S_zz = -S_xx exactly), not the 2e-16
-    that floating-point subtraction leaves and the C would multiply by.
+    is then exactly 0 (I_yy = S_xx + S_zz with S_zz = -S_xx exactly, as `origin_inertia`
+    computes it), not the 2e-16 that floating-point subtraction leaves and the C would multiply by.
     """
     J = [geometry.exact(b.pseudo) for b in robot.bodies()]
     for i in reversed(range(robot.n)):
@@ -72,6 +72,17 @@ def base_bodies(robot: Robot) -> list[Body]:
     out = [geometry.rounded(x) for x in J]
     scale = max(float(np.abs(x).max()) for x in out)
     return [Body(np.where(np.abs(x) <= _NOISE * scale, 0.0, x)) for x in out]
+
+
+def origin_inertia(body: Body) -> np.ndarray:
+    """(3, 3) the body's inertia about its frame origin (kg m^2), I_o = tr(S) 1 - S, with each diagonal entry the
+    sum of the other two of S (I_xx = S_yy + S_zz) rounded once: through tr(S) - S_xx it is rounded twice, and an
+    inertia the regrouping zeroes exactly (S_zz = -S_xx, `base_bodies`) comes out as 3e-17, a constant the
+    recursion would multiply by. (`Body.inertia_origin` keeps tr(S) - S: the MJCF export's triangle checks
+    are tuned to its rounding.)"""
+    s = body.pseudo[:3, :3]
+    d = np.array([s[1, 1] + s[2, 2], s[0, 0] + s[2, 2], s[0, 0] + s[1, 1]])
+    return np.diag(d) - (s - np.diag(np.diag(s)))
 
 
 def _eye3():
@@ -161,7 +172,7 @@ def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scal
         scale = payload_scale if i == n - 1 else 1.0
         m = scale * body.mass
         h = scale * ca.DM(body.first_moment)
-        Io = scale * ca.DM(body.inertia_origin)
+        Io = scale * ca.DM(origin_inertia(body))
         F = m * acc_i + ca.cross(domega_i, h) + ca.cross(omega_i, ca.cross(omega_i, h))
         N = Io @ domega_i + ca.cross(omega_i, Io @ omega_i) + ca.cross(h, acc_i)
         frames.append((R, p))
@@ -267,7 +278,7 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
         cw, cu = _mcross(wr, ur, Sw * qd[i], Su * qd[i])
         dwr, dur = dwr + Sw * a[i] + cw, dur + Su * a[i] + cu
         body = bodies[i]
-        m, h, Io = body.mass, ca.DM(body.first_moment), ca.DM(body.inertia_origin)
+        m, h, Io = body.mass, ca.DM(body.first_moment), ca.DM(origin_inertia(body))
 
         def H(wx, ux):  # half the spatial inertia
             return (0.5 * Io) @ wx + ca.cross(0.5 * h, ux), (0.5 * m) * ux - ca.cross(0.5 * h, wx)

@@ -73,14 +73,9 @@ class Body:
 
     @property
     def inertia_origin(self) -> np.ndarray:
-        """(3, 3) rotational inertia tensor about the frame origin, kg m^2: tr(S) 1 - S.
-
-        Each diagonal entry is the sum of the other two of S (I_xx = S_yy + S_zz), rounded once: through
-        tr(S) - S_xx it is rounded twice, and an inertia the regrouping zeroes exactly (S_zz = -S_xx,
-        `recursive.base_bodies`) would come out as 3e-17, a constant the C would multiply by."""
+        """(3, 3) rotational inertia tensor about the frame origin, kg m^2."""
         s = self.pseudo[:3, :3]
-        d = np.array([s[1, 1] + s[2, 2], s[0, 0] + s[2, 2], s[0, 0] + s[1, 1]])
-        return np.diag(d) - (s - np.diag(np.diag(s)))
+        return np.trace(s) * np.eye(3) - s
 
     def transformed(self, t: np.ndarray) -> "Body":
         """The same body described in a frame A, given t = (this frame expressed in A)."""

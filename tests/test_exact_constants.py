@@ -3,9 +3,10 @@
 A joint's constant transform is built in exact arithmetic with its multiples of 90 degrees exact
 (generator.geometry), so cos 90 deg is 0, not 6.123e-17, and CasADi drops the multiplications by
 0 and 1 instead of emitting them. Before this (main at 9dc3aa9), the PUMA 560's exact law carried
-29 multiplications by 6.123233995736766e-17 and eight more residues of the regrouping's subtractions
-(2.8e-17, 9.7e-17, 8.0e-18, ...), and this file's tests failed on puma560, puma560_3, bartoszewicz3,
-ur5 and panda.
+29 multiplications by 6.123233995736766e-17 and nine more residues of the regrouping's subtractions
+(2.8e-17, 9.7e-17, 8.0e-18, ...); run there, this file failed on the exact laws of puma560, ur5 and
+panda and on the transforms of every arm with a right angle (all but planar2); the robust laws and
+the exact laws of bartoszewicz3, planar2 and puma560_3 held no residue already.
 
 A residue is a constant within RESIDUE of 0 or +-1 that is not exactly it: 1e-12 is 10^4 times the
 largest rounding residue seen (2.3e-15, a residue of a product of residues) and far below any
@@ -29,7 +30,7 @@ from generator.control.exact import ExactLaw
 from generator.control.factory import make_law
 from generator.emit import render
 from generator.lowering import build, cheapest_exact
-from generator.recursive import base_bodies
+from generator.recursive import base_bodies, origin_inertia
 from generator.robot import load_robot, parse_robot
 
 RESIDUE = 1e-12
@@ -90,7 +91,7 @@ def test_no_transform_entry_is_a_residue(name):
     for joint, frame in zip(robot.joints, robot.link_frames):
         values += [joint.placement.ravel(), joint.axis.ravel(), frame.ravel()]
     for body in base_bodies(robot):
-        values += [body.pseudo.ravel(), body.inertia_origin.ravel()]
+        values += [body.pseudo.ravel(), origin_inertia(body).ravel()]
     assert residues(np.concatenate(values)) == []
 
 
