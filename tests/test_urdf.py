@@ -28,6 +28,24 @@ def pin():
     return pytest.importorskip("pinocchio")
 
 
+def _snapped(path: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
+    """A copy of the URDF with every rpy angle within geometry.SNAP of k pi/2 written as that double: the arm
+    zetagen models (the UR5's 1.57079632679 is 4.9e-12 rad from pi/2, its 3.14159265359 2.1e-12 from pi), for
+    Pinocchio to parse on its own."""
+    import math
+    import re
+
+    from generator.geometry import SNAP
+
+    def snap(x: str) -> str:
+        k = round(float(x) / (math.pi / 2))
+        return repr(k * math.pi / 2) if abs(float(x) - k * math.pi / 2) <= SNAP else x
+
+    text = re.sub(r'rpy="([^"]*)"', lambda m: 'rpy="' + " ".join(snap(v) for v in m.group(1).split()) + '"', path.read_text())
+    out.write_text(text)
+    return out
+
+
 def _pin_reduced(pin, path: pathlib.Path, names: list[str]):
     """Pinocchio's model of the URDF with every joint off our chain locked at zero (a gripper's fingers)."""
     full = pin.buildModelFromUrdf(str(path))
@@ -37,13 +55,15 @@ def _pin_reduced(pin, path: pathlib.Path, names: list[str]):
 
 @needs_data
 @pytest.mark.parametrize("arm", sorted(ARMS))
-def test_imported_arm_agrees_with_pinocchio(arm, pin):
-    """D, G and tau of the imported chain (zetagen's own recursion) equal Pinocchio's from the URDF, to rounding."""
+def test_imported_arm_agrees_with_pinocchio(arm, pin, tmp_path):
+    """D, G and tau of the imported chain (zetagen's own recursion) equal Pinocchio's from the URDF, to rounding,
+    with the URDF's right angles as zetagen snaps them (geometry.SNAP; unsnapped, the UR5 differs by 7e-11 N m, 5e-13
+    of its torques: beyond rounding, the 4.9e-12 rad of its 1.57079632679)."""
     f, tip = ARMS[arm]
     robot = load_robot(str(DATA / f), tip=tip)
     n = robot.n
     assert n == (6 if arm == "ur5" else 7)
-    ref = _pin_reduced(pin, DATA / f, [j.name for j in robot.joints])
+    ref = _pin_reduced(pin, _snapped(DATA / f, tmp_path / "arm.urdf"), [j.name for j in robot.joints])
     data = ref.createData()
     q, qd, qdd = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd"))
     z = ca.SX.zeros(n)
