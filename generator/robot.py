@@ -378,8 +378,8 @@ class _Parser:
             norm = big * np.linalg.norm(unit)
             if not norm >= 1e-9:
                 raise self.err(f"{f}.axis", axis.tolist(), "a nonzero vector")
-            axis = unit / np.linalg.norm(unit)
-            pre, after = geometry.transform(geometry.rpy(*r), xyz), np.eye(4)
+            axis = geometry.unit_axis(axis)
+            pre, after = geometry.placement(xyz, *r), np.eye(4)
 
         lim = jd["limits"]
         self.table(lim, f"{f}.limits", {"position", "velocity", "acceleration", "effort"}, {"position", "velocity", "acceleration"})
@@ -410,7 +410,7 @@ class _Parser:
         joint = Joint(
             name=name,
             kind=kind,
-            placement=_frozen(prev_frame @ pre),
+            placement=_frozen(geometry.compose(prev_frame, pre)),  # exactly, rounded once (geometry)
             axis=_frozen(axis),
             position_limits=(float(pos[0]), float(pos[1])),
             velocity_limit=float(vel),

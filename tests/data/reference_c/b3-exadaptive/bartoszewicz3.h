@@ -3,7 +3,7 @@
  * robot bartoszewicz3 (n = 3), law exact-adaptive, scalar double, T_s = 0.002 s
  * form: lagrange-regressor (Lagrange-Euler regressor: no basis function is evaluated)
  * inputs (sha256): bc19cc42416445ce2d562898d12827f74786111faa11580b38bedc17d0947b5a
- * operations per step: add 4353, mul 5483, div 0, sqrt 0, sin 3, cos 3, call 0, cmp 0; total 9842
+ * operations per step: add 3979, mul 5083, div 0, sqrt 0, sin 3, cos 3, call 0, cmp 0; total 9068
  *
  * Call bartoszewicz3_init once, then bartoszewicz3_step every 0.002 s with the measured joint
  * positions q (rad) and velocities qd (rad/s) and the reference qr, qdr, qddr; tau is in N m.

@@ -68,7 +68,7 @@ void puma560_3_step(puma560_3_state *s, const puma560_3_real q[3], const puma560
     const puma560_3_real t20 = qd[1] - qdr[1];
     const puma560_3_real t21 = PUMA560_3_LIT(0.25) * t20;
     const puma560_3_real t22 = qddr[1] - t21;
-    const puma560_3_real t23 = PUMA560_3_LIT(-0.023750999999999977) * t3;
+    const puma560_3_real t23 = PUMA560_3_LIT(-0.023750999999999956) * t3;
     const puma560_3_real t24 = PUMA560_3_LIT(-0.6094018560000003) * t7;
     const puma560_3_real t25 = t23 + t24;
     const puma560_3_real t26 = PUMA560_3_LIT(-0.055154399999999985) * t16;
@@ -90,7 +90,7 @@ void puma560_3_step(puma560_3_state *s, const puma560_3_real q[3], const puma560
     const puma560_3_real t42 = qdr[1] - t41;
     const puma560_3_real t43 = t42 * qd[0];
     const puma560_3_real t44 = t39 + t43;
-    const puma560_3_real t45 = PUMA560_3_LIT(-0.007099199999999889) * t9;
+    const puma560_3_real t45 = PUMA560_3_LIT(-0.007099199999999867) * t9;
     const puma560_3_real t46 = t7 * t3;
     const puma560_3_real t47 = PUMA560_3_LIT(-1.368797152) * t46;
     const puma560_3_real t48 = t45 + t47;
@@ -106,7 +106,7 @@ void puma560_3_step(puma560_3_state *s, const puma560_3_real q[3], const puma560
     const puma560_3_real t58 = t57 * t12;
     const puma560_3_real t59 = t52 * t14;
     const puma560_3_real t60 = t58 + t59;
-    const puma560_3_real t61 = PUMA560_3_LIT(0.038510000000000155) * t60;
+    const puma560_3_real t61 = PUMA560_3_LIT(0.03851000000000015) * t60;
     const puma560_3_real t62 = t54 + t61;
     const puma560_3_real t63 = t44 * t62;
     const puma560_3_real t64 = t35 + t63;
@@ -124,7 +124,7 @@ void puma560_3_step(puma560_3_state *s, const puma560_3_real q[3], const puma560
     const puma560_3_real t76 = t64 + t75;
     const puma560_3_real t77 = t42 * qd[1];
     const puma560_3_real t78 = PUMA560_3_LIT(-0.6094018560000003) * t3;
-    const puma560_3_real t79 = PUMA560_3_LIT(0.023750999999999977) * t7;
+    const puma560_3_real t79 = PUMA560_3_LIT(0.023750999999999956) * t7;
     const puma560_3_real t80 = t78 + t79;
     const puma560_3_real t81 = t7 * t12;
     const puma560_3_real t82 = t3 * t14;
@@ -162,7 +162,7 @@ void puma560_3_step(puma560_3_state *s, const puma560_3_real q[3], const puma560
     const puma560_3_real t114 = PUMA560_3_fabs(t0);
     const puma560_3_real t115 = PUMA560_3_LIT(0.25) * t114;
     const puma560_3_real t116 = t113 + t115;
-    const puma560_3_real t117 = PUMA560_3_LIT(0.3493046312696284) * t116;
+    const puma560_3_real t117 = PUMA560_3_LIT(0.3493046312696283) * t116;
     const puma560_3_real t118 = PUMA560_3_fabs(qddr[1]);
     const puma560_3_real t119 = PUMA560_3_fabs(t20);
     const puma560_3_real t120 = PUMA560_3_LIT(0.25) * t119;
@@ -201,12 +201,12 @@ void puma560_3_step(puma560_3_state *s, const puma560_3_real q[3], const puma560
     const puma560_3_real t153 = t32 * t152;
     const puma560_3_real t154 = t150 + t153;
     const puma560_3_real t155 = t38 * qd[0];
-    const puma560_3_real t156 = PUMA560_3_LIT(0.007099199999999889) * t9;
+    const puma560_3_real t156 = PUMA560_3_LIT(0.007099199999999867) * t9;
     const puma560_3_real t157 = PUMA560_3_LIT(1.368797152) * t46;
     const puma560_3_real t158 = t156 + t157;
     const puma560_3_real t159 = PUMA560_3_LIT(0.1450848) * t52;
     const puma560_3_real t160 = t158 + t159;
-    const puma560_3_real t161 = PUMA560_3_LIT(-0.038510000000000155) * t60;
+    const puma560_3_real t161 = PUMA560_3_LIT(-0.03851000000000015) * t60;
     const puma560_3_real t162 = t160 + t161;
     const puma560_3_real t163 = t155 * t162;
     const puma560_3_real t164 = t154 + t163;
@@ -216,10 +216,10 @@ void puma560_3_step(puma560_3_state *s, const puma560_3_real q[3], const puma560
     const puma560_3_real t168 = PUMA560_3_LIT(-0.14508480000000007) * t12;
     const puma560_3_real t169 = t94 * t168;
     const puma560_3_real t170 = t167 + t169;
-    const puma560_3_real t171 = PUMA560_3_LIT(31.939790399999993) * t3;
-    const puma560_3_real t172 = PUMA560_3_LIT(-1.0241639999999848) * t7;
+    const puma560_3_real t171 = PUMA560_3_LIT(31.939790399999996) * t3;
+    const puma560_3_real t172 = PUMA560_3_LIT(-1.024163999999991) * t7;
     const puma560_3_real t173 = t171 + t172;
-    const puma560_3_real t174 = PUMA560_3_LIT(-3.2961599999999973) * t83;
+    const puma560_3_real t174 = PUMA560_3_LIT(-3.2961599999999933) * t83;
     const puma560_3_real t175 = t173 + t174;
     const puma560_3_real t176 = t170 + t175;
     const puma560_3_real t177 = PUMA560_3_LIT(9.496868641825001) * qd[1];
