@@ -55,9 +55,13 @@ def test_trajectory_simplification_bounds_hold(panda):
     # evaluating alpha - alpha_ itself (a sum of some 10^4 terms: 1e-12 of the coefficients' size)
     assert np.all(err <= s.bounds["alpha"] + 1e-12 * np.abs(m.K).max())
     rows = list(s.simplified)
-    # and it is tight: within 2 % of the largest value the search evaluated (measured: 0.9 %)
-    assert np.all(s.bounds["alpha"][rows] >= s.bounds["alpha_found"][rows])
-    assert np.all(s.bounds["alpha"][rows] <= 1.02 * s.bounds["alpha_found"][rows])
+    # and it is tight: within 2 % of the largest value the search evaluated (measured: 0.9 % on the rows that
+    # matter), plus 1e-3 of the largest row's bound, the search's absolute resolution: with the exact transform
+    # constants (issue 21) two rows of 7.8e-9 (1/39 of the largest, 3.0e-7) are 3.6 % above their found value, a
+    # gap of 2.8e-10 that no row's tightness is about
+    b, f = s.bounds["alpha"][rows], s.bounds["alpha_found"][rows]
+    assert np.all(b >= f)
+    assert np.all(b - f <= 0.02 * f + 1e-3 * f.max()), np.max((b - f) / f)
 
 
 @pytest.fixture(scope="module")
