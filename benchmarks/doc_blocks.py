@@ -48,9 +48,10 @@ FAST_SECONDS = 20.0  # the suite runs a command whose measured time is below thi
 # (page, command as written): why the runner does not run it. Printed by tests/test_doc_blocks.py.
 EXCLUDED = {
     ("README.md", "python3 -m pip install . && zetagen demo"):
-        "installs the package: run by CI itself (.ci/run installs and runs `zetagen demo`)",
+        "installs the package into the running Python (the runner must not); the demo is run by "
+        "tests/test_cli.py::test_demo_runs_the_whole_job",
     ("README.md", "python3 -m pip install '.[test]' && python3 -m pytest -q"):
-        "installs the package and runs the whole suite: run by CI itself (.ci/run)",
+        "installs the package and runs the whole suite: run by CI itself (.ci/run runs this line)",
 }
 
 
@@ -188,8 +189,10 @@ def _shim(folder: Path) -> Path:
     return bin_dir
 
 
-def environment(shim: Path) -> dict[str, str]:
+def environment(shim: Path, cache: str | None = None) -> dict[str, str]:
     env = dict(os.environ)
+    if cache is not None:
+        env["ZETAGEN_CACHE_DIR"] = cache
     env["PATH"] = f"{shim}{os.pathsep}{env.get('PATH', '')}"
     env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.setdefault("MPLBACKEND", "Agg")
@@ -217,13 +220,14 @@ def run_command(c: Command, cwd: Path, env: dict[str, str], timeout: float) -> t
     return ("pass" if r.returncode == 0 else "fail"), seconds, f"exit {r.returncode}\n{tail}"
 
 
-def run_block(b: Block, commands: list[Command], timeout: float, log=print) -> list[tuple[Command, str, float, str, float]]:
+def run_block(b: Block, commands: list[Command], timeout: float, log=print,
+              cache: str | None = None) -> list[tuple[Command, str, float, str, float]]:
     """The commands (in block order) in one fresh folder; each is run even when an earlier one failed.
 
     Each result: (command, status, wall seconds, output's tail, 1-minute load average when it started)."""
     results = []
     with tempfile.TemporaryDirectory(prefix="zetagen-docs-") as tmp:
-        env = environment(_shim(Path(tmp)))
+        env = environment(_shim(Path(tmp)), cache)
         wd = workdir(Path(tmp))
         for c in commands:
             log(f"[{b.name}] {c.label}")
@@ -289,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", help="a regular expression: run only the commands whose text matches (and what they need)")
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per command (default 3600)")
+    ap.add_argument("--cache", help="ZETAGEN_CACHE_DIR for the commands (default: a new empty one for the whole run, "
+                    "as a new user's first pass through the docs has; later blocks find what earlier ones cached)")
     ap.add_argument("--list", action="store_true", help="list the commands and their measured times; run nothing")
     ap.add_argument("--no-write", action="store_true", help="run and report, but write neither the table nor the data")
     a = ap.parse_args(argv)
@@ -304,12 +310,13 @@ def main(argv: list[str] | None = None) -> int:
     pattern = re.compile(a.only) if a.only else None
     failed = 0
     here = commit()
+    cache = a.cache or tempfile.mkdtemp(prefix="zetagen-docs-cache-")
     for b in blocks():
         chosen = [c for c in b.commands if not excluded(c) and (pattern is None or pattern.search(c.text))]
         if not chosen:
             continue
         todo = [c for c in b.commands if c in chosen or any(c in needs(b, x) for x in chosen)]
-        for c, status, seconds, _, load in run_block(b, todo, a.timeout):
+        for c, status, seconds, _, load in run_block(b, todo, a.timeout, cache=cache):
             failed += status != "pass"
             data["commands"][c.key] = {"seconds": round(seconds, 2), "status": status, "page": c.page,
                                        "commit": here, "load": round(load, 2),
@@ -322,6 +329,8 @@ def main(argv: list[str] | None = None) -> int:
         DATA.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
         write_blocks("cli.md", {"runtimes": table(data)})
         print(f"wrote {DATA.relative_to(ROOT)} and docs/cli.md's runtimes table")
+    if not a.cache:
+        shutil.rmtree(cache, ignore_errors=True)
     print(f"{failed} command(s) failed")
     return 1 if failed else 0
 
