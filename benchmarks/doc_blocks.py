@@ -43,7 +43,8 @@ from docgen import write_blocks  # noqa: E402
 
 DATA = ROOT / "generator" / "runtimes.json"
 PAGES = ["README.md"] + sorted(f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md"))
-FAST_SECONDS = 20.0  # the suite runs a command whose measured time is below this (the brief's ~20 s on 2 cores)
+sys.path.insert(0, str(ROOT))
+from generator.app.runtimes import LONG_SECONDS as FAST_SECONDS  # noqa: E402  below it: in the suite; at or above: an estimate
 
 # (page, command as written): why the runner does not run it. Printed by tests/test_doc_blocks.py.
 EXCLUDED = {
@@ -278,7 +279,7 @@ def table(data: dict) -> str:
             elif row is None:
                 when, outcome, where = "not measured", "", ""
             else:
-                when = duration(row["seconds"])
+                when = ("over " if row["status"] == "timeout" else "") + duration(row["seconds"])
                 outcome = {"pass": "exit 0", "fail": "FAILED", "timeout": "timed out"}[row["status"]]
                 where = f"{row['nproc']} cores, load {row['load']:.1f}, at {row['commit']}"
             lines.append(f"| {n} | {label} | {c.page}:{c.line} | {when} | {outcome} | {where} |")

@@ -673,6 +673,9 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if not getattr(args, "quiet", False):  # a long command's measured time first (docs/cli.md, generator/runtimes.json)
+        from .app.runtimes import announce
+        announce(sys.argv[1:] if argv is None else list(argv))
     try:
         code = args.run(args)
     except InputError as e:
