@@ -106,7 +106,7 @@ def test_the_command_line_prints_the_estimate_on_stderr_before_it_runs(monkeypat
     monkeypatch.setattr(runtimes, "measured", lambda: {"commands": {"zetagen models": slow}})
     assert main(["models"]) == 0
     out = capsys.readouterr()
-    assert out.err.startswith("zetagen: models takes about 2 min on 2 cores") and "zetagen:" not in out.out
+    assert out.err.startswith("zetagen: models takes about 1.6 min on 2 cores") and "zetagen:" not in out.out
 
 
 def test_the_packaged_data_is_what_the_cli_reads():

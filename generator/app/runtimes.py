@@ -47,7 +47,9 @@ def normalised(argv: list[str]) -> tuple[str, ...] | None:
 
 
 def _duration(seconds: float) -> str:
-    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} min" if seconds < 600 else f"{seconds / 60:.0f} min"
 
 
 def estimate(argv: list[str], table: dict | None = None) -> str | None:
