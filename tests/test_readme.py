@@ -2,8 +2,8 @@
 
 Each ```python block of README.md is run in a fresh interpreter from an empty folder (so it relies on nothing
 the repository's working directory would lend it), with the suite's cache folder; a NameError, an API that
-moved or an assertion of the block's own fails it. The shell blocks are the Quick start (run by CI itself) and
-"Using it" (long commands such as `zetagen paper`; their flags are checked by the parser tests)."""
+moved or an assertion of the block's own fails it. The shell blocks (and docs/*.md's blocks) are run by
+benchmarks/doc_blocks.py, their fast commands by tests/test_doc_blocks.py."""
 import re
 import subprocess
 import sys
