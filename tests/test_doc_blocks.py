@@ -1,7 +1,7 @@
 """The docs' shell and Python blocks run as written (issue 22 items 2 and 3), and their measured times are stated.
 
 benchmarks/doc_blocks.py finds every ```sh and ```python block of README.md and docs/*.md and runs it in a fresh
-folder; here the suite runs the commands that runner measured at under 20 s (its fast set, read from
+folder; here the suite runs the commands that runner measured at under 15 s (its fast set, read from
 generator/runtimes.json, never guessed) and checks each exits 0. The long ones run only by
 `python benchmarks/doc_blocks.py` (docs/cli.md says how long each took). README.md's Python block is run by
 tests/test_readme.py (which also checks it writes nothing), so it is not run a second time here.
@@ -23,8 +23,21 @@ from generator.cli import main  # noqa: E402
 
 BLOCKS = doc_blocks.blocks()
 DATA = doc_blocks.load_data()
-FAST = [(b, [c for c in cs if not (c.lang == "python" and c.page == "README.md")]) for b, cs in doc_blocks.fast_commands(DATA)]
-FAST = [(b, cs) for b, cs in FAST if cs]
+
+
+def _groups() -> list[tuple[doc_blocks.Block, list[doc_blocks.Command]]]:
+    """The fast commands, each with the earlier ones it reads the output of, as separate items: xdist spreads them
+    over both workers, while each item still runs its commands in order in one fresh folder."""
+    out = []
+    for b, cs in doc_blocks.fast_commands(DATA):
+        cs = [c for c in cs if not (c.lang == "python" and c.page == "README.md")]
+        required = {id(p) for c in cs for p in doc_blocks.needs(b, c)}
+        out += [(b, doc_blocks.needs(b, c) + [c]) for c in cs if id(c) not in required]
+    return out
+
+
+FAST = _groups()
+IDS = [f"{b.name}#{b.commands.index(cs[-1]) + 1}" for b, cs in FAST]
 
 
 def test_the_runner_finds_the_docs_blocks_and_names_what_it_does_not_run():
@@ -67,7 +80,7 @@ def test_the_measured_table_is_current_and_says_which_rows_were_not_measured():
     assert read_block("cli.md", "runtimes").count("| not measured |") == len(unmeasured)
 
 
-@pytest.mark.parametrize("block,commands", FAST, ids=[b.name for b, _ in FAST])
+@pytest.mark.parametrize("block,commands", FAST, ids=IDS)
 def test_the_fast_commands_of_a_doc_block_run_as_written(block, commands):
     # a timeout of 5x the measured time (at least 60 s): a loaded CI machine is slower, a hung command is not
     longest = max(DATA["commands"][c.key]["seconds"] for c in commands)
@@ -78,6 +91,7 @@ def test_the_fast_commands_of_a_doc_block_run_as_written(block, commands):
 def test_the_suite_runs_the_fast_set_within_its_budget():
     # the brief's budget: under ~2 min of the suite on 2 loaded cores, as measured by the runner
     assert sum(DATA["commands"][c.key]["seconds"] for _, cs in FAST for c in cs) < 120
+    assert {c.key for _, cs in FAST for c in cs} >= {"zetagen models", "zetagen verify ctl-b3/"}
 
 
 TABLE = {"commands": {

@@ -14,7 +14,9 @@ import shlex
 import sys
 from importlib import resources
 
-LONG_SECONDS = 20.0   # a command measured at or above this prints its estimate; below it the suite runs it
+# a command measured at or above this prints its estimate; below it the suite runs it. 15 s, not the ~20 s first
+# planned: the fast set then stays near 1.5 min of the suite's 2 workers under a load of 6 (2.5x the measured times)
+LONG_SECONDS = 15.0
 OUTPUT_FLAGS = ("--out", "--plots", "--doc")   # where results go, not what is computed
 
 
