@@ -3,6 +3,7 @@
     python benchmarks/doc_blocks.py                      # every block; writes the table and the data file
     python benchmarks/doc_blocks.py --only 'paper|pareto'  # just the commands matching the pattern (and what they need)
     python benchmarks/doc_blocks.py --list               # the commands, their measured times and the fast set
+    python benchmarks/doc_blocks.py --table              # run nothing; rewrite the table (after the docs changed)
 
 Each block runs in a fresh temporary folder holding a copy of docs/examples/ (the docs' commands are written
 from a clone's root, so `docs/examples/panda_gains.toml` resolves), with a `zetagen` on PATH that runs this
@@ -55,6 +56,17 @@ EXCLUDED = {
         "installs the package and runs the whole suite: run by CI itself (.ci/run runs this line)",
 }
 
+# Commands documented but not measured yet (their table rows say so), each with why. Any other command without a
+# measurement fails tests/test_doc_blocks.py: an edited command loses its row and must be measured again.
+NOT_MEASURED = {
+    "zetagen pareto puma560": "still running at 900 s in issue 22's try; not run in the time box of the change that "
+    "added this table",
+    "zetagen generate panda --law robust --zeta 3064 --workspace --dc1 alternative --gains docs/examples/panda_gains.toml "
+    "--dt 0.002 --out ctl/": "docs/panda.md gives benchmarks/panda_controller.py's measurement of it; not run here "
+    "in that time box",
+    "zetagen verify ctl/": "reads the folder the command above writes; not run here in that time box",
+}
+
 
 @dataclass
 class Command:
@@ -62,6 +74,7 @@ class Command:
     line: int            # 1-based line of the page the command starts on
     lang: str            # "sh" or "python"
     text: str            # as written (a shell line with its comment, or a whole Python block)
+    ordinal: int = 0     # for a Python block: which of its page's Python blocks (1, 2, ...), a name that line edits keep
 
     @property
     def key(self) -> str:
@@ -72,7 +85,7 @@ class Command:
 
     @property
     def label(self) -> str:
-        return self.key if self.lang == "sh" else f"python block ({self.text.count(chr(10))} lines) at line {self.line}"
+        return self.key if self.lang == "sh" else f"Python block {self.ordinal} ({self.text.count(chr(10))} lines)"
 
 
 @dataclass
@@ -105,7 +118,7 @@ def blocks(root: Path = ROOT) -> list[Block]:
     found = []
     for page in PAGES:
         lines = (root / page).read_text(encoding="utf-8").splitlines()
-        i = 0
+        i, python = 0, 0
         while i < len(lines):
             m = re.fullmatch(r"```(sh|python)\s*", lines[i])
             if not m:
@@ -119,7 +132,8 @@ def blocks(root: Path = ROOT) -> list[Block]:
             i += 1
             b = Block(page, start, lang)
             if lang == "python":
-                b.commands.append(Command(page, start + 1, lang, "\n".join(body) + "\n"))
+                python += 1
+                b.commands.append(Command(page, start + 1, lang, "\n".join(body) + "\n", python))
             else:
                 pending, first = "", 0
                 for k, text in enumerate(body):
@@ -151,8 +165,7 @@ def needs(block: Block, c: Command) -> list[Command]:
     out = []
     for earlier in block.commands[:block.commands.index(c)]:
         if _outputs(earlier) & words and earlier is not c:
-            out.extend(x for x in needs(block, earlier) if x not in out)
-            out.append(earlier)
+            out.extend(x for x in needs(block, earlier) + [earlier] if x not in out)
     return out
 
 
@@ -270,19 +283,19 @@ def table(data: dict) -> str:
     for b in blocks():
         for c in b.commands:
             n += 1
-            label = f"`{c.key}`" if c.lang == "sh" else f"the Python block at line {c.line}"
+            label = f"`{c.key}`" if c.lang == "sh" else f"{c.label}"
             label = label.replace("|", "\\|")
             why = excluded(c)
             row = rows.get(c.key)
             if why:
                 when, outcome, where = "not run", why.replace("|", "\\|"), ""
             elif row is None:
-                when, outcome, where = "not measured", "", ""
+                when, outcome, where = "not measured", NOT_MEASURED.get(c.key, "").replace("|", "\\|"), ""
             else:
                 when = ("over " if row["status"] == "timeout" else "") + duration(row["seconds"])
                 outcome = {"pass": "exit 0", "fail": "FAILED", "timeout": "timed out"}[row["status"]]
                 where = f"{row['nproc']} cores, load {row['load']:.1f}, at {row['commit']}"
-            lines.append(f"| {n} | {label} | {c.page}:{c.line} | {when} | {outcome} | {where} |")
+            lines.append(f"| {n} | {label} | {c.page} | {when} | {outcome} | {where} |")
     m = data.get("machine", machine())
     head = (f"Measured by `python benchmarks/doc_blocks.py` on {m['nproc']} cores ({m['cpu']}); \"load\" is the "
             "1-minute load average when the command started (other work shared the machine). A command below "
@@ -297,6 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", help="ZETAGEN_CACHE_DIR for the commands (default: a new empty one for the whole run, "
                     "as a new user's first pass through the docs has; later blocks find what earlier ones cached)")
     ap.add_argument("--list", action="store_true", help="list the commands and their measured times; run nothing")
+    ap.add_argument("--table", action="store_true", help="run nothing: rewrite docs/cli.md's table and the data file "
+                    "from the data file (after a doc edit moved or removed commands)")
     ap.add_argument("--no-write", action="store_true", help="run and report, but write neither the table nor the data")
     a = ap.parse_args(argv)
     data = load_data()
@@ -313,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     here = commit()
     cache = a.cache or tempfile.mkdtemp(prefix="zetagen-docs-cache-")
     for b in blocks():
-        chosen = [c for c in b.commands if not excluded(c) and (pattern is None or pattern.search(c.text))]
+        chosen = [c for c in b.commands if not excluded(c) and not a.table and (pattern is None or pattern.search(c.text))]
         if not chosen:
             continue
         todo = [c for c in b.commands if c in chosen or any(c in needs(b, x) for x in chosen)]

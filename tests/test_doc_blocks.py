@@ -73,11 +73,14 @@ def test_the_needs_of_a_command_are_the_commands_that_wrote_its_folder():
 
 def test_the_measured_table_is_current_and_says_which_rows_were_not_measured():
     """docs/cli.md's block is what the runner writes from generator/runtimes.json, and no row outlives its command."""
-    assert read_block("cli.md", "runtimes") == doc_blocks.table(DATA)
+    stale = "run `python benchmarks/doc_blocks.py --table` (or measure the changed commands with --only)"
+    assert read_block("cli.md", "runtimes") == doc_blocks.table(DATA), stale
     keys = {c.key for b in BLOCKS for c in b.commands}
-    assert set(DATA["commands"]) <= keys, "generator/runtimes.json has rows for commands the docs no longer have"
+    assert set(DATA["commands"]) <= keys, "generator/runtimes.json has rows for commands the docs no longer have: " + stale
     unmeasured = [c for b in BLOCKS for c in b.commands if c.key not in DATA["commands"] and not doc_blocks.excluded(c)]
     assert read_block("cli.md", "runtimes").count("| not measured |") == len(unmeasured)
+    # an edited command loses its row, and so would leave the suite's fast set unseen: only the listed ones may
+    assert {c.key for c in unmeasured} == set(doc_blocks.NOT_MEASURED), "measure: python benchmarks/doc_blocks.py --only ..."
 
 
 @pytest.mark.parametrize("block,commands", FAST, ids=IDS)
