@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import ExactModel
+from .progress import task
 from .quadrature import gauss_legendre
 
 
@@ -209,29 +210,33 @@ def workspace_gram(m: ExactModel) -> np.ndarray:
         gram = np.zeros((p, p))
         block = max(1, (1 << 22) // p)
         sb = is_sin[None, :]
-        for a0 in range(0, p, block):
-            a = slice(a0, min(p, a0 + block))
-            plus = full[code[a, None] + code[None, :] + off]
-            diff = full[code[a, None] + minus[None, :] + off]
-            sa = is_sin[a, None]
-            both_cos, both_sin = plus.real + diff.real, diff.real - plus.real
-            sin_cos, cos_sin = plus.imag + diff.imag, plus.imag - diff.imag
-            gram[a] = 0.5 * np.where(sa, np.where(sb, both_sin, sin_cos), np.where(sb, cos_sin, both_cos))
+        with task("workspace Gram matrix (rows)", total=p) as t:
+            for a0 in range(0, p, block):
+                a = slice(a0, min(p, a0 + block))
+                plus = full[code[a, None] + code[None, :] + off]
+                diff = full[code[a, None] + minus[None, :] + off]
+                sa = is_sin[a, None]
+                both_cos, both_sin = plus.real + diff.real, diff.real - plus.real
+                sin_cos, cos_sin = plus.imag + diff.imag, plus.imag - diff.imag
+                gram[a] = 0.5 * np.where(sa, np.where(sb, both_sin, sin_cos), np.where(sb, cos_sin, both_cos))
+                t.advance(a.stop - a0)
         return _symmetrised(gram)
     gram = np.zeros((p, p))
     block = max(1, (1 << 22) // max(1, p * n))
-    for a0 in range(0, p, block):
-        a = slice(a0, min(p, a0 + block))
-        P = powers[a, None, :] + powers[None, :, :]  # (rows, p, n)
-        part = np.zeros((P.shape[0], p), dtype=complex)
-        for sa, ca_ in ((1, 0), (-1, 1)):
-            for sb, cb in ((1, 0), (-1, 1)):
-                F = sa * freq[a, None, :] + sb * freq[None, :, :]
-                prod = np.ones(F.shape[:2], dtype=complex)
-                for j in range(n):
-                    prod *= table[j, P[:, :, j], F[:, :, j] + fmax]
-                part += c[a, ca_][:, None] * c[:, cb][None, :] * prod
-        gram[a] = part.real
+    with task("workspace Gram matrix (rows)", total=p) as t:
+        for a0 in range(0, p, block):
+            a = slice(a0, min(p, a0 + block))
+            P = powers[a, None, :] + powers[None, :, :]  # (rows, p, n)
+            part = np.zeros((P.shape[0], p), dtype=complex)
+            for sa, ca_ in ((1, 0), (-1, 1)):
+                for sb, cb in ((1, 0), (-1, 1)):
+                    F = sa * freq[a, None, :] + sb * freq[None, :, :]
+                    prod = np.ones(F.shape[:2], dtype=complex)
+                    for j in range(n):
+                        prod *= table[j, P[:, :, j], F[:, :, j] + fmax]
+                    part += c[a, ca_][:, None] * c[:, cb][None, :] * prod
+            gram[a] = part.real
+            t.advance(a.stop - a0)
     return _symmetrised(gram)
 
 

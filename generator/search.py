@@ -33,6 +33,7 @@ import numpy as np
 
 from .basis import evaluate_derivatives, evaluate_rates
 from .model import ExactModel
+from .progress import task
 from .remainder import Jets
 
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
@@ -114,12 +115,15 @@ class _Search:
 
     def both(self, dk: np.ndarray) -> Maxima:
         dk = np.atleast_2d(np.asarray(dk, dtype=float))
+        what = f"search: the largest errors of {len(dk)} coefficients and their bounds ({type(self).__name__})"
         if MEMO <= 0:
-            return self._both(dk)
+            with task(what):
+                return self._both(dk)
         k = _digest(type(self).__name__, self.key, _constants(), dk)
         hit = _MEMO.get(k)
         if hit is None:
-            hit = self._both(dk)
+            with task(what):
+                hit = self._both(dk)
             _MEMO[k] = Maxima(hit.found.copy(), hit.bound.copy())
             while len(_MEMO) > MEMO:
                 _MEMO.popitem(last=False)
@@ -996,13 +1000,15 @@ def _max_over_points(samples: _Samples, dk: np.ndarray, pts: np.ndarray, to_q, d
     keep_i = np.zeros((refine, r), dtype=int)
     floats = samples.step(plan)[1]
     scratch = np.empty(floats) if floats else None  # one buffer for every block
-    for s in range(0, len(pts), 8192):  # merged 8192 points at a time, as ever: ties fall the same way
-        v = samples.errors(plan, s, min(len(pts), s + 8192), scratch)
-        allv = np.vstack([keep_v, v])
-        alli = np.vstack([keep_i, np.arange(s, s + len(v))[:, None].repeat(r, axis=1)])
-        order = np.argsort(-allv, axis=0)[:refine]
-        keep_v = np.take_along_axis(allv, order, axis=0)
-        keep_i = np.take_along_axis(alli, order, axis=0)
+    with task(f"search: {r} errors at {len(pts)} points", total=len(pts)) as t:
+        for s in range(0, len(pts), 8192):  # merged 8192 points at a time, as ever: ties fall the same way
+            v = samples.errors(plan, s, min(len(pts), s + 8192), scratch)
+            allv = np.vstack([keep_v, v])
+            alli = np.vstack([keep_i, np.arange(s, s + len(v))[:, None].repeat(r, axis=1)])
+            order = np.argsort(-allv, axis=0)[:refine]
+            keep_v = np.take_along_axis(allv, order, axis=0)
+            keep_i = np.take_along_axis(alli, order, axis=0)
+            t.advance(len(v))
     best = keep_v[0].clip(min=0.0)
     cols = np.tile(np.arange(r), refine)
     x0 = pts[keep_i.ravel()]

@@ -14,6 +14,7 @@ import numpy as np
 from .. import bounds as eqs
 from ..control.factory import INITIAL_ERROR
 from ..model import ExactModel
+from ..progress import task
 from ..prune import Motion, motion, prune, significance, torque_bound
 
 
@@ -70,8 +71,9 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
     mo = motion(m, trajectory)
     q0 = trajectory.sample(0.0)[0]
     errors = error_set_for("robust" if law == "adaptive" else law, m, gains, q0, qe0, qde0)
-    base = simplify(m, zeta, trajectory, per_coefficient=per_coefficient)
-    sig = significance(m, base.K, mo, errors)
+    with task("pruning: the selection to prune and each term's significance"):
+        base = simplify(m, zeta, trajectory, per_coefficient=per_coefficient)
+        sig = significance(m, base.K, mo, errors)
     out: list[Candidate] = []
     varied = varied_max(base, errors) if law == "robust" else None
 
@@ -94,14 +96,17 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
     # are shared between candidates with the same E_q
     memos: dict = {}
     along: dict = {}
-    for th in thresholds:
-        es = errors
-        if law == "adaptive":
-            es = error_set_for(law, m, gains, q0, qe0, qde0, s=prune(base, float(th), sig, memo=along))
-        add(prune(base, float(th), sig, es, memo=memos.setdefault(es.V_max, {})), float(th), rho_forms, es)
-    for z in paper_zetas:
-        es = errors if law != "adaptive" else error_set_for(law, m, gains, q0, qe0, qde0, s=simplify(m, int(z), trajectory))
-        add(eqs.attach(simplify(m, int(z), trajectory), errors=es), None, ("state",), es)
+    with task("pruning candidates (thresholds, then the paper's ζ)", total=len(thresholds) + len(paper_zetas)) as t:
+        for th in thresholds:
+            es = errors
+            if law == "adaptive":
+                es = error_set_for(law, m, gains, q0, qe0, qde0, s=prune(base, float(th), sig, memo=along))
+            add(prune(base, float(th), sig, es, memo=memos.setdefault(es.V_max, {})), float(th), rho_forms, es)
+            t.advance()
+        for z in paper_zetas:
+            es = errors if law != "adaptive" else error_set_for(law, m, gains, q0, qe0, qde0, s=simplify(m, int(z), trajectory))
+            add(eqs.attach(simplify(m, int(z), trajectory), errors=es), None, ("state",), es)
+            t.advance()
     return mo, out
 
 

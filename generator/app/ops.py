@@ -21,6 +21,7 @@ import numpy as np
 from generator.control import ExactLaw, SimplifiedLaw
 from generator.control.factory import INITIAL_ERROR
 from generator.lowering import build
+from generator.progress import task
 from generator.simplify import sweep
 
 from firmware_sim import realistic
@@ -78,29 +79,35 @@ def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None
 
     top = int(np.count_nonzero(m.K, axis=1).max())
     rows, cache = [], None
-    for s in sweep(m, traj, zetas=zetas):
-        if s.zeta > top and cache is not None:
-            rows.append(dict(cache, zeta=s.zeta))
-            continue
-        law = SimplifiedLaw(s, gains, dc1=dc1)
-        b = build(law)
-        loop = closed_loop(law)
-        rms = loop["rms_error"]
-        row = {"zeta": s.zeta, "form": b.form, "ops": b.program.ops(), "cycles": b.program.cycles(),
-               "largest_bound": float(s.bounds["alpha"].max()), "functions": len(s.used_functions()), **loop}
-        rows.append(row)
-        if s.zeta >= top:
-            cache = row
-        if say:
-            say(f"zeta {s.zeta}: {row['ops']['total']} operations, bound {row['largest_bound']:.3g}, RMS q_e {rms:.4g} rad")
-    st = pipeline.stages(ControllerSpec.create(m.robot, "exact", gains, traj))  # the law `generate --law exact` emits
-    ex, b = st.law, st.built
-    candidates = dict(b.candidates)
-    if all_candidates:
-        other = "christoffel" if ex.coriolis == "slotine-li" else "slotine-li"
-        candidates.update(build(ExactLaw(m, gains, other)).candidates)
-    exact = {"form": b.form, "coriolis": ex.coriolis, "ops": b.program.ops(), "cycles": b.program.cycles(),
-             "candidates": candidates, **closed_loop(ex)}
+    with task("ζ sweep: simplifying every ζ"):
+        simplified = sweep(m, traj, zetas=zetas)
+    with task("ζ sweep: lowering and closed loop", total=len(simplified)) as t:
+        for s in simplified:
+            if s.zeta > top and cache is not None:
+                rows.append(dict(cache, zeta=s.zeta))
+                t.advance()
+                continue
+            law = SimplifiedLaw(s, gains, dc1=dc1)
+            b = build(law)
+            loop = closed_loop(law)
+            rms = loop["rms_error"]
+            row = {"zeta": s.zeta, "form": b.form, "ops": b.program.ops(), "cycles": b.program.cycles(),
+                   "largest_bound": float(s.bounds["alpha"].max()), "functions": len(s.used_functions()), **loop}
+            rows.append(row)
+            if s.zeta >= top:
+                cache = row
+            if say:
+                say(f"zeta {s.zeta}: {row['ops']['total']} operations, bound {row['largest_bound']:.3g}, RMS q_e {rms:.4g} rad")
+            t.advance()
+    with task("ζ sweep: the exact law and its closed loop"):
+        st = pipeline.stages(ControllerSpec.create(m.robot, "exact", gains, traj))  # the law `generate --law exact` emits
+        ex, b = st.law, st.built
+        candidates = dict(b.candidates)
+        if all_candidates:
+            other = "christoffel" if ex.coriolis == "slotine-li" else "slotine-li"
+            candidates.update(build(ExactLaw(m, gains, other)).candidates)
+        exact = {"form": b.form, "coriolis": ex.coriolis, "ops": b.program.ops(), "cycles": b.program.cycles(),
+                 "candidates": candidates, **closed_loop(ex)}
     return {"robot": m.robot.name, "trajectory": traj.name, "dt": gains.dt, "t_final": t_final, "rows": rows, "exact": exact,
             "loop": "ideal" if imp is None else "realistic",
             "imperfections": None if imp is None else {k: getattr(imp.at(gains.dt), k) for k in imp.__dataclass_fields__}}

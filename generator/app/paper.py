@@ -22,6 +22,7 @@ import numpy as np
 import generator
 from generator.control import make_gains
 from generator.control.factory import INITIAL_ERROR, default_zeta
+from generator.progress import task
 
 from firmware_sim import plots
 from firmware_sim.plant import PLANT_STEP, Plant
@@ -102,17 +103,19 @@ def _period(out: Path, tag: str, m, traj, gains_kw: dict, Ts: float, t_final: fl
             eps = boundary_layer_for(m, g, traj, name, payload, zeta)
             if eps is not None:  # else no width in LAYERS keeps the sampled loop stable
                 cases.append((name, payload, eps))
-    for name, payload, eps in cases:
-        law = _law(name, m, g, traj, zeta, eps)
-        c = check(Plant(m, payload), law, traj, Ts, points=21)
-        cl, summ = run(name, m, g, traj, t_final, zeta=zeta, payload=payload, qe0=INITIAL_ERROR, h=PLANT_STEP, law=law)
-        key = f"{name}@{payload:g}" + ("" if eps is None else f"+bl{eps:g}")
-        runs[key] = cl
-        row = summ.row()
-        row.update({"run": key, "boundary_layer": eps, "spectral_radius": c.spectral_radius, "slow": c.slow,
-                    "fast": c.fast, "decay_rate": decay_rate(cl), "estimate_error_left": estimate_error_left(law, cl, payload)})
-        rows.append(row)
-        _write_csv(out / f"{tag}_{key.replace('@', '_').replace('+', '_')}.csv", cl)
+    with task(f"paper: the runs at T_s = {_ms(Ts)} ({tag})", total=len(cases)) as t:
+        for name, payload, eps in cases:
+            law = _law(name, m, g, traj, zeta, eps)
+            c = check(Plant(m, payload), law, traj, Ts, points=21)
+            cl, summ = run(name, m, g, traj, t_final, zeta=zeta, payload=payload, qe0=INITIAL_ERROR, h=PLANT_STEP, law=law)
+            key = f"{name}@{payload:g}" + ("" if eps is None else f"+bl{eps:g}")
+            runs[key] = cl
+            row = summ.row()
+            row.update({"run": key, "boundary_layer": eps, "spectral_radius": c.spectral_radius, "slow": c.slow,
+                        "fast": c.fast, "decay_rate": decay_rate(cl), "estimate_error_left": estimate_error_left(law, cl, payload)})
+            rows.append(row)
+            _write_csv(out / f"{tag}_{key.replace('@', '_').replace('+', '_')}.csv", cl)
+            t.advance()
     label = f"T_s = {_ms(Ts)}" + {"stable": " (largest stable)", "fine": " (fine sampling)", "fast": ", P_12 = 4I"}.get(tag.rstrip("0123456789.ms"), "")
     figs = {}
     ex, si, ro, ad = runs["exact@1"], runs["simplified@1"], runs["robust@1.2"], runs["adaptive@1.2"]
@@ -287,11 +290,15 @@ def reproduce(out: Path, t_final: float = 25.0, zeta: int | None = None) -> dict
 
     with staged(out, replace=True) as tmp:
         limits = {}
-        for gains_name, gkw in (("paper", paper_gains), ("fast", fast_gains)):
-            g = make_gains(m.n, dt=PAPER_TS, **gkw)
-            # every run of the table, so that "largest stable" holds for the 0.8x runs too
-            limits[gains_name] = {f"{name}@{pl:g}": stability_limit(Plant(m, pl), _law(name, m, g, traj, zeta), traj, points=11)
-                                  for name, pl in FIGURE_LAWS + TABLE_EXTRA}
+        table = FIGURE_LAWS + TABLE_EXTRA
+        with task("paper: the largest stable T_s of every run", total=2 * len(table)) as t:
+            for gains_name, gkw in (("paper", paper_gains), ("fast", fast_gains)):
+                g = make_gains(m.n, dt=PAPER_TS, **gkw)
+                limits[gains_name] = {}
+                # every run of the table, so that "largest stable" holds for the 0.8x runs too
+                for name, pl in table:
+                    limits[gains_name][f"{name}@{pl:g}"] = stability_limit(Plant(m, pl), _law(name, m, g, traj, zeta), traj, points=11)
+                    t.advance()
         periods = [_period(tmp, "ts10ms", m, traj, paper_gains, PAPER_TS, t_final, zeta)]
         stable = math.floor(min(limits["paper"].values()) * 1e3) / 1e3
         if stable < PAPER_TS and stable > 0:

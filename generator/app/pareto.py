@@ -24,6 +24,7 @@ import numpy as np
 from generator.control import ExactLaw
 from generator.control.factory import INITIAL_ERROR
 from generator.lowering import cheapest_exact
+from generator.progress import task
 from generator.app.front import candidates, front
 from generator.app.ops import loop_figures
 
@@ -65,14 +66,17 @@ def pareto(m, trajectory, gains, law: str = "robust", zeta: int | None = None, q
         b = loop_figures(m, lw, trajectory, gains, float(trajectory.tf), 0.0, imp)
         return a["rms_error"], b["rms_error"], a["chattering"]
 
-    for c in cands:
-        c.rms, c.rms_from_rest, c.chattering = runs(c.law)
-        if say:
-            say(f"{c.ops['total']} operations: RMS q_e {c.rms:.4g} rad from {qe0:g} rad, {c.rms_from_rest:.3g} rad from rest")
-    exact_law, built = cheapest_exact(m, gains)
-    e_rms, _, e_tv = runs(exact_law)
-    exact = {"ops": dict(built.program.ops(), cycles=built.program.cycles()), "form": built.form,
-             "rms": e_rms, "rms_from_rest": runs(ExactLaw(m, gains, exact_law.coriolis))[1], "chattering": e_tv}
+    with task("Pareto front: closed loops per candidate", total=len(cands)) as t:
+        for c in cands:
+            c.rms, c.rms_from_rest, c.chattering = runs(c.law)
+            if say:
+                say(f"{c.ops['total']} operations: RMS q_e {c.rms:.4g} rad from {qe0:g} rad, {c.rms_from_rest:.3g} rad from rest")
+            t.advance()
+    with task("Pareto front: the exact law and its closed loops"):
+        exact_law, built = cheapest_exact(m, gains)
+        e_rms, _, e_tv = runs(exact_law)
+        exact = {"ops": dict(built.program.ops(), cycles=built.program.cycles()), "form": built.form,
+                 "rms": e_rms, "rms_from_rest": runs(ExactLaw(m, gains, exact_law.coriolis))[1], "chattering": e_tv}
     return {"robot": m.robot.name, "trajectory": trajectory.name, "law": law, "dt": gains.dt, "qe0": qe0,
             "peak": mo.peak, "candidates": cands, "front_bound": front(cands, "relative_bound"),
             "front_rms": front(cands, "rms_from_rest"), "exact": exact, "loop": "ideal" if imp is None else "realistic"}

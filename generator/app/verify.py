@@ -34,6 +34,7 @@ Checks:
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -58,6 +59,7 @@ from generator.control.factory import INITIAL_ERROR
 from generator.emit import report_text
 from generator.package import readme
 from generator.drive import ClampedLaw, clamp, clamped
+from generator.progress import task
 
 from firmware_sim.cbuild import STRICT, CController
 from firmware_sim.loop import simulate
@@ -112,6 +114,20 @@ class Check:
 
     def as_dict(self) -> dict:
         return {"name": self.name, "outcome": self.outcome, "detail": self.detail, "missing": self.missing}
+
+
+def announced(name: str):
+    """A check function that reports itself (`generator.progress`) as the step "check: name" while it runs, so
+    the terminal shows each check as it starts and ends; without a reporter, only the call."""
+    def wrap(fn):
+        @functools.wraps(fn)
+        def run(*args, **kwargs):
+            with task(f"check: {name}", total=1, announce=True) as t:
+                out = fn(*args, **kwargs)
+                t.advance()
+            return out
+        return run
+    return wrap
 
 
 def not_run(name: str, tool: str, why: str | None = None) -> Check:
@@ -192,6 +208,7 @@ def _run(cmd: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
 
 
+@announced('compilers')
 def check_compilers(d: Path, prefix: str, scalar: str = "double") -> list[Check]:
     """The strict gcc and clang compiles, and the Cortex-M build with its symbol checks (no allocator; for fixed
     point, no floating-point runtime): each check is in the list whether it ran or not."""
@@ -267,6 +284,7 @@ def _first_error(r: subprocess.CompletedProcess) -> str:
     return (bad or lines or ["?"])[0].strip()[:200]
 
 
+@announced('make and cmake builds')
 def check_build_scripts(d: Path, prefix: str) -> list[Check]:
     """The shipped P.mk and P.cmake used as their comments say: a user's Makefile (`include P.mk`, the SRCS,
     CFLAGS and LDLIBS it gives) and a user's CMakeLists.txt (`include(P.cmake)`, `target_link_libraries`) build
@@ -311,6 +329,7 @@ def check_build_scripts(d: Path, prefix: str) -> list[Check]:
     return out
 
 
+@announced('misra')
 def check_misra(d: Path, prefix: str) -> Check:
     """cppcheck's misra addon on P.c with P.h: no finding outside the rules `misra.EXCLUDED` names in that file."""
     from firmware_sim import misra
@@ -337,6 +356,7 @@ def as_the_c(c: CController, law, m):
     return clamped(law, m.robot) if c.clamps and not isinstance(law, ClampedLaw) else law
 
 
+@announced('torques')
 def check_torques(c: CController, law, traj, m, scalar: str, rng: np.random.Generator, program=None) -> Check:
     """C against Python at trajectory points (with errors added) and 1000 random states.
 
@@ -399,6 +419,7 @@ def _loop_trajectory(m, traj):
     return None
 
 
+@announced('sampled loop')
 def check_sampled(law, traj, m) -> Check:
     """The linearised sampled-data check of the law at its T_s (firmware_sim.sampled)."""
     from firmware_sim.sampled import check
@@ -411,6 +432,7 @@ def check_sampled(law, traj, m) -> Check:
                  f"slow mode {v.slow:.3g} 1/s, fast mode {v.fast:.3g} 1/s")
 
 
+@announced('closed loop')
 def check_closed_loop(c: CController, law, traj, m, scalar: str, trig: str = "libm") -> Check:
     law = as_the_c(c, law, m)
     traj = _loop_trajectory(m, traj)
@@ -445,6 +467,7 @@ def start_sanitizers(d: Path) -> subprocess.Popen | Check:
     return subprocess.Popen([sys.executable, "-c", code, str(d)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+@announced('sanitizers')
 def end_sanitizers(proc: subprocess.Popen | Check) -> Check:
     if isinstance(proc, Check):
         return proc
@@ -493,6 +516,7 @@ def op_count_applies(report: dict) -> str | None:
     return None
 
 
+@announced('operation count')
 def check_op_count(d: Path, report: dict) -> Check:
     """The instrumented build's executed counts against report.json's (only where `op_count_applies` is None)."""
     why = op_count_applies(report)
@@ -581,6 +605,7 @@ def verify(directory: str | Path, target: str | None = None, plant: str = "rk4",
         pool.shutdown(wait=True)
 
 
+@announced('regenerate')
 def regenerated(report: dict):
     """The law, model and trajectory of report.json's spec and the files they generate: what "regenerate" compares.
     `pipeline.build` of `ControllerSpec.from_report` (fresh: the model from the robot file), with report.json's
@@ -610,7 +635,8 @@ def _checks(report: dict, d: Path, prefix: str, scalar: str, plant: str = "rk4")
     if shutil.which("gcc") is None:  # cffi builds the host controller with the C compiler Python was built with, gcc
         return checks + [not_run(name, "gcc") for name in ["host build", *host]] + [check_sampled(law, traj, m)]
     try:
-        c = CController(d, prefix, scalar)
+        with task("check: host build", total=1, announce=True):
+            c = CController(d, prefix, scalar)
     except Exception as e:  # code that does not build: report it, do not crash
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         return (checks + [Check("host build", False, f"cffi could not build the controller: {first}")]
@@ -643,6 +669,7 @@ def _plant_checks(plant: str, c: CController, law, traj, m, scalar: str, trig: s
     return [check_mujoco_loop(c, law, traj, m, scalar, trig)]
 
 
+@announced('model')
 def check_model(report: dict, m) -> Check:
     """The decomposition the C was printed from (report.json's "model", `cache.fingerprint`) is the one built
     afresh from the robot file, which every other check compares against. A cache entry that differs from the
@@ -668,6 +695,7 @@ def _envelope(report: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return {k: (np.array(lo), np.array(hi)) for k, (lo, hi) in report["fixed"]["envelope"].items()}
 
 
+@announced('torques (fixed point)')
 def check_fixed_torques(c: CController, law, prog, report: dict, rng: np.random.Generator, count: int = 1000) -> Check:
     """Fixed point against the double law at random states of the envelope: |difference| <= the generator's
     bound on every joint (where no sign argument is within its error of zero), and no saturation."""
@@ -707,6 +735,7 @@ def _double_loops(law, traj, m) -> dict:
     return {s: simulate(Plant(m, s), law.step, traj, float(traj.tf), g.dt, h, INITIAL_ERROR, state=law.initial_state()) for s in PAYLOADS}
 
 
+@announced('fixed-point ranges')
 def check_fixed_ranges(law, prog, doubles: dict, report: dict) -> Check:
     """The range analysis against what the closed loop shows: every temporary, at every sample of the double law's
     loops at payloads 0.8, 1 and 1.2, lies in its analysed interval (and every input in the envelope)."""
@@ -733,6 +762,7 @@ def check_fixed_ranges(law, prog, doubles: dict, report: dict) -> Check:
                  f"used {used:.2g}); inputs outside the envelope at {outside} samples")
 
 
+@announced('closed loop (fixed point)')
 def check_fixed_loop(c: CController, law, traj, m, doubles: dict) -> Check:
     """The fixed-point controller in closed loop at payloads 0.8, 1 and 1.2: RMS |q_e| within 10 % of the
     double law's (`doubles`, from `_double_loops`), and no saturation."""
@@ -752,6 +782,7 @@ def check_fixed_loop(c: CController, law, traj, m, doubles: dict) -> Check:
                  f"(worst {100 * worst:.2g} % apart, limit 10 %); saturated in {sat} runs")
 
 
+@announced('firmware on the emulator')
 def check_firmware(report: dict, d: Path, target: str) -> list[Check]:
     """The controller as firmware on the emulated target: its build (size, stack), the closed loop across the
     emulator boundary against the host build of the same C, and the instructions of one step. Each of the three
@@ -850,6 +881,7 @@ def table(checks: list[Check]) -> str:
     return "\n".join(rows)
 
 
+@announced('mujoco loop')
 def check_mujoco_loop(c, law, traj, m, scalar: str, trig: str = "libm") -> Check:
     """`verify --plant mujoco`: the compiled controller `c` in closed loop from 0.2 rad error along `traj`, against
     MuJoCo and against the RK4 plant; a Check named "mujoco loop".
@@ -888,6 +920,7 @@ def check_mujoco_loop(c, law, traj, m, scalar: str, trig: str = "libm") -> Check
                  f"{rms(mj):.4g} vs {rms(a):.4g} rad (MuJoCo {TIMESTEP:g} s RK4 steps, {t_final:g} s)")
 
 
+@announced('reference')
 def check_reference(c, traj, report: dict) -> Check:
     """The "reference" check (a controller generated with --reference): `refcheck.compare` within `refcheck.tolerance`
     everywhere."""
@@ -906,6 +939,7 @@ def check_reference(c, traj, report: dict) -> Check:
     return Check("reference", ok, detail)
 
 
+@announced('realistic loop')
 def check_realistic(report_json: dict, directory, imp=None, tolerance: float | None = None) -> Check:
     """The "realistic loop" check: the compiled controller on the realistic loop (`firmware_sim.realistic`, the
     `Imperfections` imp; default: the defaults), its tracking within `tolerance` (default realistic_report.TOLERANCE)
@@ -947,6 +981,7 @@ def check_realistic(report_json: dict, directory, imp=None, tolerance: float | N
 REALISTIC_C_TOLERANCE = {"double": 1e-9, "float": 1e-2}
 
 
+@announced('realistic C')
 def check_realistic_c(c: CController, m, traj, report: dict) -> Check:
     """The "realistic C" check (a controller generated with --velocity-filter): the realistic loop (the default
     imperfections, its filter the C's) run twice with the compiled controller: the C given the encoder's q alone

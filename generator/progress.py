@@ -1,0 +1,153 @@
+"""Progress of the long steps, reported without knowing who (if anyone) watches.
+
+Library code marks a step with `with task("workspace Gram matrix", total=N) as t: ... t.advance()`; what
+happens then is the installed reporter's business. None is installed by default (library use, the tests): a
+task then costs one attribute look-up per advance. The CLI installs one (`installed`): `RichReporter` on a
+terminal (a bar with counts and ETA per step, `announce`d steps printed as they start and end) or
+`JsonReporter` for --json (one JSON object per event on stderr, stdout keeps the command's result).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from contextlib import contextmanager
+from typing import IO, Iterator, Protocol
+
+
+class Reporter(Protocol):
+    """Receives the events of every task; `done` counts units advanced so far, `total` is None when unknown."""
+
+    def start(self, t: "Task") -> None: ...
+
+    def advance(self, t: "Task") -> None: ...
+
+    def end(self, t: "Task", ok: bool) -> None: ...
+
+
+_state: dict[str, Reporter | None] = {"reporter": None}
+
+
+class Task:
+    """One step in progress: `name`, `done` units of `total` (None: unknown), `announce`d or not."""
+
+    __slots__ = ("name", "total", "done", "announce", "started", "_reporter", "handle")
+
+    def __init__(self, name: str, total: int | None, announce: bool, reporter: Reporter | None):
+        self.name, self.total, self.done, self.announce = name, total, 0, announce
+        self.started = time.monotonic()
+        self._reporter = reporter
+        self.handle = None  # the reporter's own (rich's task id)
+
+    def advance(self, k: int = 1) -> None:
+        """k more units done."""
+        self.done += k
+        if self._reporter is not None:
+            self._reporter.advance(self)
+
+
+@contextmanager
+def task(name: str, total: int | None = None, announce: bool = False) -> Iterator[Task]:
+    """A step of `total` units (None: unknown) named `name`; `announce`: a step a person wants named as it starts
+    and ends (each `verify` check), not only a bar. The end event is sent on every way out; an exception
+    (KeyboardInterrupt included) goes on after it."""
+    rep = _state["reporter"]
+    t = Task(name, None if total is None else int(total), announce, rep)
+    if rep is None:
+        yield t
+        return
+    rep.start(t)
+    ok = False
+    try:
+        yield t
+        ok = True
+    finally:
+        rep.end(t, ok)
+
+
+def track(items, name: str, total: int | None = None):
+    """The items of an iterable, one advance each (total: len(items) where it has one)."""
+    if total is None and hasattr(items, "__len__"):
+        total = len(items)
+    with task(name, total) as t:
+        for x in items:
+            yield x
+            t.advance()
+
+
+@contextmanager
+def installed(reporter: Reporter | None) -> Iterator[None]:
+    """`reporter` receives every task's events inside the block (None: none does); the previous one after it."""
+    before = _state["reporter"]
+    _state["reporter"] = reporter
+    try:
+        yield
+    finally:
+        _state["reporter"] = before
+        close = getattr(reporter, "close", None)
+        if close is not None:
+            close()
+
+
+class JsonReporter:
+    """One JSON object a line per event on `stream` (stderr): {"event": "start"|"advance"|"end", "task", "done",
+    "total"}; an end that an exception cut short has "ok": false."""
+
+    def __init__(self, stream: IO[str] | None = None):
+        self.stream = stream
+
+    def _emit(self, event: str, t: Task, **extra) -> None:
+        s = self.stream if self.stream is not None else sys.stderr
+        s.write(json.dumps({"event": event, "task": t.name, "done": t.done, "total": t.total, **extra}) + "\n")
+        s.flush()
+
+    def start(self, t: Task) -> None:
+        self._emit("start", t)
+
+    def advance(self, t: Task) -> None:
+        self._emit("advance", t)
+
+    def end(self, t: Task, ok: bool) -> None:
+        self._emit("end", t, **({} if ok else {"ok": False}))
+
+
+class RichReporter:
+    """rich's progress bars on stderr: description, bar, done/total, elapsed, ETA; an announced step is a line
+    when it starts and one when it ends (with its time). The display starts with the first task."""
+
+    def __init__(self):
+        from rich.console import Console
+
+        self.console = Console(stderr=True)
+        self.progress = None
+
+    def _bars(self):
+        if self.progress is None:
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn,
+                                       TimeElapsedColumn, TimeRemainingColumn)
+
+            self.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=self.console,
+                                     transient=True)
+            self.progress.start()
+        return self.progress
+
+    def start(self, t: Task) -> None:
+        bars = self._bars()
+        if t.announce:
+            bars.console.print(f"[dim]…[/dim] {t.name}", highlight=False)
+        t.handle = bars.add_task(t.name, total=t.total)
+
+    def advance(self, t: Task) -> None:
+        self.progress.update(t.handle, completed=t.done)
+
+    def end(self, t: Task, ok: bool) -> None:
+        self.progress.remove_task(t.handle)
+        if t.announce:
+            mark = "done" if ok else "stopped"
+            self.progress.console.print(f"[dim]{mark}[/dim] {t.name} ({time.monotonic() - t.started:.1f} s)", highlight=False)
+
+    def close(self) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+            self.progress = None
