@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -509,6 +510,9 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
+QUIET = "no progress display (already none when stderr is not a terminal)"
+
+
 def parser() -> argparse.ArgumentParser:
     from .control import registry  # the law lists are the registry's, read when the parser is built
     p = _Parser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
@@ -531,6 +535,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--payload", metavar="LOW,HIGH", help="last-link mass scales, e.g. 0.8,1.2: adds the Eq. 44 bounds")
     s.add_argument("--friction-uncertainty", metavar="F", default="0", help="relative uncertainty of B for Delta B (default 0)")
     s.add_argument("--json", action="store_true", help="print the same as JSON")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_simplify)
     s = sub.add_parser("simulate", help="run a control law in closed loop against the simulated plant")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -551,6 +556,7 @@ def parser() -> argparse.ArgumentParser:
     from firmware_sim.realistic_report import add_arguments
 
     add_arguments(s)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_simulate)
     s = sub.add_parser("gains", help="gains designed for a sample period and settling time, checked on the sampled loop")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -600,6 +606,7 @@ def parser() -> argparse.ArgumentParser:
                    "estimates qd: the backward difference through a first-order filter at HZ, or `none` for the raw "
                    "difference (default: off, the caller passes qd to P_step)")
     s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_generate)
     s = sub.add_parser("pareto", help="operations per step against certified bound and tracking: the pruned controllers' front")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -614,6 +621,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")
     s.add_argument("--out", default="zetagen-pareto", help="folder for pareto.md, pareto.json, pareto.png (default ./zetagen-pareto)")
     add_arguments(s, margins_flag=False)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_pareto)
     s = sub.add_parser("ops", help="operations per step, bound and tracking for every zeta")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -625,6 +633,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--json", action="store_true", help="print the sweep as JSON")
     add_arguments(s, margins_flag=False)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_ops)
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
@@ -634,6 +643,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--allow-missing", metavar="TOOL,...", help="TOOL is one of gcc, clang, g++, libasan, arm-none-eabi-gcc, "
                    "qemu-system-arm, make, cmake, cppcheck, trajectory; the checks that did not run for want of these do not fail the exit "
                    "status (they are still named as not checked)")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_demo)
     s = sub.add_parser("import-urdf", help="the serial chain between two links of a URDF, as a robot TOML file")
     s.add_argument("file", help="a URDF file")
@@ -662,27 +672,66 @@ def parser() -> argparse.ArgumentParser:
                    "plant's (default rk4: that plant only)")
     s.add_argument("--json", action="store_true", help="print the checks and their outcomes as JSON")
     add_arguments(s, margins_flag=False)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_verify)
     s = sub.add_parser("paper", help="reproduce the paper's Section 4: figures, data and the table of claims")
     s.add_argument("--out", default="paper", help="folder for the figures and data (replaced; default ./paper)")
     s.add_argument("--doc", help="also write the Markdown report here, linking the figures (e.g. docs/paper-reproduction.md)")
     s.add_argument("--t-final", type=float, default=25.0, help="seconds per run (default 25)")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_paper)
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a timeout's kill, a service stop), raised where the signal lands so that every `finally` and
+    context manager on the way out runs (generator.outputs removes its staging folders), as for Ctrl-C."""
+
+
+def _terminated(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM during the clean-up does not cut it short
+    raise Terminated()
+
+
+def reporter_for(args: argparse.Namespace):
+    """The progress reporter a command's flags and stderr ask for: none with --quiet or when stderr is not a
+    terminal (the output is then what it was without progress), JSON lines on stderr with --json, else rich's bars."""
+    from . import progress
+
+    if getattr(args, "quiet", False):
+        return None
+    if getattr(args, "json", False):
+        return progress.JsonReporter()
+    if sys.stderr.isatty():
+        return progress.RichReporter()
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
+    import threading
+
+    from . import progress
+
     args = parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()  # signal handlers are the main thread's only
+    before = signal.signal(signal.SIGTERM, _terminated) if main_thread else None
     try:
-        code = args.run(args)
+        with progress.installed(reporter_for(args)):
+            code = args.run(args)
     except InputError as e:
         print(f"zetagen: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `zetagen inspect puma560 | head`
         return 0
+    except Terminated:  # the shell's convention: 128 + the signal's number
+        print("zetagen: terminated (no output is left half-written)", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:  # what was being written is already removed (generator.outputs)
         print("zetagen: interrupted (no output is left half-written)", file=sys.stderr)
-        return 130
+        return 128 + signal.SIGINT
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
     return int(code or 0)
 
 

@@ -5,14 +5,19 @@ A command that writes a folder (`generate`, `demo`, `paper`, `pareto`, `simulate
 temporary folder beside the target (`staged`) and moves it into place at the end: a new folder by one rename,
 into an existing one file by file (`os.replace`, so each file is the old one or the new one, never part of
 one). A command that writes one file (`import-urdf --out`, `paper --doc`) writes a temporary file beside it
-and renames it (`write_file`). The temporary is removed on every path out, an exception or Ctrl-C included.
+and renames it (`write_file`). The temporary is removed on every path out, an exception or Ctrl-C included
+(and SIGTERM, which the CLI turns into the same exception). Only SIGKILL (or a power cut) leaves one: its name
+carries the process id (`.NAME.zetagen-PID-XXXX`), so the next run into the same output removes it once that
+process is gone (`clear_stale`), with a one-line note, and leaves alone one whose process still runs.
 What the file system refuses (a path under a file, a read-only folder, a full disk) is an InputError naming
 the option and the path, so the CLI prints one line and exits 2.
 """
 from __future__ import annotations
 
 import os
+import re
 import shutil
+import sys
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -41,7 +46,8 @@ def _parent_ok(field: str, path: Path, kind: str) -> None:
 
 def check_dir(path: str | os.PathLike | None, field: str = "--out") -> Path:
     """An output folder, checked before any work: a non-empty path that is a writable folder, or does not exist
-    and has a writable folder as its parent (it is created; missing parents are not, so a typo is caught)."""
+    and has a writable folder as its parent (it is created; missing parents are not, so a typo is caught).
+    What a killed run left beside it goes (`clear_stale`)."""
     if path is None or str(path).strip() == "":
         raise InputError(_SOURCE, field, "" if path is None else str(path), "a folder to write into (not empty)")
     p = Path(path)
@@ -50,8 +56,10 @@ def check_dir(path: str | os.PathLike | None, field: str = "--out") -> Path:
             raise InputError(_SOURCE, field, str(p), "a folder (this is an existing file)")
         if not os.access(p, os.W_OK | os.X_OK):
             raise InputError(_SOURCE, field, str(p), "a folder zetagen may write (it is read-only)")
+        clear_stale(p)
         return p
     _parent_ok(field, p, "a folder")
+    clear_stale(p)
     return p
 
 
@@ -63,14 +71,72 @@ def check_file(path: str | os.PathLike | None, field: str = "--out") -> Path:
     if p.is_dir():
         raise InputError(_SOURCE, field, str(p), "a file (this is an existing folder)")
     _parent_ok(field, p, "a file")
+    clear_stale(p)
     return p
+
+
+def _alive(pid: int) -> bool:
+    """Whether process `pid` runs (on this machine); on Windows, where os.kill(pid, 0) would end it, always True."""
+    if os.name == "nt":
+        return True
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _staging_prefix(out: Path, kind: str = "zetagen") -> str:
+    return f".{out.absolute().name}.{kind}-{os.getpid()}-"
+
+
+def clear_stale(path: str | os.PathLike, note=None) -> list[Path]:
+    """Remove what a killed run left beside the output `path`: staging folders and temporary files named
+    `.NAME.zetagen-PID-...` (and the `.NAME.old-PID-...` a replace moves the old folder into) whose process PID is
+    gone, and those of zetagen before the names carried a PID (`.NAME.zetagen-XXXXXXXX`). An old folder set aside
+    by a replace that was killed before the new one moved in goes back to `path` when `path` is missing. `note`
+    gets one line per removal (default: printed on stderr). Returns what was removed or restored."""
+    out = Path(path).absolute()
+    parent, name = out.parent, out.name
+    if note is None:
+        def note(line: str) -> None:
+            print(line, file=sys.stderr)
+    done = []
+    pattern = re.compile(rf"\.{re.escape(name)}\.(zetagen|old)-(?:(\d+)-)?.+")
+    try:
+        entries = sorted(parent.iterdir())
+    except OSError:
+        return done
+    for p in entries:
+        m = pattern.fullmatch(p.name)
+        if m is None or (m.group(2) is not None and _alive(int(m.group(2)))):
+            continue
+        kept = p / "d"
+        if m.group(1) == "old" and kept.is_dir() and not os.path.lexists(out):
+            try:
+                os.rename(kept, out)
+                note(f"zetagen: restored {out.name} from {p.name}, set aside by an interrupted run that replaced it")
+            except OSError:
+                pass
+        try:
+            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+        except OSError:
+            continue
+        note(f"zetagen: removed {p.name} beside {out.name}, left by an interrupted run"
+             + ("" if m.group(2) is None else f" (process {m.group(2)})"))
+        done.append(p)
+    return done
 
 
 def write_file(path: str | os.PathLike, text: str, field: str = "--out") -> Path:
     """Write `text` to `path` by a temporary file beside it and a rename: the file is the old or the new one."""
     p = check_file(path, field)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.zetagen-", suffix=".tmp", dir=p.absolute().parent)
+        fd, tmp = tempfile.mkstemp(prefix=_staging_prefix(p), suffix=".tmp", dir=p.absolute().parent)
     except OSError as e:
         raise _refused(field, p, e) from None
     try:
@@ -93,14 +159,14 @@ def staged(path: str | os.PathLike, field: str = "--out", replace: bool = False)
     out = check_dir(path, field)
     parent = out.absolute().parent
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.absolute().name}.zetagen-", dir=parent))
+        tmp = Path(tempfile.mkdtemp(prefix=_staging_prefix(out), dir=parent))
     except OSError as e:
         raise _refused(field, out, e) from None
     try:
         yield tmp
         try:
             if replace and out.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{out.absolute().name}.old-", dir=parent))
+                old = Path(tempfile.mkdtemp(prefix=_staging_prefix(out, "old"), dir=parent))
                 try:
                     os.rename(out, old / "d")
                     try:

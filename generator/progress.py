@@ -111,6 +111,13 @@ class JsonReporter:
         self._emit("end", t, **({} if ok else {"ok": False}))
 
 
+def _isatty(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
 class RichReporter:
     """rich's progress bars on stderr: description, bar, done/total, elapsed, ETA; an announced step is a line
     when it starts and one when it ends (with its time). The display starts with the first task."""
@@ -128,7 +135,10 @@ class RichReporter:
 
             self.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=self.console,
-                                     transient=True)
+                                     transient=True, redirect_stderr=True,
+                                     # the command's result stays on stdout when that is a file or a pipe; on the
+                                     # terminal too, it goes above the bars (through rich) instead of through them
+                                     redirect_stdout=_isatty(sys.stdout))
             self.progress.start()
         return self.progress
 

@@ -17,8 +17,8 @@ from firmware_sim.plant import Plant
 from firmware_sim.sampled import check
 
 from ..control.factory import tube_note
-from ..emit import write
 from ..errors import InputError
+from ..outputs import staged
 from . import pipeline
 from .pipeline import Build
 from .spec import ControllerSpec
@@ -135,18 +135,26 @@ def generate(spec: ControllerSpec, out: str | Path, force: bool = False, say=pri
     force), and write its files into `out`: refused when `out` holds another controller (`occupant`) unless
     overwrite, which then removes that controller's generated files. `say` gets the progress and warning lines."""
     replaced = check_out(out, spec, overwrite)  # before the minutes of work, not after
-    b = pipeline.build(spec, say=say)
-    if b.trajectory is not None:
-        note = tube_note(b.law, b.trajectory, b.spec.initial_error)
-        if note:  # the bounds still hold over that tube; the user should know how wide it is
-            say(f"zetagen: warning: {note}")
-        verdict = check(Plant(b.model), b.law, b.trajectory, b.spec.dt)
-        say(verdict.summary())
-        if not verdict.stable and not force:
-            raise InputError(spec.source, "--dt", b.spec.dt, f"a sampling period the loop is stable at (spectral radius "
-                             f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
+    # staged from the start, as paper and demo: the folder beside --out that an interruption removes (and the next
+    # run, after a SIGKILL) is there while the work runs, and nothing reaches --out before it is all done
+    with staged(out) as work:
+        b = pipeline.build(spec, say=say)
+        if b.trajectory is not None:
+            note = tube_note(b.law, b.trajectory, b.spec.initial_error)
+            if note:  # the bounds still hold over that tube; the user should know how wide it is
+                say(f"zetagen: warning: {note}")
+            verdict = check(Plant(b.model), b.law, b.trajectory, b.spec.dt)
+            say(verdict.summary())
+            if not verdict.stable and not force:
+                raise InputError(spec.source, "--dt", b.spec.dt, f"a sampling period the loop is stable at (spectral radius "
+                                 f"{verdict.spectral_radius:.3f} > 1; use a smaller --dt, other gains, or --force)")
+        for name, text in b.generated.files.items():  # emit.write's loop, into the folder already staged
+            try:
+                (work / name).write_text(text, encoding="utf-8")
+            except OSError as e:
+                raise InputError("command line", "--out", str(out), f"a folder zetagen can write ({e.strerror})") from None
+    paths = [Path(out) / name for name in b.generated.files]
     stale = [n for n in replaced if n not in b.generated.files]
-    paths = write(b.generated, out)
     for name in stale:  # the old controller's files the new one did not replace: gone, so the two cannot mix
         try:
             os.unlink(Path(out) / name)
