@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from typing import IO, Iterator, Protocol
@@ -91,15 +92,19 @@ def installed(reporter: Reporter | None) -> Iterator[None]:
 
 class JsonReporter:
     """One JSON object a line per event on `stream` (stderr): {"event": "start"|"advance"|"end", "task", "done",
-    "total"}; an end that an exception cut short has "ok": false."""
+    "total"}; an end that an exception cut short has "ok": false. Lines from several threads (verify's build
+    scripts run beside its other checks) stay whole."""
 
     def __init__(self, stream: IO[str] | None = None):
         self.stream = stream
+        self.lock = threading.Lock()
 
     def _emit(self, event: str, t: Task, **extra) -> None:
-        s = self.stream if self.stream is not None else sys.stderr
-        s.write(json.dumps({"event": event, "task": t.name, "done": t.done, "total": t.total, **extra}) + "\n")
-        s.flush()
+        line = json.dumps({"event": event, "task": t.name, "done": t.done, "total": t.total, **extra}) + "\n"
+        with self.lock:
+            s = self.stream if self.stream is not None else sys.stderr
+            s.write(line)
+            s.flush()
 
     def start(self, t: Task) -> None:
         self._emit("start", t)
@@ -120,13 +125,15 @@ def _isatty(stream) -> bool:
 
 class RichReporter:
     """rich's progress bars on stderr: description, bar, done/total, elapsed, ETA; an announced step is a line
-    when it starts and one when it ends (with its time). The display starts with the first task."""
+    when it starts and one when it ends (with its time). The display is there while a task is (transient: the
+    bars go when their steps end, the announced lines stay). Safe from several threads (one lock)."""
 
     def __init__(self):
         from rich.console import Console
 
         self.console = Console(stderr=True)
         self.progress = None
+        self.lock = threading.RLock()
 
     def _bars(self):
         if self.progress is None:
@@ -143,21 +150,29 @@ class RichReporter:
         return self.progress
 
     def start(self, t: Task) -> None:
-        bars = self._bars()
-        if t.announce:
-            bars.console.print(f"[dim]…[/dim] {t.name}", highlight=False)
-        t.handle = bars.add_task(t.name, total=t.total)
+        with self.lock:
+            bars = self._bars()
+            if t.announce:
+                bars.console.print(f"[dim]…[/dim] {t.name}", highlight=False)
+            t.handle = (bars, bars.add_task(t.name, total=t.total))
 
     def advance(self, t: Task) -> None:
-        self.progress.update(t.handle, completed=t.done)
+        with self.lock:
+            bars, tid = t.handle
+            bars.update(tid, completed=t.done)
 
     def end(self, t: Task, ok: bool) -> None:
-        self.progress.remove_task(t.handle)
-        if t.announce:
-            mark = "done" if ok else "stopped"
-            self.progress.console.print(f"[dim]{mark}[/dim] {t.name} ({time.monotonic() - t.started:.1f} s)", highlight=False)
+        with self.lock:
+            bars, tid = t.handle
+            bars.remove_task(tid)
+            if t.announce:
+                mark = "done" if ok else "stopped"
+                bars.console.print(f"[dim]{mark}[/dim] {t.name} ({time.monotonic() - t.started:.1f} s)", highlight=False)
+            if not bars.tasks and bars is self.progress:  # nothing in progress: the display goes, so what the
+                self.close()  # command prints next is alone
 
     def close(self) -> None:
-        if self.progress is not None:
-            self.progress.stop()
-            self.progress = None
+        with self.lock:
+            if self.progress is not None:
+                self.progress.stop()
+                self.progress = None
