@@ -688,9 +688,23 @@ class Terminated(KeyboardInterrupt):
     context manager on the way out runs (generator.outputs removes its staging folders), as for Ctrl-C."""
 
 
-def _terminated(signum, frame) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM during the clean-up does not cut it short
-    raise Terminated()
+def _signalled(signum, frame) -> None:
+    """SIGINT raises KeyboardInterrupt, SIGTERM Terminated, where the signal lands and (generator.progress.interrupt)
+    again at every progress step after it, should a CasADi call have swallowed the first."""
+    from . import progress
+
+    exc = Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+    progress.interrupt(exc)
+    raise exc()
+
+
+def _stopped(exc: type[BaseException]) -> int:
+    """The line and the status for a command a signal stopped: 128 + the signal's number, the shell's convention."""
+    if issubclass(exc, Terminated):
+        print("zetagen: terminated (no output is left half-written)", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    print("zetagen: interrupted (no output is left half-written)", file=sys.stderr)
+    return 128 + signal.SIGINT
 
 
 def reporter_for(args: argparse.Namespace):
@@ -714,7 +728,9 @@ def main(argv: list[str] | None = None) -> int:
 
     args = parser().parse_args(argv)
     main_thread = threading.current_thread() is threading.main_thread()  # signal handlers are the main thread's only
-    before = signal.signal(signal.SIGTERM, _terminated) if main_thread else None
+    # a signal the parent set to be ignored (`nohup`, a shell's background job's SIGINT) stays ignored
+    before = {s: signal.signal(s, _signalled) for s in (signal.SIGINT, signal.SIGTERM)
+              if main_thread and signal.getsignal(s) is not signal.SIG_IGN}
     try:
         with progress.installed(reporter_for(args)):
             code = args.run(args)
@@ -723,15 +739,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except BrokenPipeError:  # `zetagen inspect puma560 | head`
         return 0
-    except Terminated:  # the shell's convention: 128 + the signal's number
-        print("zetagen: terminated (no output is left half-written)", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    except KeyboardInterrupt:  # what was being written is already removed (generator.outputs)
-        print("zetagen: interrupted (no output is left half-written)", file=sys.stderr)
-        return 128 + signal.SIGINT
+    except KeyboardInterrupt as e:  # what was being written is already removed (generator.outputs)
+        return _stopped(type(e))
+    except Exception:
+        # a signal's exception raised inside a CasADi call comes out as another (SystemError: "returned a result
+        # with an exception set"); the clean-up has run all the same, and the signal is what stopped the command
+        if progress.interrupted() is None:
+            raise
+        return _stopped(progress.interrupted())
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
+        progress.interrupt(None)
+        for s, handler in before.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
     return int(code or 0)
 
 

@@ -26,7 +26,24 @@ class Reporter(Protocol):
     def end(self, t: "Task", ok: bool) -> None: ...
 
 
-_state: dict[str, Reporter | None] = {"reporter": None}
+_state: dict = {"reporter": None, "pending": None}
+
+
+def interrupt(exc: type[BaseException] | None) -> None:
+    """Raise `exc` (KeyboardInterrupt or a subclass) at every task's start and advance from now on (None: no more).
+    The CLI's signal handlers raise it where the signal lands too; this is for where that one is lost: a
+    signal taken inside a CasADi call can have its exception swallowed there, and the step would run on."""
+    _state["pending"] = exc
+
+
+def interrupted() -> type[BaseException] | None:
+    """The exception `interrupt` set, None when none is pending."""
+    return _state["pending"]
+
+
+def _check() -> None:
+    if _state["pending"] is not None:
+        raise _state["pending"]()
 
 
 class Task:
@@ -43,6 +60,7 @@ class Task:
     def advance(self, k: int = 1) -> None:
         """k more units done."""
         self.done += k
+        _check()
         if self._reporter is not None:
             self._reporter.advance(self)
 
@@ -52,6 +70,7 @@ def task(name: str, total: int | None = None, announce: bool = False) -> Iterato
     """A step of `total` units (None: unknown) named `name`; `announce`: a step a person wants named as it starts
     and ends (each `verify` check), not only a bar. The end event is sent on every way out; an exception
     (KeyboardInterrupt included) goes on after it."""
+    _check()
     rep = _state["reporter"]
     t = Task(name, None if total is None else int(total), announce, rep)
     if rep is None:
