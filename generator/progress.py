@@ -161,7 +161,7 @@ class RichReporter:
 
             self.progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=self.console,
-                                     transient=True, redirect_stderr=True,
+                                     transient=True, redirect_stderr=True, refresh_per_second=4,  # about 1 % of a core
                                      # the command's result stays on stdout when that is a file or a pipe; on the
                                      # terminal too, it goes above the bars (through rich) instead of through them
                                      redirect_stdout=_isatty(sys.stdout))
