@@ -106,7 +106,8 @@ def clear_stale(path: str | os.PathLike, note=None) -> list[Path]:
         def note(line: str) -> None:
             print(line, file=sys.stderr)
     done = []
-    pattern = re.compile(rf"\.{re.escape(name)}\.(zetagen|old)-(?:(\d+)-)?.+")
+    # tempfile's names end in 8 of [a-z0-9_]: nothing else (a user's `.NAME.old-notes`) matches
+    pattern = re.compile(rf"\.{re.escape(name)}\.(zetagen|old)-(?:(\d+)-)?[a-z0-9_]{{8}}(?:\.tmp)?")
     try:
         entries = sorted(parent.iterdir())
     except OSError:

@@ -86,18 +86,20 @@ def test_a_stale_staging_folder_is_removed_by_the_next_run(tmp_path):
     (stale / "sub" / "half.c").write_text("/* half")
     legacy = tmp_path / ".y.zetagen-k3j_2x9q"  # zetagen's names before they carried the process id
     legacy.mkdir()
-    tmpfile = tmp_path / f".y.zetagen-{dead.pid}-zz.tmp"
+    tmpfile = tmp_path / f".y.zetagen-{dead.pid}-zz000000.tmp"
     tmpfile.write_text("half")
     live = tmp_path / f".y.zetagen-{os.getpid()}-live0000"  # this test's own process: running
     live.mkdir()
     other = tmp_path / f".yy.zetagen-{dead.pid}-abcd1234"  # another output's: not this run's business
     other.mkdir()
+    mine = tmp_path / ".y.old-notes"  # a name tempfile would not give: the user's
+    mine.mkdir()
     r = _zetagen(["generate", "bartoszewicz3", "--law", "robust", "--zeta", "3", "--dt", "0.002", "--out", "y"], tmp_path)
     assert r.returncode == 0, r.stderr
     notes = [line for line in r.stderr.splitlines() if line.startswith("zetagen: removed")]
     assert len(notes) == 3 and all("left by an interrupted run" in n for n in notes), r.stderr
     assert not stale.exists() and not legacy.exists() and not tmpfile.exists()
-    assert live.is_dir() and other.is_dir()
+    assert live.is_dir() and other.is_dir() and mine.is_dir()
     assert (tmp_path / "y" / "bartoszewicz3.c").is_file()
 
 
