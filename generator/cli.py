@@ -734,6 +734,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with progress.installed(reporter_for(args)):
             code = args.run(args)
+        if progress.interrupted() is not None:  # a signal whose exception was swallowed on the way: still stopped
+            return _stopped(progress.interrupted())
     except InputError as e:
         print(f"zetagen: error: {e}", file=sys.stderr)
         return 2

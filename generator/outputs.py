@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Iterator
 
 from .errors import InputError
+from .progress import check_interrupt
 
 _SOURCE = "command line"
 
@@ -143,6 +144,7 @@ def write_file(path: str | os.PathLike, text: str, field: str = "--out") -> Path
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+        check_interrupt()
         os.replace(tmp, p)
     except OSError as e:
         raise _refused(field, p, e) from None
@@ -165,6 +167,7 @@ def staged(path: str | os.PathLike, field: str = "--out", replace: bool = False)
         raise _refused(field, out, e) from None
     try:
         yield tmp
+        check_interrupt()  # a signal whose exception a CasADi call swallowed: the output is not moved in
         try:
             if replace and out.exists():
                 old = Path(tempfile.mkdtemp(prefix=_staging_prefix(out, "old"), dir=parent))

@@ -41,7 +41,8 @@ def interrupted() -> type[BaseException] | None:
     return _state["pending"]
 
 
-def _check() -> None:
+def check_interrupt() -> None:
+    """Raise the exception `interrupt` set, if any: where work is about to be committed (generator.outputs)."""
     if _state["pending"] is not None:
         raise _state["pending"]()
 
@@ -60,7 +61,7 @@ class Task:
     def advance(self, k: int = 1) -> None:
         """k more units done."""
         self.done += k
-        _check()
+        check_interrupt()
         if self._reporter is not None:
             self._reporter.advance(self)
 
@@ -70,7 +71,7 @@ def task(name: str, total: int | None = None, announce: bool = False) -> Iterato
     """A step of `total` units (None: unknown) named `name`; `announce`: a step a person wants named as it starts
     and ends (each `verify` check), not only a bar. The end event is sent on every way out; an exception
     (KeyboardInterrupt included) goes on after it."""
-    _check()
+    check_interrupt()
     rep = _state["reporter"]
     t = Task(name, None if total is None else int(total), announce, rep)
     if rep is None:
