@@ -217,11 +217,11 @@ MEASURED_ON_TARGET: dict[tuple[str, str, str, str], int] = {}  # (robot, label, 
 
 def firmware_block() -> str:
     """docs/firmware.md's example figures, from the target table just measured."""
-    from firmware_sim.firmware import CLOCK_HZ
+    from firmware_sim.firmware import CLOCKS_HZ
 
     def cell(label, target, scalar):
         w = MEASURED_ON_TARGET[("puma560", label, target, scalar)]
-        return w, f"{CLOCK_HZ / w / 1e3:.0f} kHz"
+        return w, f"{CLOCKS_HZ[target] / w / 1e3:.0f} kHz"
 
     pruned = next(lb for (nm, lb, _, _) in MEASURED_ON_TARGET if nm == "puma560" and lb != "exact")
     (a, fa), (b, fb) = cell("exact", "cortex-m4", "float"), cell("exact", "cortex-m3", "q")
@@ -237,7 +237,7 @@ def target_section() -> list[str]:
     import shutil
     import tempfile
 
-    from firmware_sim.firmware import CLOCK_HZ, build, instructions
+    from firmware_sim.firmware import CLOCK_PARTS, CLOCKS_HZ, build, instructions
     from generator.emit import render, write
 
     if shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None:
@@ -257,7 +257,7 @@ def target_section() -> list[str]:
                 frac.update((gen.report["fixed"] or {}).get("outputs", {}))
                 img = build(tmp, gen.prefix, scalar, m.n, target, out=Path(tmp) / "fw")
                 worst = max(instructions(img, frac, samples))
-            cells.append(f"{worst} ({CLOCK_HZ / worst / 1e3:.0f} kHz)")
+            cells.append(f"{worst} ({CLOCKS_HZ[target] / worst / 1e3:.0f} kHz)")
             MEASURED_ON_TARGET[(name, label, target, scalar)] = worst
             print("target", name, label, target, scalar, worst, flush=True)
         rows.append(f"| {name} | {label} | {ops} | " + " | ".join(cells) + " |")
@@ -265,8 +265,8 @@ def target_section() -> list[str]:
             "Instructions per control step of the generated controller built as firmware (`firmware_sim.firmware`, "
             "arm-none-eabi-gcc -O2, newlib) and run under QEMU (`mps2-an386` Cortex-M4F, `mps2-an385` Cortex-M3), counted "
             "exactly from the execution trace between two markers around the step (the largest of three steps; libm's sin "
-            "and cos included). In brackets: the largest control rate a 168 MHz part would sustain if it ran one "
-            "instruction per cycle (an assumption: flash wait states and multi-cycle instructions lower it; the M4F's "
+            "and cos included). In brackets: the largest control rate the part would sustain if it ran one "
+            f"instruction per cycle, at {CLOCK_PARTS['cortex-m4']} and {CLOCK_PARTS['cortex-m3']} (an assumption: flash wait states and multi-cycle instructions lower it; the M4F's "
             "FPU is single precision, so double runs in software there, as float does on the M3). `zetagen verify DIR "
             "--target cortex-m4` measures the same for any controller.", "",
             "| robot | law | IR operations | " + " | ".join(f"{t} {sc}" for t, sc in cols) + " |",

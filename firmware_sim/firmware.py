@@ -29,7 +29,11 @@ TARGETS = {
     "cortex-m4": ("mps2-an386", ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]),
     "cortex-m3": ("mps2-an385", ["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"]),
 }
-CLOCK_HZ = 168e6  # the part the control-rate figure assumes, at one instruction per cycle
+# The clock of the class of part each control-rate figure assumes (at one instruction per cycle at best): a
+# Cortex-M4F runs at up to 168 MHz in its common parts (STM32F4), a Cortex-M3 at up to 72 MHz (STM32F103; the
+# faster M3 parts, 120 MHz, are the exception).
+CLOCKS_HZ = {"cortex-m4": 168e6, "cortex-m3": 72e6}
+CLOCK_PARTS = {"cortex-m4": "168 MHz, an STM32F4-class Cortex-M4F", "cortex-m3": "72 MHz, an STM32F103-class Cortex-M3"}
 
 
 class FirmwareError(RuntimeError):

@@ -179,14 +179,16 @@ def report(m, controller, name: str, gains, trajectory, imp: Imperfections, payl
                   float(qe0), t_final, run)
 
 
-def write_plots(r: Report, out, title: str) -> None:
-    """The run's plots into the folder `out`: q and q_r, the drive's torques, and each joint's q_e."""
+def write_plots(r: Report, out, title: str, hint: str | None = None) -> None:
+    """The run's plots into the folder `out`: q and q_r, the drive's torques (chattering flagged with `hint`, the
+    remedy), and each joint's |q_e| on a log axis against the tolerance."""
     from . import plots
 
     plots.trajectory(r.run, out / "trajectory.png", f"{title}: desired (dashed) and actual")
-    plots.torques({r.summary.law: r.run}, out / "torques.png", f"{title}: the drive's torques")
+    plots.torques({r.summary.law: r.run}, out / "torques.png", f"{title}: the drive's torques", hint)
     for j in range(r.run.q.shape[1]):
-        plots.error({r.summary.law: r.run}, j, out / f"error_q{j + 1}.png", f"{title}: q_e{j + 1}")
+        plots.error({r.summary.law: r.run}, j, out / f"error_q{j + 1}.png", f"{title}: |q_e{j + 1}|",
+                    band=r.tolerance, log=True)
 
 
 # ---------------------------------------------------------------- the command line

@@ -190,7 +190,7 @@ def _simulate(args: argparse.Namespace) -> None:
 
     from firmware_sim import plots
     from firmware_sim.plant import Plant
-    from firmware_sim.runs import run
+    from firmware_sim.runs import CONVERGED, run
 
     from .control.factory import make_law
     from firmware_sim.sampled import check
@@ -230,7 +230,7 @@ def _simulate(args: argparse.Namespace) -> None:
             from .outputs import staged
 
             with staged(args.plots, "--plots") as out:
-                realistic_report.write_plots(r, out, f"{m.robot.name}, {args.law}, realistic loop")
+                realistic_report.write_plots(r, out, f"{m.robot.name}, {args.law}, realistic loop", plots.remedy(law))
         sys.stdout.write(json.dumps(r.as_dict(), indent=2, default=float) + "\n" if args.json else "\n".join(r.lines(m.robot)) + "\n")
         return None
     from .control.factory import tube_note
@@ -246,9 +246,10 @@ def _simulate(args: argparse.Namespace) -> None:
 
         with staged(args.plots, "--plots") as out:
             plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
-            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques")
+            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques", plots.remedy(law))
             for j in range(m.n):
-                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: q_e{j + 1}")
+                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: |q_e{j + 1}|",
+                            band=CONVERGED, log=True, band_label="converged below")
     row = summary.row()
     row.update({"robot": m.robot.name, "trajectory": traj.name, "t_final": t_final, "plant": args.plant, "sampled_check": verdict.__dict__ | {"stable": verdict.stable}})
     if args.json:

@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT, VERIFY_TOOLS, needs
 
 from generator.app import verify as V
-from firmware_sim.firmware import CLOCK_HZ
+from firmware_sim.firmware import CLOCKS_HZ
 
 
 def zetagen(*args, path: str | None = None):
@@ -172,18 +172,24 @@ def _report(scalar: str, **ops) -> dict:
 
 
 def test_target_instructions_check_fails_outside_its_bounds():
-    """check_instructions against hand numbers. At T_s = 1 ms the budget is 168000 instructions (168 MHz, at most
-    one instruction per cycle). Below: half of mul + div + sqrt + sin + cos = (60 + 3 + 1 + 2 + 2) / 2 = 34 (the
-    1000 additions do not count); for fixed point half of mul + lut = (40 + 4) / 2 = 22."""
+    """check_instructions against hand numbers. At T_s = 1 ms the budget is 168000 instructions on the M4F
+    (168 MHz, at most one instruction per cycle) and 72000 on the M3 (72 MHz). Below: half of
+    mul + div + sqrt + sin + cos = (60 + 3 + 1 + 2 + 2) / 2 = 34 (the 1000 additions do not count); for fixed
+    point half of mul + lut = (40 + 4) / 2 = 22."""
     rep, dt = _report("float", add=1000, mul=60, div=3, sqrt=1, sin=2, cos=2), 1e-3
-    assert dt * CLOCK_HZ == 168000
-    assert V.check_instructions([34, 500, 168000], 3, rep, dt).passed is True
-    assert V.check_instructions([33, 500, 600], 3, rep, dt).passed is False  # fewer than the step's operations need
-    assert V.check_instructions([500, 500, 168001], 3, rep, dt).passed is False  # cannot meet T_s on the part
-    assert V.check_instructions([500, 500], 3, rep, dt).passed is False  # a step missing from the trace
+    assert dt * CLOCKS_HZ["cortex-m4"] == 168000 and dt * CLOCKS_HZ["cortex-m3"] == 72000
+    m4 = "cortex-m4"
+    assert V.check_instructions([34, 500, 168000], 3, rep, dt, m4).passed is True
+    assert V.check_instructions([33, 500, 600], 3, rep, dt, m4).passed is False  # fewer than the step's operations need
+    assert V.check_instructions([500, 500, 168001], 3, rep, dt, m4).passed is False  # cannot meet T_s on the part
+    assert V.check_instructions([500, 500], 3, rep, dt, m4).passed is False  # a step missing from the trace
+    # the M3's slower clock: a step the M4F meets does not fit an M3's period
+    assert V.check_instructions([500, 500, 72000], 3, rep, dt, "cortex-m3").passed is True
+    slow = V.check_instructions([500, 500, 72001], 3, rep, dt, "cortex-m3")
+    assert slow.passed is False and "72 MHz" in slow.detail
     q = _report("q", add=500, mul=40, shift=300, lut=4)
-    assert V.check_instructions([22, 22, 22], 3, q, dt).passed is True
-    assert V.check_instructions([21, 22, 22], 3, q, dt).passed is False
+    assert V.check_instructions([22, 22, 22], 3, q, dt, m4).passed is True
+    assert V.check_instructions([21, 22, 22], 3, q, dt, m4).passed is False
 
 
 @needs(*VERIFY_TOOLS)

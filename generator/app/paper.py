@@ -119,14 +119,14 @@ def _period(out: Path, tag: str, m, traj, gains_kw: dict, Ts: float, t_final: fl
     figs["fig2"] = f"{tag}_fig2.png"
     plots.trajectory(si, out / figs["fig2"], f"Fig. 2: desired (dashed) and actual, simplified model, {label}")
     figs["fig3"] = f"{tag}_fig3.png"
-    plots.torques({"exact": ex, "simplified": si}, out / figs["fig3"], f"Fig. 3: joint torques, {label}")
+    plots.torques({"exact": ex, "simplified": si}, out / figs["fig3"], f"Fig. 3: joint torques, {label}", None)
     figs["fig5"] = f"{tag}_fig5.png"
     plots.torques({"robust": ro, "adaptive": ad}, out / figs["fig5"], f"Fig. 5: torques, last-link mass 1.2x, {label}")
     bl = {k.split("@")[0]: r for k, r in runs.items() if "+bl" in k}
     if "robust" in bl and "adaptive" in bl:
         figs["fig5bl"] = f"{tag}_fig5bl.png"
         plots.torques({"robust, boundary layer": bl["robust"], "adaptive, boundary layer": bl["adaptive"]}, out / figs["fig5bl"],
-                      f"Fig. 5 with boundary layers, mass 1.2x, {label}")
+                      f"Fig. 5 with boundary layers, mass 1.2x, {label}", "a wider boundary layer smooths it further")
         figs["fig6bl"] = f"{tag}_fig6bl.png"
         plots.error({"robust, boundary layer": bl["robust"], "adaptive, boundary layer": bl["adaptive"]}, 1, out / figs["fig6bl"],
                     f"Fig. 6b with boundary layers, mass 1.2x, {label}")

@@ -798,10 +798,10 @@ def check_firmware(report: dict, d: Path, target: str) -> list[Check]:
         counts = instructions(img, host.frac, samples)
     except FirmwareError as e:
         return out + [Check("target instructions", False, str(e))]
-    return out + [check_instructions(counts, len(samples), report, dt)]
+    return out + [check_instructions(counts, len(samples), report, dt, img.target)]
 
 
-def check_instructions(counts: list[int], expected: int, report: dict, dt: float) -> Check:
+def check_instructions(counts: list[int], expected: int, report: dict, dt: float, target: str) -> Check:
     """The traced instructions of each step (`firmware.instructions`) between two bounds that do not come from
     the trace.
 
@@ -814,12 +814,15 @@ def check_instructions(counts: list[int], expected: int, report: dict, dt: float
     compiler may still merge: a multiplication the IR's CSE left duplicated (0 to 2 measured on the
     bartoszewicz3 and PUMA 560 laws), or constant factors folded together in integer code. A trace that lost part of the step fails.
     Above: the sampling period. The Cortex-M3/M4 retire at most one instruction per cycle, so a step of N
-    instructions takes at least N cycles; more than T_s x CLOCK_HZ cycles cannot meet T_s on the part the
-    control-rate figure assumes. Passing is necessary, not sufficient: wait states and multi-cycle
+    instructions takes at least N cycles; more than T_s x the clock cycles cannot meet T_s on the class of part
+    the control-rate figure assumes (firmware.CLOCKS_HZ: 168 MHz for the M4F, 72 MHz for the M3). Passing is necessary, not sufficient: wait states and multi-cycle
     instructions (a 14-cycle vdiv, soft-float calls) add cycles the trace does not show.
 
-    counts: instructions per step (one per sample); expected: how many samples were sent; dt: T_s in s."""
-    from firmware_sim.firmware import CLOCK_HZ
+    counts: instructions per step (one per sample); expected: how many samples were sent; dt: T_s in s; target: a
+    key of firmware.TARGETS."""
+    from firmware_sim.firmware import CLOCK_PARTS, CLOCKS_HZ
+
+    clock = CLOCKS_HZ[target]
 
     if report["scalar"] == "q":
         kinds = ("mul", "lut")
@@ -829,15 +832,15 @@ def check_instructions(counts: list[int], expected: int, report: dict, dt: float
         ops = report["ops"]
     counted = sum(ops[k] for k in kinds)
     low = max(1, counted // 2)
-    budget = dt * CLOCK_HZ  # cycles in one sampling period
+    budget = dt * clock  # cycles in one sampling period
     if len(counts) != expected:
         return Check("target instructions", False, f"{len(counts)} steps found in the trace for {expected} samples")
     worst = max(counts)
     ok = min(counts) >= low and worst <= budget
     return Check("target instructions", ok, f"{', '.join(map(str, counts))} per step (exact, traced); at least {low} "
                  f"(half of report.json's {counted} {'/'.join(kinds)}), at most {budget:.0f} (T_s = {dt * 1e3:g} ms at "
-                 f"{CLOCK_HZ / 1e6:g} MHz, one instruction per cycle at best): the worst step needs "
-                 f"{100 * worst / budget:.2g} % of T_s or more, {CLOCK_HZ / worst / 1e3:.1f} kHz at most")
+                 f"{CLOCK_PARTS[target]}, one instruction per cycle at best): the worst step needs "
+                 f"{100 * worst / budget:.2g} % of T_s or more, {clock / worst / 1e3:.1f} kHz at most")
 
 
 def table(checks: list[Check]) -> str:
