@@ -14,8 +14,10 @@ recomputes the small robots' blocks and compares them with the committed pages.
 """
 from __future__ import annotations
 
+import argparse
 import re
 from pathlib import Path
+from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -46,6 +48,21 @@ def write_blocks(page: str | Path, blocks: dict[str, str]) -> None:
         body = body if body.endswith("\n") else body + "\n"
         text = pat.sub(lambda mt: mt.group(1) + body + mt.group(3), text, count=1)
     path.write_text(text, encoding="utf-8")
+
+
+def blocks_main(page: str, builders: dict[str, Callable[[], str]], description: str) -> int:
+    """A benchmark's command line: compute every block of `builders` (name -> function returning its text) and
+    rewrite them in docs/`page`, or print them with --no-write."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--no-write", action="store_true", help=f"print, do not rewrite docs/{page}")
+    args = ap.parse_args()
+    texts = {name: build() for name, build in builders.items()}
+    if args.no_write:
+        print("\n".join(texts.values()))
+    else:
+        write_blocks(page, texts)
+        print(f"wrote docs/{page} (blocks {', '.join(texts)})")
+    return 0
 
 
 def fmt(x: float, digits: int = 3) -> str:

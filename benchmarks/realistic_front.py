@@ -19,7 +19,6 @@ Deterministic (the noise is seeded); the page holds no timing.
 """
 from __future__ import annotations
 
-import argparse
 import re
 import sys
 import tempfile
@@ -29,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import generator  # noqa: E402
-from benchmarks.docgen import fmt, write_blocks  # noqa: E402
+from benchmarks.docgen import blocks_main, fmt  # noqa: E402
 from firmware_sim import realistic_report as RR  # noqa: E402
 from firmware_sim.cbuild import CController  # noqa: E402
 from firmware_sim.realistic import Imperfections  # noqa: E402
@@ -92,16 +91,7 @@ def block() -> str:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--no-write", action="store_true", help="print, do not rewrite docs/realistic-loop.md")
-    args = ap.parse_args()
-    text = block()
-    if args.no_write:
-        print(text)
-    else:
-        write_blocks("realistic-loop.md", {"front": text})
-        print("wrote docs/realistic-loop.md (block front)")
-    return 0
+    return blocks_main("realistic-loop.md", {"front": block}, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

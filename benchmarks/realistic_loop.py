@@ -12,7 +12,6 @@ deterministic (the noise is seeded), so the page holds no timing.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -22,7 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 import generator  # noqa: E402
 import numpy as np  # noqa: E402
-from benchmarks.docgen import fmt, write_blocks  # noqa: E402
+from benchmarks.docgen import blocks_main, fmt  # noqa: E402
 from firmware_sim import realistic_report as RR  # noqa: E402
 from firmware_sim.loop import reference  # noqa: E402
 from firmware_sim.realistic import Imperfections, coulomb_levels  # noqa: E402
@@ -152,20 +151,8 @@ def chain_block() -> str:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--no-write", action="store_true", help="print, do not rewrite docs/realistic-loop.md")
-    args = ap.parse_args()
-    text = block()
-    if args.no_write:
-        print(text)
-        print(band_block())
-        print(robust_block())
-        print(chain_block())
-    else:
-        write_blocks("realistic-loop.md", {"imperfections": text, "band": band_block(), "robust": robust_block(),
-                                           "chain": chain_block()})
-        print("wrote docs/realistic-loop.md (blocks imperfections, band, robust, chain)")
-    return 0
+    return blocks_main("realistic-loop.md", {"imperfections": block, "band": band_block, "robust": robust_block,
+                                             "chain": chain_block}, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from generator.control.sensing import CUTOFF_SAMPLES, Sensing
+from generator.control.sensing import CUTOFF_SAMPLES, Sensing, split
 from generator.errors import InputError
 
 from .loop import ClosedLoop, reference
@@ -261,17 +261,6 @@ class RealisticLoop(ClosedLoop):
         return float(self.saturated.any(axis=1).sum() * self.Ts) if len(self.t) else 0.0
 
 
-def _split_delay(d: float, Ts: float) -> tuple[int, float]:
-    """d = whole * T_s + rest with 0 <= rest < T_s (a rest within rounding of 0 or T_s snaps to it)."""
-    whole = int(math.floor(d / Ts))
-    rest = d - whole * Ts
-    if rest > Ts * (1 - 1e-9):
-        whole, rest = whole + 1, 0.0
-    if rest < Ts * 1e-9:
-        rest = 0.0
-    return whole, rest
-
-
 def _advance(p: Plant, x: np.ndarray, tau: np.ndarray, span: float, h: float) -> np.ndarray:
     steps = max(1, int(math.ceil(span / h - 1e-9)))
     return p.advance(x, tau, span / steps, steps)
@@ -300,7 +289,7 @@ def simulate(p: Plant, step, trajectory, imp: Imperfections, t_final: float | No
     n = p.n
     robot = p.model.robot
     lim = robot.effort_limits if imp.saturation else np.full(n, np.inf)
-    whole, rest = _split_delay(imp.delay, Ts)
+    whole, rest = split(imp.delay, Ts)
     enc = Encoder(count_size(robot, imp), noise_std(robot, imp), imp.velocity, imp.cutoff, Ts, imp.seed)
     count = int(round(t_final / Ts)) + 1
     t = np.arange(count) * Ts

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from generator.control.sensing import Sensing
+from generator.control.sensing import Sensing, split
 
 from .loop import reference
 from .plant import Plant, plant_step
@@ -76,9 +76,7 @@ def _jacobians(plant: Plant, control, x: np.ndarray, h: float, steps: int) -> tu
 def _chain(sensing: Sensing, Ts: float) -> tuple[int, float, float]:
     """(commands held, the delay's part of a sample to apply the oldest one for (s), the filter's a)."""
     s = sensing.at(Ts)
-    whole = int(np.floor(s.delay / Ts + 1e-9))
-    rest = s.delay - whole * Ts
-    rest = 0.0 if rest < Ts * 1e-9 else rest
+    whole, rest = split(s.delay, Ts)
     return whole + (1 if rest > 0 else 0), rest, s.pole(Ts)
 
 

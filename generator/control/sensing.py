@@ -67,13 +67,21 @@ class Sensing:
 IDEAL = Sensing(0.0, "exact")  # the ideal sampled loop: what `firmware_sim.loop.simulate` runs
 
 
+def split(delay: float, Ts: float) -> tuple[int, float]:
+    """delay (s) = whole * T_s + rest with 0 <= rest < T_s; a rest within 1e-9 T_s of 0 or of T_s snaps to it, so
+    that a delay of k periods written in decimals is k whole samples. The one split the loop simulation, the
+    sampled-data check and the canonical loop share."""
+    whole = int(math.floor(delay / Ts + 1e-9))
+    rest = delay - whole * Ts
+    return whole, (0.0 if rest < Ts * 1e-9 else rest)
+
+
 def _radius(wT: float, sensing: Sensing, Ts: float) -> float:
     """Spectral radius of the canonical loop (module docstring) at omega T_s = wT, the chain `sensing` at T_s."""
     s = sensing.at(Ts)
     a = s.pole(Ts)
-    whole = int(math.floor(s.delay / Ts + 1e-9))
-    rest = s.delay / Ts - whole
-    rest = 0.0 if rest < 1e-9 else rest
+    whole, rest = split(s.delay, Ts)
+    rest /= Ts
     w = wT  # time in samples: T = 1
     # state: q, v, the last count, the filter, the commands not yet applied (whole + 1 of them with a rest)
     held = whole + (1 if rest > 0 else 0)
