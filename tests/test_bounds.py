@@ -305,6 +305,21 @@ def test_adaptive_tube_leaves_the_joint_limits_and_says_so():
     assert tube_note(make_law("robust", m, make_gains(3), traj, 2), traj) is None
 
 
+def test_an_exact_laws_wide_tube_note_does_not_speak_of_bounds():
+    """From 1.5 rad both tubes leave the limits; the robust law's bounds are taken over its tube, the exact law has
+    none (issue 22: the Panda's exact law was warned about "the law's bounds")."""
+    from generator.control import make_gains
+    from generator.control.factory import make_law, tube_note
+
+    m = generator.exact_model("bartoszewicz3")
+    traj = generator.load_trajectory("bartoszewicz3_default")
+    g = make_gains(3, dt=0.002)
+    exact = tube_note(make_law("exact", m, g, traj, None, 1.5), traj, 1.5)
+    robust = tube_note(make_law("robust", m, g, traj, 2, 1.5), traj, 1.5)
+    assert "leaves the joint limits" in exact and "leaves the joint limits" in robust
+    assert "bounds are taken" in robust and "bounds are taken" not in exact and "no bounds" in exact
+
+
 def test_the_search_memo_is_keyed_by_everything_the_result_depends_on(monkeypatch):
     """search.MEMO keeps proved maxima per process: a tube of another shape, another trajectory with the
     same name and another budget must each be computed afresh, and equal what a search without the memo gives."""

@@ -195,6 +195,9 @@ def test_demo_runs_the_whole_job(tmp_path):
     assert real["within"] == (real["max_error_final_second"] <= real["tolerance"])
     assert "realistic loop from 0.2 rad" in out.stdout and ("NOT within" in out.stdout) == (not real["within"])
     assert "all checks passed" in out.stdout and "[" in out.stdout  # progress lines
+    # where the exact law is the cheaper one, the demo says why one would simplify (issue 22)
+    cheaper = summary["ops"]["total"] < summary["ops_exact"]["total"]
+    assert ("why the simplified law although the exact one is cheaper" in out.stdout) == (not cheaper)
     # the same loop against MuJoCo (a dependency, so installed): it tracks as the RK4 plant does, to the RK4 plant's
     # step error amplified by the sign term at most as much as verify's closed-loop check allows (1e-6 rad)
     mj = summary["mujoco"]

@@ -138,6 +138,13 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
         say("")
         say(f"operations per step: simplified {LAW} law {ops['total']} (sin {ops['sin']}, cos {ops['cos']}), "
             f"exact law {ops_exact['total']} (sin {ops_exact['sin']}, cos {ops_exact['cos']})")
+        lo, hi = law.gains.payload_range
+        if ops["total"] >= ops_exact["total"]:
+            # the newcomer's first question: why simplify, if the exact law is the cheaper one here
+            say(f"why the simplified law although the exact one is cheaper on this arm: the exact law is exact for the "
+                f"nominal last link only, the robust law is built (Eq. 44) to track for every last-link mass from {lo:g} to "
+                f"{hi:g} of nominal, here {PAYLOAD}x; on a larger arm it can also be the cheaper one (the PUMA 560's "
+                f"pruned robust laws: docs/operation-counts.md)")
         say(f"bounds: largest coefficient error (Eq. 9) {summary['largest_bound']:.3g}; Eq. 44 over the payload set: "
             f"dG = {np.round(law.dG, 3).tolist()} N m")
         say(f"tracking from 0.2 rad with a {PAYLOAD}x last link at T_s = {chosen * 1e3:g} ms: RMS q_e {summ.rms_error:.4f} rad, "

@@ -165,7 +165,11 @@ def tube_note(law, trajectory, qe0=INITIAL_ERROR, qde0=0.0) -> str | None:
     parts.append(f", |q_e,i| <= {errors.radius.max():.3g} rad, Eq. 43 ratio {errors.margin:.3g} (should be << 1)")
     if where:
         parts.append(f"; the tube q_r(t) + E_q leaves the joint limits (joint {where})")
-    parts.append("; the law's bounds are taken over that whole tube" + (": a smaller Ptheta (faster adaptation) shrinks the parameter term" if errors.V_theta > 0 else ""))
+    if s is None and errors.V_theta == 0:
+        # an exact law has no model-error bounds to be loose: only Eq. 42's guarantee (the error stays in E_q) is
+        parts.append("; the exact law uses no bounds over it, so this only widens its guarantee that q_e stays in E_q")
+    else:
+        parts.append("; the law's bounds are taken over that whole tube" + (": a smaller Ptheta (faster adaptation) shrinks the parameter term" if errors.V_theta > 0 else ""))
     return "".join(parts)
 
 
