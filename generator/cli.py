@@ -428,6 +428,10 @@ def _verify(args: argparse.Namespace) -> int:
     allow = parse_allow_missing(args.allow_missing)
     checks = verify(args.dir, args.target, args.plant, _realistic_for_verify(args))
     text, code = summary(checks, allow)
+    command = " ".join(["zetagen verify", args.dir] + ([f"--target {args.target}"] if args.target else [])
+                       + ([f"--plant {args.plant}"] if args.plant != "rk4" else []) + (["--realistic"] if args.realistic else [])
+                       + ([f"--allow-missing {args.allow_missing}"] if args.allow_missing else []))
+    _record(args.dir, checks, text, command)
     if args.json:
         sys.stdout.write(json.dumps({"checks": [c.as_dict() for c in checks],
                                      "not_applicable": [{"name": n, "why": w} for n, w in checks.not_applicable],
@@ -439,6 +443,21 @@ def _verify(args: argparse.Namespace) -> int:
     print(table(checks))
     print(text)
     return code
+
+
+def _record(folder: str, checks, text: str, command: str) -> None:
+    """Leave verify's table in the folder (generator.package.VERIFICATION); a folder it cannot write to gets a
+    warning, not a failure: the verdict was printed and is the exit status."""
+    from generator.app.verify import load, table
+
+    from .outputs import write_file
+    from .package import VERIFICATION, verification_text
+
+    try:
+        report, d = load(folder)
+        write_file(d / VERIFICATION, verification_text(d, list(report.get("files", [])), table(checks), text, command))
+    except (InputError, OSError) as e:
+        print(f"zetagen: warning: the verification record was not written into {folder}: {e}", file=sys.stderr)
 
 
 def _ops(args: argparse.Namespace) -> None:

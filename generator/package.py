@@ -182,3 +182,42 @@ def readme(r: dict) -> str:
         "files": [f for f in r["files"]],
     }
     return environment().get_template("package.md.j2").render(**ctx)
+
+
+# What `zetagen verify` leaves in the folder: the table it printed, and the SHA-256 of every file it checked, so
+# that the record is only taken as the folder's while those files are unchanged (`verification_current`).
+VERIFICATION = "verification.txt"
+
+
+def _digest(path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def verification_text(folder, files: list[str], table: str, summary: str, command: str) -> str:
+    """The text of the folder's verification record: `command` as run, the checks' table and summary, and the SHA-256
+    of each of `files` (names in `folder`) as the check saw them."""
+    from pathlib import Path
+
+    d = Path(folder)
+    lines = [f"Written by `{command}`: the checks these files passed, failed or could not run. `zetagen generate`",
+             "removes this file when it writes files other than the ones hashed below.", "", table, "", summary, "",
+             "Files checked (SHA-256):"]
+    lines += [f"  {_digest(d / n)}  {n}" for n in sorted(files) if (d / n).is_file()]
+    return "\n".join(lines) + "\n"
+
+
+def verification_current(folder) -> bool:
+    """Whether the folder's verification record exists and every file it hashes is still there with those bytes."""
+    from pathlib import Path
+
+    d = Path(folder)
+    try:
+        text = (d / VERIFICATION).read_text(encoding="utf-8")
+    except OSError:
+        return False
+    rows = [ln.split() for ln in text.split("Files checked (SHA-256):", 1)[-1].splitlines() if ln.strip()]
+    if "Files checked (SHA-256):" not in text or not rows:
+        return False
+    return all(len(r) == 2 and (d / r[1]).is_file() and _digest(d / r[1]) == r[0] for r in rows)

@@ -211,6 +211,20 @@ def test_cli_generate_and_verify(tmp_path):
     v = zetagen("verify", str(tmp_path / "g"))
     assert v.returncode == 0, v.stdout + v.stderr
     assert "all checks passed" in v.stdout
+    # verify leaves its table in the folder, with the digests of the files it checked (hashed here by hashlib
+    # directly); regenerating the same bytes keeps the record, a controller with other gains removes it
+    import hashlib
+
+    record = (tmp_path / "g" / "verification.txt").read_text()
+    assert v.stdout.strip().splitlines()[0] in record and "all checks passed" in record
+    c_hash = hashlib.sha256((tmp_path / "g" / "arm2.c").read_bytes()).hexdigest()
+    assert f"{c_hash}  arm2.c" in record
+    same = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.003", "--prefix", "arm2", "--out", str(tmp_path / "g"))
+    assert same.returncode == 0 and (tmp_path / "g" / "verification.txt").read_text() == record, same.stderr
+    other = zetagen("generate", "bartoszewicz3", "--law", "robust", "--zeta", "2", "--dt", "0.002", "--prefix", "arm2",
+                    "--out", str(tmp_path / "g"), "--overwrite")
+    assert other.returncode == 0, other.stderr
+    assert not (tmp_path / "g" / "verification.txt").exists() and "removed" in other.stderr
     for extra, field in ((["--law", "robust"], "--zeta"), (["--law", "exact", "--prefix", "9x"], "--prefix"),
                          (["--law", "exact", "--scalar", "half"], "--scalar"), (["--law", "exact"], "--dt")):
         bad = zetagen("generate", "bartoszewicz3", *extra, "--out", str(tmp_path / "bad"))

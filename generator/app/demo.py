@@ -30,7 +30,8 @@ from generator.control.factory import INITIAL_ERROR
 from generator.control.sensing import Sensing
 from generator.errors import InputError
 from generator.emit import write
-from generator.outputs import staged
+from generator.outputs import staged, write_file
+from generator.package import VERIFICATION, verification_text
 
 from firmware_sim import mujoco_plant, plots, realistic, realistic_report
 from firmware_sim.cbuild import CController
@@ -100,6 +101,8 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
         checks = verify(work)
         say(table(checks))
         verdict, status = verdict_of(checks, allow, command="verification")
+        write_file(work / VERIFICATION, verification_text(work, sorted(gen.files),
+                                                          table(checks), verdict, "zetagen demo"))
         step(f"closed loop with the compiled controller, last-link mass {PAYLOAD}x, {traj.tf:g} s")
         c = CController(work, gen.prefix, "double")
         h = plant_step(chosen)
