@@ -191,7 +191,7 @@ def _simulate(args: argparse.Namespace) -> None:
 
     from firmware_sim import plots
     from firmware_sim.plant import Plant
-    from firmware_sim.runs import run
+    from firmware_sim.runs import CONVERGED, run
 
     from .control.factory import make_law
     from firmware_sim.sampled import check
@@ -231,7 +231,7 @@ def _simulate(args: argparse.Namespace) -> None:
             from .outputs import staged
 
             with staged(args.plots, "--plots") as out:
-                realistic_report.write_plots(r, out, f"{m.robot.name}, {args.law}, realistic loop")
+                realistic_report.write_plots(r, out, f"{m.robot.name}, {args.law}, realistic loop", plots.remedy(law))
         sys.stdout.write(json.dumps(r.as_dict(), indent=2, default=float) + "\n" if args.json else "\n".join(r.lines(m.robot)) + "\n")
         return None
     from .control.factory import tube_note
@@ -247,9 +247,10 @@ def _simulate(args: argparse.Namespace) -> None:
 
         with staged(args.plots, "--plots") as out:
             plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
-            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques")
+            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques", plots.remedy(law))
             for j in range(m.n):
-                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: q_e{j + 1}")
+                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: |q_e{j + 1}|",
+                            band=CONVERGED, log=True, band_label="converged below")
     row = summary.row()
     row.update({"robot": m.robot.name, "trajectory": traj.name, "t_final": t_final, "plant": args.plant, "sampled_check": verdict.__dict__ | {"stable": verdict.stable}})
     if args.json:
@@ -428,6 +429,10 @@ def _verify(args: argparse.Namespace) -> int:
     allow = parse_allow_missing(args.allow_missing)
     checks = verify(args.dir, args.target, args.plant, _realistic_for_verify(args))
     text, code = summary(checks, allow)
+    command = " ".join(["zetagen verify", args.dir] + ([f"--target {args.target}"] if args.target else [])
+                       + ([f"--plant {args.plant}"] if args.plant != "rk4" else []) + (["--realistic"] if args.realistic else [])
+                       + ([f"--allow-missing {args.allow_missing}"] if args.allow_missing else []))
+    _record(args.dir, checks, text, command)
     if args.json:
         sys.stdout.write(json.dumps({"checks": [c.as_dict() for c in checks],
                                      "not_applicable": [{"name": n, "why": w} for n, w in checks.not_applicable],
@@ -439,6 +444,21 @@ def _verify(args: argparse.Namespace) -> int:
     print(table(checks))
     print(text)
     return code
+
+
+def _record(folder: str, checks, text: str, command: str) -> None:
+    """Leave verify's table in the folder (generator.package.VERIFICATION); a folder it cannot write to gets a
+    warning, not a failure: the verdict was printed and is the exit status."""
+    from generator.app.verify import load, table
+
+    from .outputs import write_file
+    from .package import VERIFICATION, verification_text
+
+    try:
+        report, d = load(folder)
+        write_file(d / VERIFICATION, verification_text(d, list(report.get("files", [])), table(checks), text, command))
+    except (InputError, OSError) as e:
+        print(f"zetagen: warning: the verification record was not written into {folder}: {e}", file=sys.stderr)
 
 
 def _ops(args: argparse.Namespace) -> None:

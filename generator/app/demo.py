@@ -30,7 +30,8 @@ from generator.control.factory import INITIAL_ERROR
 from generator.control.sensing import Sensing
 from generator.errors import InputError
 from generator.emit import write
-from generator.outputs import staged
+from generator.outputs import staged, write_file
+from generator.package import VERIFICATION, verification_text
 
 from firmware_sim import mujoco_plant, plots, realistic, realistic_report
 from firmware_sim.cbuild import CController
@@ -100,6 +101,8 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
         checks = verify(work)
         say(table(checks))
         verdict, status = verdict_of(checks, allow, command="verification")
+        write_file(work / VERIFICATION, verification_text(work, sorted(gen.files),
+                                                          table(checks), verdict, "zetagen demo"))
         step(f"closed loop with the compiled controller, last-link mass {PAYLOAD}x, {traj.tf:g} s")
         c = CController(work, gen.prefix, "double")
         h = plant_step(chosen)
@@ -115,9 +118,10 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
         step("the compiled controller on the realistic loop: " + "; ".join(realistic.Imperfections().at(chosen).describe(m.robot)))
         real = realistic_report.report(m, c, LAW, law.gains, traj, realistic.Imperfections(), PAYLOAD, INITIAL_ERROR)
         plots.trajectory(cl, work / "trajectory.png", f"{ROBOT}, generated {LAW} law: desired (dashed) and actual")
-        plots.torques({LAW: cl}, work / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques")
+        plots.torques({LAW: cl}, work / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques", plots.remedy(law))
         for j in range(m.n):
-            plots.error({LAW: cl}, j, work / f"error_q{j + 1}.png", f"{ROBOT}, generated {LAW} law: q_e{j + 1}")
+            plots.error({LAW: cl}, j, work / f"error_q{j + 1}.png", f"{ROBOT}, generated {LAW} law: |q_e{j + 1}|",
+                        band=real.tolerance, log=True)
         ops, ops_exact = gen.report["ops"], gen.report["ops_exact"]
         summary = {
             "robot": ROBOT, "law": LAW, "zeta": ZETA, "dt": chosen, "paper_dt_stable": verdicts[0].stable,
@@ -137,6 +141,13 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
         say("")
         say(f"operations per step: simplified {LAW} law {ops['total']} (sin {ops['sin']}, cos {ops['cos']}), "
             f"exact law {ops_exact['total']} (sin {ops_exact['sin']}, cos {ops_exact['cos']})")
+        lo, hi = law.gains.payload_range
+        if ops["total"] >= ops_exact["total"]:
+            # the newcomer's first question: why simplify, if the exact law is the cheaper one here
+            say(f"why the simplified law although the exact one is cheaper on this arm: the exact law is exact for the "
+                f"nominal last link only, the robust law is built (Eq. 44) to track for every last-link mass from {lo:g} to "
+                f"{hi:g} of nominal, here {PAYLOAD}x; on a larger arm it can also be the cheaper one (the PUMA 560's "
+                f"pruned robust laws: docs/operation-counts.md)")
         say(f"bounds: largest coefficient error (Eq. 9) {summary['largest_bound']:.3g}; Eq. 44 over the payload set: "
             f"dG = {np.round(law.dG, 3).tolist()} N m")
         say(f"tracking from 0.2 rad with a {PAYLOAD}x last link at T_s = {chosen * 1e3:g} ms: RMS q_e {summ.rms_error:.4f} rad, "
