@@ -115,7 +115,8 @@ class _Search:
 
     def both(self, dk: np.ndarray) -> Maxima:
         dk = np.atleast_2d(np.asarray(dk, dtype=float))
-        what = f"search: the largest errors of {len(dk)} coefficients and their bounds ({type(self).__name__})"
+        what = (f"search: the largest errors of {len(dk)} coefficient{'s' if len(dk) != 1 else ''} and their bounds "
+                f"({type(self).__name__})")
         if MEMO <= 0:
             with task(what):
                 return self._both(dk)
