@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -190,7 +191,7 @@ def _simulate(args: argparse.Namespace) -> None:
 
     from firmware_sim import plots
     from firmware_sim.plant import Plant
-    from firmware_sim.runs import run
+    from firmware_sim.runs import CONVERGED, run
 
     from .control.factory import make_law
     from firmware_sim.sampled import check
@@ -230,7 +231,7 @@ def _simulate(args: argparse.Namespace) -> None:
             from .outputs import staged
 
             with staged(args.plots, "--plots") as out:
-                realistic_report.write_plots(r, out, f"{m.robot.name}, {args.law}, realistic loop")
+                realistic_report.write_plots(r, out, f"{m.robot.name}, {args.law}, realistic loop", plots.remedy(law))
         sys.stdout.write(json.dumps(r.as_dict(), indent=2, default=float) + "\n" if args.json else "\n".join(r.lines(m.robot)) + "\n")
         return None
     from .control.factory import tube_note
@@ -246,9 +247,10 @@ def _simulate(args: argparse.Namespace) -> None:
 
         with staged(args.plots, "--plots") as out:
             plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
-            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques")
+            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques", plots.remedy(law))
             for j in range(m.n):
-                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: q_e{j + 1}")
+                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: |q_e{j + 1}|",
+                            band=CONVERGED, log=True, band_label="converged below")
     row = summary.row()
     row.update({"robot": m.robot.name, "trajectory": traj.name, "t_final": t_final, "plant": args.plant, "sampled_check": verdict.__dict__ | {"stable": verdict.stable}})
     if args.json:
@@ -427,6 +429,10 @@ def _verify(args: argparse.Namespace) -> int:
     allow = parse_allow_missing(args.allow_missing)
     checks = verify(args.dir, args.target, args.plant, _realistic_for_verify(args))
     text, code = summary(checks, allow)
+    command = " ".join(["zetagen verify", args.dir] + ([f"--target {args.target}"] if args.target else [])
+                       + ([f"--plant {args.plant}"] if args.plant != "rk4" else []) + (["--realistic"] if args.realistic else [])
+                       + ([f"--allow-missing {args.allow_missing}"] if args.allow_missing else []))
+    _record(args.dir, checks, text, command)
     if args.json:
         sys.stdout.write(json.dumps({"checks": [c.as_dict() for c in checks],
                                      "not_applicable": [{"name": n, "why": w} for n, w in checks.not_applicable],
@@ -438,6 +444,21 @@ def _verify(args: argparse.Namespace) -> int:
     print(table(checks))
     print(text)
     return code
+
+
+def _record(folder: str, checks, text: str, command: str) -> None:
+    """Leave verify's table in the folder (generator.package.VERIFICATION); a folder it cannot write to gets a
+    warning, not a failure: the verdict was printed and is the exit status."""
+    from generator.app.verify import load, table
+
+    from .outputs import write_file
+    from .package import VERIFICATION, verification_text
+
+    try:
+        report, d = load(folder)
+        write_file(d / VERIFICATION, verification_text(d, list(report.get("files", [])), table(checks), text, command))
+    except (InputError, OSError) as e:
+        print(f"zetagen: warning: the verification record was not written into {folder}: {e}", file=sys.stderr)
 
 
 def _ops(args: argparse.Namespace) -> None:
@@ -509,6 +530,9 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
+QUIET = "no progress display (already none when stderr is not a terminal)"
+
+
 def parser() -> argparse.ArgumentParser:
     from .control import registry  # the law lists are the registry's, read when the parser is built
     p = _Parser(prog="zetagen", description="Verified C controllers for robot arms from a simplified dynamic model.")
@@ -531,6 +555,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--payload", metavar="LOW,HIGH", help="last-link mass scales, e.g. 0.8,1.2: adds the Eq. 44 bounds")
     s.add_argument("--friction-uncertainty", metavar="F", default="0", help="relative uncertainty of B for Delta B (default 0)")
     s.add_argument("--json", action="store_true", help="print the same as JSON")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_simplify)
     s = sub.add_parser("simulate", help="run a control law in closed loop against the simulated plant")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -551,6 +576,7 @@ def parser() -> argparse.ArgumentParser:
     from firmware_sim.realistic_report import add_arguments
 
     add_arguments(s)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_simulate)
     s = sub.add_parser("gains", help="gains designed for a sample period and settling time, checked on the sampled loop")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -600,6 +626,7 @@ def parser() -> argparse.ArgumentParser:
                    "estimates qd: the backward difference through a first-order filter at HZ, or `none` for the raw "
                    "difference (default: off, the caller passes qd to P_step)")
     s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_generate)
     s = sub.add_parser("pareto", help="operations per step against certified bound and tracking: the pruned controllers' front")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -614,6 +641,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")
     s.add_argument("--out", default="zetagen-pareto", help="folder for pareto.md, pareto.json, pareto.png (default ./zetagen-pareto)")
     add_arguments(s, margins_flag=False)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_pareto)
     s = sub.add_parser("ops", help="operations per step, bound and tracking for every zeta")
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
@@ -625,6 +653,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--json", action="store_true", help="print the sweep as JSON")
     add_arguments(s, margins_flag=False)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_ops)
     s = sub.add_parser("demo", help="the whole job on the paper's arm: generate, compile, verify, simulate")
     s.add_argument("--out", default="zetagen-demo", help="output folder (default ./zetagen-demo)")
@@ -634,6 +663,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--allow-missing", metavar="TOOL,...", help="TOOL is one of gcc, clang, g++, libasan, arm-none-eabi-gcc, "
                    "qemu-system-arm, make, cmake, cppcheck, trajectory; the checks that did not run for want of these do not fail the exit "
                    "status (they are still named as not checked)")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_demo)
     s = sub.add_parser("import-urdf", help="the serial chain between two links of a URDF, as a robot TOML file")
     s.add_argument("file", help="a URDF file")
@@ -662,30 +692,92 @@ def parser() -> argparse.ArgumentParser:
                    "plant's (default rk4: that plant only)")
     s.add_argument("--json", action="store_true", help="print the checks and their outcomes as JSON")
     add_arguments(s, margins_flag=False)
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_verify)
     s = sub.add_parser("paper", help="reproduce the paper's Section 4: figures, data and the table of claims")
     s.add_argument("--out", default="paper", help="folder for the figures and data (replaced; default ./paper)")
     s.add_argument("--doc", help="also write the Markdown report here, linking the figures (e.g. docs/paper-reproduction.md)")
     s.add_argument("--t-final", type=float, default=25.0, help="seconds per run (default 25)")
+    s.add_argument("--quiet", action="store_true", help=QUIET)
     s.set_defaults(run=_paper)
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a timeout's kill, a service stop), raised where the signal lands so that every `finally` and
+    context manager on the way out runs (generator.outputs removes its staging folders), as for Ctrl-C."""
+
+
+def _signalled(signum, frame) -> None:
+    """SIGINT raises KeyboardInterrupt, SIGTERM Terminated, where the signal lands and (generator.progress.interrupt)
+    again at every progress step after it, should a CasADi call have swallowed the first."""
+    from . import progress
+
+    exc = Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+    progress.interrupt(exc)
+    raise exc()
+
+
+def _stopped(exc: type[BaseException]) -> int:
+    """The line and the status for a command a signal stopped: 128 + the signal's number, the shell's convention."""
+    if issubclass(exc, Terminated):
+        print("zetagen: terminated (no output is left half-written)", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    print("zetagen: interrupted (no output is left half-written)", file=sys.stderr)
+    return 128 + signal.SIGINT
+
+
+def reporter_for(args: argparse.Namespace):
+    """The progress reporter a command's flags and stderr ask for: none with --quiet or when stderr is not a
+    terminal (the output is then what it was without progress), JSON lines on stderr with --json, else rich's bars."""
+    from . import progress
+
+    if getattr(args, "quiet", False):
+        return None
+    if getattr(args, "json", False):
+        return progress.JsonReporter()
+    if sys.stderr.isatty():
+        return progress.RichReporter()
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
+    import threading
+
+    from . import progress
+
     args = parser().parse_args(argv)
-    if not getattr(args, "quiet", False):  # a long command's measured time first (docs/cli.md, generator/runtimes.json)
+    # a long command's measured time first (docs/cli.md, generator/runtimes.json); not with --quiet, nor with --json,
+    # whose stderr carries JSON lines only
+    if not (getattr(args, "quiet", False) or getattr(args, "json", False)):
         from .app.runtimes import announce
         announce(sys.argv[1:] if argv is None else list(argv))
+    main_thread = threading.current_thread() is threading.main_thread()  # signal handlers are the main thread's only
+    # a signal the parent set to be ignored (`nohup`, a shell's background job's SIGINT) stays ignored
+    before = {s: signal.signal(s, _signalled) for s in (signal.SIGINT, signal.SIGTERM)
+              if main_thread and signal.getsignal(s) is not signal.SIG_IGN}
     try:
-        code = args.run(args)
+        with progress.installed(reporter_for(args)):
+            code = args.run(args)
+        if progress.interrupted() is not None:  # a signal whose exception was swallowed on the way: still stopped
+            return _stopped(progress.interrupted())
     except InputError as e:
         print(f"zetagen: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `zetagen inspect puma560 | head`
         return 0
-    except KeyboardInterrupt:  # what was being written is already removed (generator.outputs)
-        print("zetagen: interrupted (no output is left half-written)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:  # what was being written is already removed (generator.outputs)
+        return _stopped(type(e))
+    except Exception:
+        # a signal's exception raised inside a CasADi call comes out as another (SystemError: "returned a result
+        # with an exception set"); the clean-up has run all the same, and the signal is what stopped the command
+        if progress.interrupted() is None:
+            raise
+        return _stopped(progress.interrupted())
+    finally:
+        progress.interrupt(None)
+        for s, handler in before.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
     return int(code or 0)
 
 
