@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import re
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -48,11 +49,15 @@ class CController:
         ffi.set_source(name, f'#include "{prefix}.h"', sources=[str(source)], include_dirs=[str(directory)],
                        extra_compile_args=list(extra_args or STRICT[:1] + ["-O2"]), libraries=["m"])
         build = Path(build_dir) if build_dir else Path(tempfile.mkdtemp(prefix="zetagen-build-"))
-        so = ffi.compile(tmpdir=str(build), verbose=False)
-        spec = importlib.util.spec_from_file_location(name, so)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
+        try:
+            so = ffi.compile(tmpdir=str(build), verbose=False)
+            spec = importlib.util.spec_from_file_location(name, so)
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[name] = mod
+            spec.loader.exec_module(mod)
+        finally:
+            if not build_dir:  # loaded (the loader keeps its mapping of the library), or failed: nothing to keep
+                shutil.rmtree(build, ignore_errors=True)
         self.ffi, self.lib, self.prefix, self.scalar = mod.ffi, mod.lib, prefix, scalar
         self.n = int(re.search(r"_N (\d+)", header).group(1))
         self._init = getattr(self.lib, f"{prefix}_init")

@@ -421,3 +421,26 @@ def test_a_split_table_form_step_computes_the_same(arm, tmp_path, monkeypatch):
     for _ in range(50):
         q, qd, qr, qdr, qddr = (rng.uniform(-2, 2, 3) for _ in range(5))
         assert np.array_equal(a.step(a.initial_state(), q, qd, qr, qdr, qddr), b.step(b.initial_state(), q, qd, qr, qdr, qddr))
+
+
+@needs("gcc")
+def test_a_host_build_leaves_no_build_folder_behind(arm, tmp_path, monkeypatch):
+    """Every CController used to leave its zetagen-build-* folder in the temporary directory (1280 of them, 1 GB,
+    after a few days of runs here). The library is loaded, so the folder can go: none is left in a private
+    temporary directory, and the controller still steps (its torque equals the Python law's to double rounding:
+    the emitted expression and CasADi's differ only in order, 1e-9 relative is far above that)."""
+    import tempfile
+
+    m, traj = arm
+    law = make_law("exact", m, make_gains(3, dt=0.003), traj)
+    gen = render(law, "exact", "double", None, traj, exact_ops(law))
+    write(gen, tmp_path / "c")
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    c = CController(tmp_path / "c", gen.prefix)
+    assert list(scratch.iterdir()) == []
+    q, qd, qr, qdr, qddr = np.full(3, 0.3), np.full(3, 0.1), np.full(3, 0.25), np.zeros(3), np.zeros(3)
+    tau_c = c.step(c.initial_state(), q, qd, qr, qdr, qddr)
+    tau_py = law.step(law.initial_state(), q, qd, qr, qdr, qddr)
+    assert np.allclose(tau_c, tau_py, rtol=1e-9, atol=1e-9 * np.abs(tau_py).max())

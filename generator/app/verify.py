@@ -786,13 +786,18 @@ def check_fixed_loop(c: CController, law, traj, m, doubles: dict) -> Check:
 def check_firmware(report: dict, d: Path, target: str) -> list[Check]:
     """The controller as firmware on the emulated target: its build (size, stack), the closed loop across the
     emulator boundary against the host build of the same C, and the instructions of one step. Each of the three
-    is in the list whether it ran or not."""
+    is in the list whether it ran or not. The image is built in a temporary folder that goes with the check."""
+    with tempfile.TemporaryDirectory(prefix="zetagen-fw-") as tmp:
+        return _firmware_checks(report, d, target, Path(tmp))
+
+
+def _firmware_checks(report: dict, d: Path, target: str, fw: Path) -> list[Check]:
     from firmware_sim.firmware import Firmware, FirmwareError, build, instructions, qemu_command
 
     prefix, scalar, n = report["prefix"], report["scalar"], report["n"]
     names = (f"{target} firmware", "firmware loop", "target instructions")
     try:
-        img = build(d, prefix, scalar, n, target)
+        img = build(d, prefix, scalar, n, target, out=fw)
     except FirmwareError as e:
         if e.missing:
             return [not_run(name, e.missing, str(e)) for name in names]
