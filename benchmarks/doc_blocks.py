@@ -58,12 +58,7 @@ EXCLUDED = {
 
 # Commands documented but not measured yet (their table rows say so), each with why. Any other command without a
 # measurement fails tests/test_doc_blocks.py: an edited command loses its row and must be measured again.
-NOT_MEASURED = {
-    "zetagen generate panda --law robust --zeta 3064 --workspace --dc1 alternative --gains docs/examples/panda_gains.toml "
-    "--dt 0.002 --out ctl/": "docs/panda.md gives benchmarks/panda_controller.py's measurement of it; not run here in "
-    "the time box of the change that added this table",
-    "zetagen verify ctl/": "reads the folder the command above writes; not run here in that time box",
-}
+NOT_MEASURED: dict[str, str] = {}
 
 
 @dataclass

@@ -747,11 +747,13 @@ def main(argv: list[str] | None = None) -> int:
     from . import progress
 
     args = parser().parse_args(argv)
-    # a long command's measured time first (docs/cli.md, generator/runtimes.json); not with --quiet, nor with --json,
-    # whose stderr carries JSON lines only
+    # a long command's measured time (docs/cli.md, generator/runtimes.json), when its first long step starts: after
+    # its arguments were checked. Not with --quiet, nor with --json, whose stderr carries JSON lines only
     if not (getattr(args, "quiet", False) or getattr(args, "json", False)):
         from .app.runtimes import announce
-        announce(sys.argv[1:] if argv is None else list(argv))
+
+        words = sys.argv[1:] if argv is None else list(argv)
+        progress.on_first_task(lambda: announce(words))
     main_thread = threading.current_thread() is threading.main_thread()  # signal handlers are the main thread's only
     # a signal the parent set to be ignored (`nohup`, a shell's background job's SIGINT) stays ignored
     before = {s: signal.signal(s, _signalled) for s in (signal.SIGINT, signal.SIGTERM)
@@ -776,6 +778,7 @@ def main(argv: list[str] | None = None) -> int:
         return _stopped(progress.interrupted())
     finally:
         progress.interrupt(None)
+        progress.on_first_task(None)
         for s, handler in before.items():
             signal.signal(s, signal.SIG_DFL if handler is None else handler)
     return int(code or 0)

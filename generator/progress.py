@@ -26,7 +26,13 @@ class Reporter(Protocol):
     def end(self, t: "Task", ok: bool) -> None: ...
 
 
-_state: dict = {"reporter": None, "pending": None}
+_state: dict = {"reporter": None, "pending": None, "first": None}
+
+
+def on_first_task(callback) -> None:
+    """Call `callback()` once, when the next task starts (None: no call). The CLI prints a long command's estimate
+    this way: once its long work begins, after its arguments were checked, so bad input still gets its one line."""
+    _state["first"] = callback
 
 
 def interrupt(exc: type[BaseException] | None) -> None:
@@ -72,6 +78,10 @@ def task(name: str, total: int | None = None, announce: bool = False) -> Iterato
     and ends (each `verify` check), not only a bar. The end event is sent on every way out; an exception
     (KeyboardInterrupt included) goes on after it."""
     check_interrupt()
+    first = _state["first"]
+    if first is not None:
+        _state["first"] = None
+        first()
     rep = _state["reporter"]
     t = Task(name, None if total is None else int(total), announce, rep)
     if rep is None:

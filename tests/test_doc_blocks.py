@@ -119,11 +119,18 @@ def test_a_long_command_as_measured_gets_its_estimate_and_nothing_else_does():
 
 
 def test_the_command_line_prints_the_estimate_on_stderr_before_it_runs(monkeypatch, capsys):
+    """The estimate comes when the command's first long step starts (here the workspace Gram matrix), so a command
+    that stops on bad input before any work still prints its one error line and nothing else."""
     slow = dict(TABLE["commands"]["zetagen models"], seconds=95.0)
-    monkeypatch.setattr(runtimes, "measured", lambda: {"commands": {"zetagen models": slow}})
-    assert main(["models"]) == 0
+    table = {"commands": {"zetagen simplify planar2 --zeta 1 --workspace": slow,
+                          "zetagen simplify planar2 --zeta 99 --workspace": slow}}
+    monkeypatch.setattr(runtimes, "measured", lambda: table)
+    assert main(["simplify", "planar2", "--zeta", "1", "--workspace"]) == 0
     out = capsys.readouterr()
-    assert out.err.startswith("zetagen: models takes about 1.6 min on 2 cores") and "zetagen:" not in out.out
+    assert out.err.startswith("zetagen: simplify planar2 takes about 1.6 min on 2 cores") and "zetagen:" not in out.out
+    assert main(["simplify", "planar2", "--zeta", "99", "--workspace"]) == 2  # p = 5 for planar2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("zetagen: error:") and "takes about" not in err, err
 
 
 def test_the_packaged_data_is_what_the_cli_reads():

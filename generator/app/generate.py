@@ -20,6 +20,7 @@ from ..control.factory import tube_note
 from ..errors import InputError
 from ..outputs import staged
 from ..package import VERIFICATION, verification_current
+from ..progress import task
 from . import pipeline
 from .pipeline import Build
 from .spec import ControllerSpec
@@ -139,7 +140,8 @@ def generate(spec: ControllerSpec, out: str | Path, force: bool = False, say=pri
     # staged from the start, as paper and demo: the folder beside --out that an interruption removes (and the next
     # run, after a SIGKILL) is there while the work runs, and nothing reaches --out before it is all done
     with staged(out) as work:
-        b = pipeline.build(spec, say=say)
+        with task(f"building {spec.prefix}'s law and its C"):
+            b = pipeline.build(spec, say=say)
         if b.trajectory is not None:
             note = tube_note(b.law, b.trajectory, b.spec.initial_error)
             if note:  # the bounds still hold over that tube; the user should know how wide it is
