@@ -253,7 +253,7 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
     if law not in ROBUST:
         g = _gains(m, K, placed, dt, None, payload_range, Ptheta, "k")
         return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law, sensing=sensing, scale=scale)
-    from .factory import default_zeta, make_law  # the factory builds laws on gains: imported here, not at load
+    from .factory import default_zeta, make_law, with_gains  # the factory builds laws on gains: imported here, not at load
 
     zeta = default_zeta(m) if zeta is None else zeta
     t = np.linspace(0.0, float(trajectory.tf), samples)
@@ -291,7 +291,8 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
         inside = top / max(nonlinear - float(reach) - float(dt) * (a + 2.0 * placed * (1.0 + b)), budget)
         return rho, max(linear, inside, 1e-9)  # a law whose bounds vanish along the motion still needs a width > 0
 
-    built = make_law(law, m, _gains(m, K, placed, dt, None, payload_range, Ptheta, "alternative"), trajectory, zeta)
+    first = _gains(m, K, placed, dt, None, payload_range, Ptheta, "alternative")
+    built = make_law(law, m, first, trajectory, zeta)
     limit = min(slowest / 3.0, cap(built))  # above slowest / 3 the cascade's slow root no longer follows lambda'
     rho, layer = layer_for(built, max(placed, limit))  # the width at the largest lambda' allowed
     s = built.simplified
@@ -318,8 +319,13 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
                         for k in range(len(t)) for e in errors])
         Pqq = placed * K
         Ptheta = float(_gmax(psi @ np.swapaxes(psi, 1, 2), np.broadcast_to(Pqq, psi.shape[:1] + Pqq.shape)).max())
-    # the bounds (Eq. 44 over E_q) depend on P_qq, Omega (and P_theta): the law is rebuilt on the final ones, its layer with it
-    final = make_law(law, m, _gains(m, K, placed, dt, None, payload_range, Ptheta, "alternative"), trajectory, zeta)
+    # the bounds (Eq. 44 over E_q) depend on P_qq, Omega (and P_theta): the law is rebuilt on the final ones, its layer with
+    # it. The simplification does not (it is the model's, zeta's and the motion's), so it is reused; gains equal to the
+    # first ones (lambda' and P_theta unchanged, as on puma560 and ur5 at 2 ms) give the first law itself
+    again = _gains(m, K, placed, dt, None, payload_range, Ptheta, "alternative")
+    same = all(np.array_equal(getattr(again, f), getattr(first, f)) for f in ("W", "Pqq", "Omega")) and \
+        np.array_equal(np.asarray(again.ptheta_spec), np.asarray(first.ptheta_spec))
+    final = built if same else with_gains(built, again, trajectory)
     rho, layer = layer_for(final, placed)
     g = _gains(m, K, placed, dt, layer, payload_range, Ptheta, "alternative")
     return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law, tracking, layer / (2.0 * placed),

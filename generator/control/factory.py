@@ -97,6 +97,29 @@ def _make_simplified(name: str, m: ExactModel, gains: Gains, trajectory, zeta=No
     return law
 
 
+def with_gains(law, gains: Gains, trajectory, qe0: float = INITIAL_ERROR, qde0: float = 0.0,
+               boundary_layer: float | None = None, dc1: str | None = None):
+    """The robust or adaptive law `law`, as `make_law` built it along `trajectory` (not pruned, not over the workspace,
+    rho "state", with these qe0, qde0), on new gains: its simplified model reused, its E_q (Eqs. 41-43) and bounds
+    (Eq. 44) redone for the new gains.
+
+    The simplification depends on the model, zeta and the trajectory, not on the gains, so this is what `make_law`
+    would build on `gains`, without simplifying again (seconds on the six-joint arms; `control.design` builds its
+    law twice). boundary_layer, dc1: as `make_law`'s (None: the new gains').
+    """
+    name = law.name
+    s = law.simplified
+    if name not in ("robust", "adaptive") or "pruning" in s.bounds or law.rho_max is not None or law.errors is None:
+        raise ValueError(f"with_gains: {name} law: expected a robust or adaptive law along a trajectory, not pruned, "
+                         "rho 'state'")
+    q0 = trajectory.sample(0.0)[0]
+    # the same calls as _make_simplified's for these laws, on the same s (the robust law's E_q ignores s)
+    errors = error_set_for(name, s.model, gains, q0, qe0, qde0, s=s if name == "adaptive" else None)
+    new = simplified_law(name, s, gains, law_bounds(name, s, gains, errors), boundary_layer, None, dc1)
+    new.errors = errors
+    return new
+
+
 def error_set_for(name: str, m: ExactModel, gains: Gains, q0: np.ndarray, qe0=INITIAL_ERROR, qde0=0.0, s=None,
                   theta0: np.ndarray | None = None) -> eqs.ErrorSet:
     """E_q (Eqs. 41-43) for the law `name` from the initial errors |q_e(0)| <= qe0, |qd_e(0)| <= qde0 at q_r(0) = q0 (n,).
