@@ -328,21 +328,25 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
         return out
     ub, axis = evaluate(rows, lo, hi, ub)
     keep = retire(rows, ub)
-    pool = [rows[keep], lo[keep], hi[keep], ub[keep], axis[keep]]
-    while len(pool[0]):
-        prow, plo, phi_, pub, pax = pool
-        keep = retire(prow, pub)  # found may have risen since they were bounded
-        prow, plo, phi_, pub, pax = prow[keep], plo[keep], phi_[keep], pub[keep], pax[keep]
-        if not len(prow):
+    pool = _Pool(rows[keep], lo[keep], hi[keep], ub[keep], axis[keep])
+    tiny = np.finfo(float).tiny
+    while True:
+        at = pool.live()
+        keep = retire(pool.rows[at], pool.ub[at])  # found may have risen since they were bounded
+        pool.drop(at[~keep])
+        at = at[keep]
+        if not len(at):
             break
-        order = np.argsort(-pub / np.maximum(found[prow], np.finfo(float).tiny), kind="stable")
-        room = min(budget - spent, max(BATCH * budget, 2 * int(work[prow[order[0]]])))
-        take = order[np.cumsum(2 * work[prow[order]]) <= room]
+        prow = pool.rows[at]
+        pw = work[prow]
+        key = -pool.ub[at] / np.maximum(found[prow], tiny)
+        order = _smallest_first(key, pw, lambda first: min(budget - spent, max(BATCH * budget, 2 * int(pw[first]))))
+        room = min(budget - spent, max(BATCH * budget, 2 * int(pw[order[0]])))
+        take = at[order[np.cumsum(2 * pw[order]) <= room]]
         if not len(take):
             break
-        rest = np.ones(len(prow), dtype=bool)  # the pool's cells not split this round, in their order
-        rest[take] = False
-        rows, lo, hi, ub, d = prow[take], plo[take], phi_[take], pub[take], pax[take]
+        rows, lo, hi, ub, d = pool.rows[take], pool.lo[take], pool.hi[take], pool.ub[take], pool.axis[take]
+        pool.drop(take)
         k = np.arange(len(rows))
         mid = 0.5 * (lo[k, d] + hi[k, d])
         lo2, hi1 = lo.copy(), hi.copy()
@@ -355,10 +359,72 @@ def _cells_bound(basis, dk, jets, cells, rows, lo, hi, found, feasible, linear, 
         spent += int(work[rows].sum())
         ub, axis = evaluate(rows, lo, hi, ub)
         keep = retire(rows, ub)
-        pool = [np.concatenate([prow[rest], rows[keep]]), np.vstack([plo[rest], lo[keep]]), np.vstack([phi_[rest], hi[keep]]),
-                np.concatenate([pub[rest], ub[keep]]), np.concatenate([pax[rest], axis[keep]])]
-    np.maximum.at(out, pool[0], pool[3])  # what the budget left open stands as bounded
+        pool.append(rows[keep], lo[keep], hi[keep], ub[keep], axis[keep])
+    at = pool.live()
+    np.maximum.at(out, pool.rows[at], pool.ub[at])  # what the budget left open stands as bounded
     return out
+
+
+class _Pool:
+    """`_cells_bound`'s open cells in the order they joined: arrays grown by doubling, and a mask of the live ones.
+
+    Dropping a cell clears its mask entry instead of copying the pool (which reaches 1.4e6 cells of 2 d + 3 numbers
+    on the UR5's tube, 44 rounds); the live cells' order, in which the best-first split breaks its ties, is that of
+    a pool rebuilt each round as [the cells not split, in their order] + [the new open cells]. Dead entries are
+    squeezed out when they are the larger part.
+    """
+
+    def __init__(self, rows, lo, hi, ub, axis) -> None:
+        self.rows, self.lo, self.hi, self.ub, self.axis = rows, lo, hi, ub, axis
+        self.alive = np.ones(len(rows), dtype=bool)
+        self.size, self.count = len(rows), len(rows)
+
+    def live(self) -> np.ndarray:
+        """The live cells' indices, ascending (their order in the pool)."""
+        if 2 * self.count < self.size:
+            at = np.flatnonzero(self.alive[: self.size])
+            self.rows, self.lo, self.hi, self.ub, self.axis = (a[at] for a in (self.rows, self.lo, self.hi, self.ub, self.axis))
+            self.alive = np.ones(len(at), dtype=bool)
+            self.size = self.count = len(at)
+        return np.flatnonzero(self.alive[: self.size])
+
+    def drop(self, at: np.ndarray) -> None:
+        self.alive[at] = False
+        self.count -= len(at)
+
+    def append(self, rows, lo, hi, ub, axis) -> None:
+        k = len(rows)
+        if self.size + k > len(self.rows):
+            grow = max(2 * len(self.rows), self.size + k)
+            arrays = []
+            for a in (self.rows, self.lo, self.hi, self.ub, self.axis, self.alive):
+                b = np.zeros((grow,) + a.shape[1:], dtype=a.dtype)
+                b[: self.size] = a[: self.size]
+                arrays.append(b)
+            self.rows, self.lo, self.hi, self.ub, self.axis, self.alive = arrays
+        end = self.size + k
+        self.rows[self.size : end], self.lo[self.size : end], self.hi[self.size : end] = rows, lo, hi
+        self.ub[self.size : end], self.axis[self.size : end], self.alive[self.size : end] = ub, axis, True
+        self.size, self.count = end, self.count + k
+
+
+def _smallest_first(key: np.ndarray, work: np.ndarray, room) -> np.ndarray:
+    """The start of np.argsort(key, kind="stable") (K,): at least the cells a round of `_cells_bound` can take.
+
+    room(first) is the round's room (in basis-function evaluations) when `first` is the stable sort's first cell, and
+    a cell costs 2 work >= 2 min work, so the round takes at most room / (2 min work) cells, all among that many
+    smallest keys. The cells with a key at most the largest of those, in index order and sorted stably by key, are
+    exactly the stable sort's first ones (its ties in index order too): the round takes the same cells in the same
+    order as from the full sort, without sorting the whole pool (1.4e6 cells on the UR5's tube).
+    """
+    if np.isnan(key).any():  # the sort's place for NaN is not partition's: sort all
+        return np.argsort(key, kind="stable")
+    most = int(room(int(np.argmin(key))) // (2 * max(1, int(work.min())))) + 1  # argmin: the first of the smallest
+    if most >= len(key):
+        return np.argsort(key, kind="stable")
+    kth = np.partition(key, most - 1)[most - 1]
+    head = np.flatnonzero(key <= kth)
+    return head[np.argsort(key[head], kind="stable")]
 
 
 def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
