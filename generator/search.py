@@ -411,20 +411,27 @@ class _Pool:
 def _smallest_first(key: np.ndarray, work: np.ndarray, room) -> np.ndarray:
     """The start of np.argsort(key, kind="stable") (K,): at least the cells a round of `_cells_bound` can take.
 
-    room(first) is the round's room (in basis-function evaluations) when `first` is the stable sort's first cell, and
-    a cell costs 2 work >= 2 min work, so the round takes at most room / (2 min work) cells, all among that many
-    smallest keys. The cells with a key at most the largest of those, in index order and sorted stably by key, are
-    exactly the stable sort's first ones (its ties in index order too): the round takes the same cells in the same
-    order as from the full sort, without sorting the whole pool (1.4e6 cells on the UR5's tube).
+    room(first) is the round's room (in basis-function evaluations) when `first` is the stable sort's first cell, a
+    cell costing 2 work. The cells with a key at most some v, in index order and sorted stably by key, are exactly
+    the stable sort's first ones (its ties in index order too); once they cost more than the room, the round takes
+    its cells from among them, the same cells in the same order as from the full sort. v is raised along a sorted
+    sample of the keys until they do: no sort of the whole pool (1.4e6 cells on the UR5's tube) and no
+    np.partition (whose selection degrades to ~0.1 s a call on these nearly ordered keys).
     """
-    if np.isnan(key).any():  # the sort's place for NaN is not partition's: sort all
+    cost = 2 * work
+    r = room(int(np.argmin(key)))  # argmin: the first of the smallest
+    if np.isnan(key).any() or cost.sum() <= r:  # NaN sorts last and fails every <=; or the round takes all: sort all
         return np.argsort(key, kind="stable")
-    most = int(room(int(np.argmin(key))) // (2 * max(1, int(work.min())))) + 1  # argmin: the first of the smallest
-    if most >= len(key):
-        return np.argsort(key, kind="stable")
-    kth = np.partition(key, most - 1)[most - 1]
-    head = np.flatnonzero(key <= kth)
-    return head[np.argsort(key[head], kind="stable")]
+    sample = np.sort(key[:: max(1, len(key) // 4096)])
+    last = len(sample) - 1
+    place = min(last, int(np.ceil(len(sample) * 2.0 * r / cost.sum())))  # twice the room's share of the pool, first
+    while True:
+        head = np.flatnonzero(key <= sample[place])
+        if cost[head].sum() > r:
+            return head[np.argsort(key[head], kind="stable")]
+        if place == last:  # keys above the largest sampled one may be needed
+            return np.argsort(key, kind="stable")
+        place = min(last, 2 * place + 1)
 
 
 def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

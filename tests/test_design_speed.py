@@ -58,3 +58,26 @@ def test_with_gains_refuses_a_pruned_law():
     pruned = make_law("robust", m, make_gains(2), traj, threshold=0.01)
     with pytest.raises(ValueError, match="with_gains"):
         with_gains(pruned, make_gains(2, W=50.0), traj)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_round_head_takes_what_the_full_sort_takes(seed):
+    # search._smallest_first replaces the branch-and-bound's full stable sort of its pool: a round must take the same
+    # cells in the same order. Keys with many ties (cells of one row share bounds) and nearly sorted runs, NaN-free and
+    # with NaN, rooms from one cell to the whole pool
+    from generator import search
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 50_000))
+    key = np.round(rng.normal(size=n), int(rng.integers(0, 4)))
+    if seed % 2:
+        key[: n // 2] = np.sort(key[: n // 2])
+    if seed == 5:
+        key[rng.integers(0, n, 3)] = np.nan
+    work = rng.integers(1, 40, size=n)
+    full = np.argsort(key, kind="stable")
+    for room in (0, 1, 2 * int(work.max()), int(0.01 * 2 * work.sum()), int(0.3 * 2 * work.sum()), 10 * int(work.sum())):
+        head = search._smallest_first(key, work, lambda first: room)
+        take = head[np.cumsum(2 * work[head]) <= room]
+        assert np.array_equal(take, full[np.cumsum(2 * work[full]) <= room]), room
+        assert np.array_equal(head, full[: len(head)])  # a prefix of the full order, not only the same take
