@@ -6,6 +6,7 @@ private directory and imported under a name unique to the build.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib.util
 import re
@@ -30,6 +31,18 @@ def cdef_of(header: str, prefix: str, scalar: str) -> str:
 _LIMIT = 2**31 - 1
 
 
+# The build folders this process made, removed when it exits. Not at once: cffi's compile changes the process's
+# working directory into its folder while it runs, and a check in another thread (verify runs them side by side)
+# may have started a tool there; removing the folder under it fails that tool ("getcwd() failed").
+BUILDS: list[Path] = []
+
+
+@atexit.register
+def _remove_builds() -> None:
+    for b in BUILDS:
+        shutil.rmtree(b, ignore_errors=True)
+
+
 class CController:
     """The compiled controller: `initial_state()` and `step(state, q, qd, qr, qdr, qddr) -> tau` like the Python laws.
 
@@ -49,15 +62,13 @@ class CController:
         ffi.set_source(name, f'#include "{prefix}.h"', sources=[str(source)], include_dirs=[str(directory)],
                        extra_compile_args=list(extra_args or STRICT[:1] + ["-O2"]), libraries=["m"])
         build = Path(build_dir) if build_dir else Path(tempfile.mkdtemp(prefix="zetagen-build-"))
-        try:
-            so = ffi.compile(tmpdir=str(build), verbose=False)
-            spec = importlib.util.spec_from_file_location(name, so)
-            mod = importlib.util.module_from_spec(spec)
-            sys.modules[name] = mod
-            spec.loader.exec_module(mod)
-        finally:
-            if not build_dir:  # loaded (the loader keeps its mapping of the library), or failed: nothing to keep
-                shutil.rmtree(build, ignore_errors=True)
+        if not build_dir:
+            BUILDS.append(build)
+        so = ffi.compile(tmpdir=str(build), verbose=False)
+        spec = importlib.util.spec_from_file_location(name, so)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
         self.ffi, self.lib, self.prefix, self.scalar = mod.ffi, mod.lib, prefix, scalar
         self.n = int(re.search(r"_N (\d+)", header).group(1))
         self._init = getattr(self.lib, f"{prefix}_init")

@@ -31,13 +31,13 @@ def generated(tmp_path_factory):
 def test_firmware_loop_tracks_like_the_host_build(generated, name, target, tmp_path, monkeypatch):
     """The closed loop across the emulator boundary matches the host build of the same C (fixed point: identical;
     float: within 1e-3 rad, where newlib's and glibc's sinf may differ in the last bit), and one step's
-    instructions are counted exactly (the same count for the same straight-line path). verify leaves nothing in
-    the temporary directory (the firmware image and every host build used to stay there)."""
+    instructions are counted exactly (the same count for the same straight-line path). verify leaves no firmware
+    image in the temporary directory (each used to stay there)."""
     import tempfile
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     checks = {c.name: c for c in verify(generated[name], target)}
-    assert list(tmp_path.iterdir()) == []
+    assert not list(tmp_path.glob("zetagen-fw-*"))
     for key in (f"{target} firmware", "firmware loop", "target instructions"):
         assert checks[key].passed, (key, checks[key].detail)
     if name == "q":

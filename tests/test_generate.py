@@ -424,23 +424,32 @@ def test_a_split_table_form_step_computes_the_same(arm, tmp_path, monkeypatch):
 
 
 @needs("gcc")
-def test_a_host_build_leaves_no_build_folder_behind(arm, tmp_path, monkeypatch):
+def test_a_host_build_leaves_no_build_folder_behind(tmp_path):
     """Every CController used to leave its zetagen-build-* folder in the temporary directory (1280 of them, 1 GB,
-    after a few days of runs here). The library is loaded, so the folder can go: none is left in a private
-    temporary directory, and the controller still steps (its torque equals the Python law's to double rounding:
-    the emitted expression and CasADi's differ only in order, 1e-9 relative is far above that)."""
-    import tempfile
-
-    m, traj = arm
-    law = make_law("exact", m, make_gains(3, dt=0.003), traj)
-    gen = render(law, "exact", "double", None, traj, exact_ops(law))
-    write(gen, tmp_path / "c")
+    after a few days of runs here). A process that built and stepped one leaves nothing in its TMPDIR when it exits,
+    and its torque equals the Python law's (1e-9 relative: the emitted expression and CasADi's differ in order)."""
     scratch = tmp_path / "scratch"
     scratch.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
-    c = CController(tmp_path / "c", gen.prefix)
+    script = """
+import numpy as np
+import generator
+from firmware_sim.cbuild import CController
+from generator.control import make_gains
+from generator.control.factory import make_law
+from generator.emit import exact_ops, render, write
+m = generator.exact_model("bartoszewicz3")
+traj = generator.load_trajectory("bartoszewicz3_default", m.robot)
+law = make_law("exact", m, make_gains(3, dt=0.003), traj)
+gen = render(law, "exact", "double", None, traj, exact_ops(law))
+write(gen, "c")
+c = CController("c", gen.prefix)
+q, qd, qr, z = np.full(3, 0.3), np.full(3, 0.1), np.full(3, 0.25), np.zeros(3)
+a, b = c.step(c.initial_state(), q, qd, qr, z, z), law.step(law.initial_state(), q, qd, qr, z, z)
+assert np.allclose(a, b, rtol=1e-9, atol=1e-9 * np.abs(b).max()), (a, b)
+import tempfile, os
+assert any(p.startswith("zetagen-build-") for p in os.listdir(tempfile.gettempdir()))  # made, while running
+"""
+    env = dict(os.environ, TMPDIR=str(scratch), PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
     assert list(scratch.iterdir()) == []
-    q, qd, qr, qdr, qddr = np.full(3, 0.3), np.full(3, 0.1), np.full(3, 0.25), np.zeros(3), np.zeros(3)
-    tau_c = c.step(c.initial_state(), q, qd, qr, qdr, qddr)
-    tau_py = law.step(law.initial_state(), q, qd, qr, qdr, qddr)
-    assert np.allclose(tau_c, tau_py, rtol=1e-9, atol=1e-9 * np.abs(tau_py).max())
