@@ -144,3 +144,15 @@ def error(runs: dict[str, ClosedLoop], joint: int, path: Path, title: str, band:
     _title(ax, title)
     ax.legend(fontsize=7)
     _save(fig, path)
+
+
+def figures(run: ClosedLoop, label: str, out: Path, title: str, hint: str | None, band: float,
+            band_label: str = "tolerance", torque_title: str = "joint torques") -> None:
+    """A run's figure set into the folder `out`: trajectory.png (q and q_r), torques.png (chattering flagged with
+    `hint`, the remedy) and error_qN.png per joint, |q_e| on a log axis against `band` (rad)."""
+    out = Path(out)
+    trajectory(run, out / "trajectory.png", f"{title}: desired (dashed) and actual")
+    torques({label: run}, out / "torques.png", f"{title}: {torque_title}", hint)
+    for j in range(run.q.shape[1]):
+        error({label: run}, j, out / f"error_q{j + 1}.png", f"{title}: |q_e{j + 1}|", band=band, log=True,
+              band_label=band_label)

@@ -184,11 +184,7 @@ def write_plots(r: Report, out, title: str, hint: str | None = None) -> None:
     remedy), and each joint's |q_e| on a log axis against the tolerance."""
     from . import plots
 
-    plots.trajectory(r.run, out / "trajectory.png", f"{title}: desired (dashed) and actual")
-    plots.torques({r.summary.law: r.run}, out / "torques.png", f"{title}: the drive's torques", hint)
-    for j in range(r.run.q.shape[1]):
-        plots.error({r.summary.law: r.run}, j, out / f"error_q{j + 1}.png", f"{title}: |q_e{j + 1}|",
-                    band=r.tolerance, log=True)
+    plots.figures(r.run, r.summary.law, out, title, hint, r.tolerance, torque_title="the drive's torques")
 
 
 # ---------------------------------------------------------------- the command line

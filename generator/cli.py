@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import signal
 import sys
 from pathlib import Path
@@ -246,11 +247,7 @@ def _simulate(args: argparse.Namespace) -> None:
         from .outputs import staged
 
         with staged(args.plots, "--plots") as out:
-            plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
-            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques", plots.remedy(law))
-            for j in range(m.n):
-                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: |q_e{j + 1}|",
-                            band=CONVERGED, log=True, band_label="converged below")
+            plots.figures(cl, args.law, out, f"{m.robot.name}, {args.law}", plots.remedy(law), CONVERGED, "converged below")
     row = summary.row()
     row.update({"robot": m.robot.name, "trajectory": traj.name, "t_final": t_final, "plant": args.plant, "sampled_check": verdict.__dict__ | {"stable": verdict.stable}})
     if args.json:
@@ -429,9 +426,8 @@ def _verify(args: argparse.Namespace) -> int:
     allow = parse_allow_missing(args.allow_missing)
     checks = verify(args.dir, args.target, args.plant, _realistic_for_verify(args))
     text, code = summary(checks, allow)
-    command = " ".join(["zetagen verify", args.dir] + ([f"--target {args.target}"] if args.target else [])
-                       + ([f"--plant {args.plant}"] if args.plant != "rk4" else []) + (["--realistic"] if args.realistic else [])
-                       + ([f"--allow-missing {args.allow_missing}"] if args.allow_missing else []))
+    # the command as it was typed (main's argv), so that a flag added to verify is in the record without more code
+    command = shlex.join(["zetagen", *getattr(args, "words", ["verify", args.dir])])
     _record(args.dir, checks, text, command)
     if args.json:
         sys.stdout.write(json.dumps({"checks": [c.as_dict() for c in checks],
@@ -747,12 +743,13 @@ def main(argv: list[str] | None = None) -> int:
     from . import progress
 
     args = parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args.words = words  # the command as given: what verify records
     # a long command's measured time (docs/cli.md, generator/runtimes.json), when its first long step starts: after
     # its arguments were checked. Not with --quiet, nor with --json, whose stderr carries JSON lines only
     if not (getattr(args, "quiet", False) or getattr(args, "json", False)):
         from .app.runtimes import announce
 
-        words = sys.argv[1:] if argv is None else list(argv)
         progress.on_first_task(lambda: announce(words))
     main_thread = threading.current_thread() is threading.main_thread()  # signal handlers are the main thread's only
     # a signal the parent set to be ignored (`nohup`, a shell's background job's SIGINT) stays ignored

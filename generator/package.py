@@ -7,6 +7,9 @@ report gives the same bytes (verify's `regenerate` check compares this file too)
 """
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 
 from .report import environment
@@ -190,16 +193,12 @@ VERIFICATION = "verification.txt"
 
 
 def _digest(path) -> str:
-    import hashlib
-
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def verification_text(folder, files: list[str], table: str, summary: str, command: str) -> str:
     """The text of the folder's verification record: `command` as run, the checks' table and summary, and the SHA-256
     of each of `files` (names in `folder`) as the check saw them."""
-    from pathlib import Path
-
     d = Path(folder)
     lines = [f"Written by `{command}`: the checks these files passed, failed or could not run. `zetagen generate`",
              "removes this file when it writes files other than the ones hashed below.", "", table, "", summary, "",
@@ -210,8 +209,6 @@ def verification_text(folder, files: list[str], table: str, summary: str, comman
 
 def verification_current(folder) -> bool:
     """Whether the folder's verification record exists and every file it hashes is still there with those bytes."""
-    from pathlib import Path
-
     d = Path(folder)
     try:
         text = (d / VERIFICATION).read_text(encoding="utf-8")

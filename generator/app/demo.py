@@ -117,11 +117,7 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
                 mj_diff = float(np.abs(mj_run.q - cl.q).max())
         step("the compiled controller on the realistic loop: " + "; ".join(realistic.Imperfections().at(chosen).describe(m.robot)))
         real = realistic_report.report(m, c, LAW, law.gains, traj, realistic.Imperfections(), PAYLOAD, INITIAL_ERROR)
-        plots.trajectory(cl, work / "trajectory.png", f"{ROBOT}, generated {LAW} law: desired (dashed) and actual")
-        plots.torques({LAW: cl}, work / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques", plots.remedy(law))
-        for j in range(m.n):
-            plots.error({LAW: cl}, j, work / f"error_q{j + 1}.png", f"{ROBOT}, generated {LAW} law: |q_e{j + 1}|",
-                        band=real.tolerance, log=True)
+        plots.figures(cl, LAW, work, f"{ROBOT}, generated {LAW} law", plots.remedy(law), real.tolerance)
         ops, ops_exact = gen.report["ops"], gen.report["ops_exact"]
         summary = {
             "robot": ROBOT, "law": LAW, "zeta": ZETA, "dt": chosen, "paper_dt_stable": verdicts[0].stable,

@@ -1,4 +1,4 @@
-"""The measured runtimes of the documented commands, and the estimate a long one prints before it starts.
+"""The measured runtimes of the documented commands, and the estimate a long one prints when its first long step starts.
 
 generator/runtimes.json is written by `python benchmarks/doc_blocks.py`, which runs every command of README.md
 and docs/*.md and times it (docs/cli.md, "How long each command takes"). An estimate is given only for a
