@@ -9,7 +9,10 @@ sample) the closed loop is linearised at zero tracking error:
 Derivatives are central differences of the real plant and law (step 1e-6),
 so the check applies to any controller callable, the generated C included.
 The sign terms of Eq. 35 are left out (they are not linear; a boundary layer's
-saturation is kept), and adaptive estimates are frozen at their initial value.
+saturation is kept), and adaptive estimates are frozen at their initial value. A law's
+`dynamic_state` leading entries of its state (the integral's reference shift, `control.integral`)
+are part of the linearised state instead: the loop's x grows by them, their update is the
+law's own (the step's), and the continuous loop takes their rate as (update - w) / T_s.
 
 With a measurement chain (`sensing`, `generator.control.sensing.Sensing`: a computation delay
 and the velocity from the encoder's backward difference, raw or through the first-order
@@ -88,16 +91,37 @@ def check(plant: Plant, law, trajectory, Ts: float, h: float | None = None, poin
     h = plant_step(Ts) if h is None else h
     steps = int(round(Ts / h))
     state = law.initial_state()
+    k = int(getattr(law, "dynamic_state", 0))  # the law's state entries that are linearised, not frozen
     chain = None if sensing is None else (sensing.at(Ts), *_chain(sensing, Ts))
     worst, worst_t, slow, fast = 0.0, 0.0, -np.inf, np.inf
     for t in np.linspace(0.0, float(trajectory.tf), points):
         qr, qdr, qddr = reference(trajectory, t)
         xr = np.concatenate([qr, qdr])
 
-        def control(x: np.ndarray) -> np.ndarray:
-            return law.step(state.copy(), x[:n], x[n:], qr, qdr, qddr, smooth=True)
+        def evaluate(q: np.ndarray, qd: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            """The torque and the updated dynamic state (k,) from the law's state with w in its first k entries."""
+            st = state.copy()
+            st[:k] = w
+            return law.step(st, q, qd, qr, qdr, qddr, smooth=True), st[:k].copy()
 
-        if chain is None:  # one law evaluation per perturbed state serves both Jacobians
+        def control(x: np.ndarray) -> np.ndarray:
+            return evaluate(x[:n], x[n:2 * n], x[2 * n:])[0]
+
+        if k:  # x = (q, qd, w): the plant's state and the law's
+            def flow(x: np.ndarray) -> np.ndarray:
+                tau, w2 = evaluate(x[:n], x[n:2 * n], x[2 * n:])
+                return np.concatenate([plant.derivative(x[:2 * n], tau), (w2 - x[2 * n:]) / Ts])
+
+            def sample(x: np.ndarray) -> np.ndarray:
+                tau, w2 = evaluate(x[:n], x[n:2 * n], x[2 * n:])
+                return np.concatenate([plant.advance(x[:2 * n], tau, h, steps), w2])
+
+            xk = np.concatenate([xr, np.zeros(k)])
+            A = _jacobian(flow, xk)
+            J = _jacobian(sample, xk) if chain is None else _jacobian(
+                _sensed_map(plant, law, state, chain, (qr, qdr, qddr), Ts, h, k),
+                np.concatenate([_sensed_point(chain, xr, control(xk), n, Ts), np.zeros(k)]))
+        elif chain is None:  # one law evaluation per perturbed state serves both Jacobians
             A, J = _jacobians(plant, control, xr, h, steps)
         else:
             A = _jacobian(lambda x: plant.derivative(x, control(x)), xr)
@@ -118,10 +142,11 @@ def _sensed_point(chain, xr: np.ndarray, tau: np.ndarray, n: int, Ts: float) -> 
     return np.concatenate([xr, prev, y, np.tile(tau, held)])
 
 
-def _sensed_map(plant: Plant, law, state, chain, ref, Ts: float, h: float):
-    """z_k -> z_k+1 for z = (q, qd, last reading, filter output, commands in flight oldest first), as
-    `realistic.simulate` steps: the law reads (q, the filtered difference), its command joins the queue, and over
-    [t_k, t_k+1) the oldest command acts for the delay's rest of a sample, the next one for the remainder."""
+def _sensed_map(plant: Plant, law, state, chain, ref, Ts: float, h: float, k: int = 0):
+    """z_k -> z_k+1 for z = (q, qd, last reading, filter output, commands in flight oldest first, and the law's k
+    dynamic state entries), as `realistic.simulate` steps: the law reads (q, the filtered difference), its command
+    joins the queue, and over [t_k, t_k+1) the oldest command acts for the delay's rest of a sample, the next one
+    for the remainder."""
     s, held, rest, a = chain
     n = plant.n
     qr, qdr, qddr = ref
@@ -138,13 +163,16 @@ def _sensed_map(plant: Plant, law, state, chain, ref, Ts: float, h: float):
         else:
             y2 = a * y + (1.0 - a) * (q - prev) / Ts
             qd_m, prev2 = y2, q
-        tau = law.step(state.copy(), q, qd_m, qr, qdr, qddr, smooth=True)
+        st = state.copy()
+        if k:
+            st[:k] = z[len(z) - k:]
+        tau = law.step(st, q, qd_m, qr, qdr, qddr, smooth=True)
         queue = [z[(4 + i) * n:(5 + i) * n] for i in range(held)] + [tau]
         if rest > 0:
             x = advance(advance(x, queue[0], rest), queue[1], Ts - rest)
         else:
             x = advance(x, queue[0], Ts)
-        return np.concatenate([x, prev2, y2, *queue[1:]])
+        return np.concatenate([x, prev2, y2, *queue[1:], st[:k]])
 
     return f
 

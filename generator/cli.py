@@ -92,7 +92,7 @@ def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
     what no --gains gives) or `designed` (`control.design` for --dt and --settle along the trajectory)."""
     from .control import load_gains, make_gains
 
-    from .control.gains import check_period
+    from .control.gains import check_period, with_period
 
     if args.dt is not None:
         check_period(args.dt, "command line", "--dt")
@@ -102,7 +102,7 @@ def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
         return _designed(args, m, traj).gains
     g = load_gains(args.gains, n) if args.gains and args.gains != "paper" else make_gains(n)
     if args.dt is not None:
-        g = make_gains(n, g.W, g.Pqq, g.Omega, g.ptheta_spec, args.dt, g.boundary_layer, g.payload_range, g.source, g.dc1)
+        g = with_period(g, args.dt)
     return g
 
 

@@ -116,8 +116,12 @@ def envelope(law, trajectory, qe0: float = INITIAL_ERROR, qde0: float = 0.0, sam
     (qr_lo, qr_hi), qdr_iv = span(qr), span(qdr)
     env = {"q": (qr_lo - radius, qr_hi + radius), "qr": (qr_lo, qr_hi),
            "qd": (np.minimum(-v, qdr_iv[0]), np.maximum(v, qdr_iv[1])), "qdr": qdr_iv, "qddr": span(qddr)}
+    k = int(getattr(law, "dynamic_state", 0))  # the integral's reference shift leads the state, within its clamp
     if len(law.initial_state()):
-        env["theta"] = theta_envelope(law, errors.V_max)
+        parts = [(np.full(k, -law.gains.integral_limit), np.full(k, law.gains.integral_limit))] if k else []
+        if len(law.initial_state()) > k:
+            parts.append(theta_envelope(law, errors.V_max))
+        env["theta"] = (np.concatenate([lo for lo, _ in parts]), np.concatenate([hi for _, hi in parts]))
     return env
 
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from . import ir
 from .control import ExactLaw
+from .control.integral import IntegralLaw
 from .control.symbolic import Expansion, Symbols, basis_model, combinations, multiplied, symbols
 
 # Nonzero coefficients of K over the used functions above which the basis form is built as table
@@ -87,18 +88,22 @@ def _table_stages(m, K: np.ndarray, used: list[int]) -> tuple[tuple[ir.Basis, ir
     return (basis, product), alpha, sym
 
 
-def _basis_candidates(name: str, exp: Expansion, ins, x: Symbols, rest: ca.SX, tables: str) -> dict:
-    """The expansion's forms of D a + C v + B qd + G, plus rest (the law's other terms), lowered."""
+def _basis_candidates(name: str, exp: Expansion, ins, x: Symbols, rest: ca.SX, tables: str,
+                      extra: list | None = None, size: int = 0, init: np.ndarray | None = None) -> dict:
+    """The expansion's forms of D a + C v + B qd + G, plus rest (the law's other terms), lowered; extra: the
+    outputs after tau (a state's update), with the state's size and initial value."""
     m, K, used = exp.model, exp.K, list(exp.used)
+    extra = list(extra or [])
+    init = np.zeros(0) if init is None else init
     out = {}
     for form in _forms(K, used, tables):
         if form == "table":
             stages, alpha, sym = _table_stages(m, K, used)
             tau = multiplied(m.indices, m.n, alpha, x.qd, x.v, x.a) + ca.DM(m.B) @ x.qd + rest
-            out["basis-table"] = (ir.lower(name, ins + [("alpha", sym)], [("tau", tau)], stages), 0, np.zeros(0))
+            out["basis-table"] = (ir.lower(name, ins + [("alpha", sym)], [("tau", tau)] + extra, stages), size, init)
         else:
             tau = basis_model(m, K, used, x.q, x.qd, x.a, x.v, form == "recurrence") + rest
-            out["basis-" + form] = (ir.lower(name, ins, [("tau", tau)]), 0, np.zeros(0))
+            out["basis-" + form] = (ir.lower(name, ins, [("tau", tau)] + extra), size, init)
     return out
 
 
@@ -123,7 +128,8 @@ def build(law, name: str = "step", tables: str = "auto") -> Built:
     ins = x.inputs + step.inputs
     cands = {form: (ir.lower(name, ins, outs), step.state_size, step.state_init) for form, outs in step.candidates.items()}
     if step.expansion is not None:
-        cands.update(_basis_candidates(name, step.expansion, ins, x, step.rest, tables))
+        cands.update(_basis_candidates(name, step.expansion, ins, step.symbols or x, step.rest, tables, step.extra,
+                                       step.state_size, step.state_init))
     return _best(cands)
 
 
@@ -132,6 +138,7 @@ def cheapest_exact(m, gains, tables: str = "auto") -> tuple[ExactLaw, Built]:
     best = None
     for coriolis in ("christoffel", "slotine-li"):
         law = ExactLaw(m, gains, coriolis)
+        law = IntegralLaw(law) if gains.integral > 0 else law  # as make_law wraps it
         b = build(law, tables=tables)
         key = (b.candidates[b.form]["cycles"], b.candidates[b.form]["total"])
         if best is None or key < best[0]:

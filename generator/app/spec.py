@@ -19,7 +19,7 @@ import numpy as np
 from .. import cache
 from ..control import registry
 from ..control.factory import INITIAL_ERROR
-from ..control.gains import Gains, check_period, make_gains
+from ..control.gains import INTEGRAL_LIMIT, Gains, check_period, make_gains
 from ..emit import check_prefix, default_prefix
 from ..errors import InputError
 from ..lowering import TABLES
@@ -51,7 +51,7 @@ def _tupled(v):
     return tuple(_tupled(x) for x in v) if isinstance(v, list) else v
 
 
-_GAIN_FIELDS = ("W", "Pqq", "Omega", "Ptheta", "dt", "payload_range")
+_GAIN_FIELDS = ("W", "Pqq", "Omega", "Ptheta", "dt", "payload_range", "integral", "integral_limit")
 
 
 def check_options(law: str, trajectory=None, workspace: bool = False, zeta=None, budget=None, max_ops=None,
@@ -175,6 +175,8 @@ class ControllerSpec:
     robot_digest: str = ""
     initial_error: float = INITIAL_ERROR
     velocity_filter: float | str | None = None
+    integral: float = 0.0  # 1/s, k_i (`control.integral`); 0: none
+    integral_limit: float = INTEGRAL_LIMIT  # rad
     source: str = field(default="command line", compare=False)  # where it came from, for its errors; not what it describes
 
     def __post_init__(self) -> None:
@@ -216,7 +218,7 @@ class ControllerSpec:
             trajectory = str(Path(trajectory).resolve())
         g = {"W": _matrix(gains.W), "Pqq": _matrix(gains.Pqq), "Omega": _matrix(gains.Omega), "Ptheta": _ptheta(gains.ptheta_spec),
              "dt": float(gains.dt), "boundary_layer": gains.boundary_layer, "payload_range": tuple(float(x) for x in gains.payload_range),
-             "dc1": gains.dc1}
+             "dc1": gains.dc1, "integral": float(gains.integral), "integral_limit": float(gains.integral_limit)}
         g.update({k: v for k, v in options.items() if k in g and v is not None})
         rest = {k: v for k, v in options.items() if k not in g}
         if rest.get("prefix") is None:
@@ -231,13 +233,15 @@ class ControllerSpec:
     def gains(self, n: int) -> Gains:
         """The validated gains of the spec for an n-joint arm."""
         return make_gains(n, _listed(self.W), _listed(self.Pqq), _listed(self.Omega), _listed(self.Ptheta), self.dt,
-                          self.boundary_layer, self.payload_range, self.source, self.dc1)
+                          self.boundary_layer, self.payload_range, self.source, self.dc1, self.integral, self.integral_limit)
 
     def as_dict(self) -> dict:
         """The spec as JSON-ready values (what report.json's "spec" holds); `source` is left out."""
         d = {k: _listed(v) for k, v in asdict(self).items() if k != "source"}
         if d["velocity_filter"] is None:  # off: the spec (and report.json) of a controller without it stays what it was
             del d["velocity_filter"]
+        if not d["integral"]:  # none: the spec (and report.json, the memo keys) of the paper's laws stays what it was
+            del d["integral"], d["integral_limit"]
         return {"format": FORMAT, **d}
 
     @property

@@ -123,6 +123,14 @@ MIN_BUDGET = 0.02  # the layer's least share of TOTAL_REACH (below it the width 
 ROBUST_REACH = 0.4  # the robust laws: K's share of TOTAL_REACH (half; the layer gets the other)
 TRACK_TARGET = 1e-3  # rad: max |q_e| the robust laws' slow modes are placed for (issue 20's figure)
 TRACK_MARGIN = 2.0  # the quasi-static estimate of q_e times this must meet TRACK_TARGET
+# The integral action (`control.integral`): k_i = INTEGRAL_RATIO lambda'. The shift w follows the law's own error e~
+# at the rate k_i, and e~ settles at lambda': at twice that rate w takes up a disturbance's error as the law settles,
+# and the extra proportional gain it brings (k_d k_i, the PID's) stays within the cascade's (measured on
+# bartoszewicz3's robust design at 2 ms through the drive's chain: k_i = 2 lambda' = 16 1/s leaves the spectral radius
+# at 2 T_s at 0.991, and takes max |q_e| over the realistic loop's last second from 0.040 to 0.0028 rad; 45 1/s
+# multiplied its chattering by 8). MAX_INTEGRAL_STEP caps k_i T_s, well inside the update's stability limit 1.
+INTEGRAL_RATIO = 2.0
+MAX_INTEGRAL_STEP = 0.1
 ROBUST = ("robust", "adaptive")
 INITIAL_ERROR = 0.2  # rad, the demo's and assess's initial error on every joint: the adaptive law's P_theta covers it
 
@@ -144,6 +152,7 @@ class Design:
     floor: bool = True  # the layer's width covers the floor gain (False: its dC part alone is out of reach at T_s)
     sensing: Sensing = Sensing(0.0, "exact")  # the measurement chain designed for (resolved at T_s)
     scale: float = 1.0  # `sensing.share`: the reach constants' factor for that chain
+    integral: float = 0.0  # 1/s, the gains' k_i (0: designed without integral action)
 
     @property
     def limited(self) -> bool:
@@ -175,6 +184,9 @@ class Design:
                      f"{self.gains.boundary_layer:.4g} rad/s (K and the layer's gain within {self.scale * TOTAL_REACH:.3g} / T_s"
                      + ("" if self.floor else "; its floor gain, the dC bound against the light links' inertia, is out of "
                         "reach at T_s and not covered") + f"; its quasi-static bound eps / P_12 = {self.layer_bound:.3g} rad)")
+        if self.integral > 0:
+            text += (f"; integral action k_i = {self.integral:.4g} 1/s ({INTEGRAL_RATIO:g} lambda'), the reference shift "
+                     f"clamped at {self.gains.integral_limit:g} rad")
         return text + (f"; for the measurement chain {self.sensing.describe(self.gains.dt)}: the reach constants x "
                        f"{self.scale:.3g}, that chain's share of the ideal loop's stability limit")
 
@@ -206,14 +218,20 @@ def _gmax(A: np.ndarray, D: np.ndarray) -> np.ndarray:
     return np.linalg.eigvalsh(np.linalg.solve(L, np.swapaxes(X, 1, 2))).max(axis=1)
 
 
-def _gains(m: ExactModel, K: np.ndarray, placed: float, dt: float, boundary_layer, payload_range, Ptheta, dc1: str) -> Gains:
+def _gains(m: ExactModel, K: np.ndarray, placed: float, dt: float, boundary_layer, payload_range, Ptheta, dc1: str,
+           integral: float = 0.0) -> Gains:
     return make_gains(m.n, 0.5 * K, placed * K, 2.0 * placed * placed * K, Ptheta, dt, boundary_layer, payload_range,
-                      source="designed", dc1=dc1)
+                      source="designed", dc1=dc1, integral=integral)
+
+
+def integral_rate(placed: float, dt: float) -> float:
+    """k_i (1/s) for the slow rate lambda' (1/s) at T_s = dt: INTEGRAL_RATIO lambda', at most MAX_INTEGRAL_STEP / dt."""
+    return min(INTEGRAL_RATIO * placed, MAX_INTEGRAL_STEP / float(dt))
 
 
 def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: float | None = None, law: str = "exact",
            zeta: int | None = None, payload_range=(0.8, 1.2), Ptheta=1.0, samples: int = 201,
-           sensing: Sensing | None = None) -> Design:
+           sensing: Sensing | None = None, integral: bool = True) -> Design:
     """Gains for T_s = dt (s) whose slow modes settle in `settle` (s), for `law`: see the module docstring.
 
     omega_s = reach / (dt mu_hi). A settling time too short for the sample period (the slowest
@@ -226,6 +244,9 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
     differentiated encoder through the filter at 1 / (10 T_s)); every reach constant (REACH, ROBUST_REACH,
     TOTAL_REACH, NONLINEAR_REACH, MIN_BUDGET) and `reach` itself are shares of the ideal loop's stability
     limit, and are scaled by `sensing.share` (`sensing.IDEAL`: 1, the ideal loop).
+
+    integral: give the gains integral action (`control.integral`) at k_i = `integral_rate(lambda', T_s)`, the final
+    lambda''s; the robust laws' bounds, and the layer sized from them, are then those over the tube it widens.
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"design: dt = {dt!r}: expected a sampling period > 0 in s")
@@ -251,8 +272,9 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
 
     placed = place(lam)
     if law not in ROBUST:
-        g = _gains(m, K, placed, dt, None, payload_range, Ptheta, "k")
-        return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law, sensing=sensing, scale=scale)
+        ki = integral_rate(placed, dt) if integral else 0.0
+        g = _gains(m, K, placed, dt, None, payload_range, Ptheta, "k", ki)
+        return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law, sensing=sensing, scale=scale, integral=ki)
     from .factory import default_zeta, make_law, with_gains  # the factory builds laws on gains: imported here, not at load
 
     zeta = default_zeta(m) if zeta is None else zeta
@@ -322,11 +344,13 @@ def design(m: ExactModel, trajectory, dt: float, settle: float = 1.0, reach: flo
     # the bounds (Eq. 44 over E_q) depend on P_qq, Omega (and P_theta): the law is rebuilt on the final ones, its layer with
     # it. The simplification does not (it is the model's, zeta's and the motion's), so it is reused; gains equal to the
     # first ones (lambda' and P_theta unchanged, as on puma560 and ur5 at 2 ms) give the first law itself
-    again = _gains(m, K, placed, dt, None, payload_range, Ptheta, "alternative")
-    same = all(np.array_equal(getattr(again, f), getattr(first, f)) for f in ("W", "Pqq", "Omega")) and \
+    # with integral action the bounds are taken over the tube the shift widens (control.integral): a law of its own
+    ki = integral_rate(placed, dt) if integral else 0.0
+    again = _gains(m, K, placed, dt, None, payload_range, Ptheta, "alternative", ki)
+    same = ki == 0.0 and all(np.array_equal(getattr(again, f), getattr(first, f)) for f in ("W", "Pqq", "Omega")) and \
         np.array_equal(np.asarray(again.ptheta_spec), np.asarray(first.ptheta_spec))
     final = built if same else with_gains(built, again, trajectory)
     rho, layer = layer_for(final, placed)
-    g = _gains(m, K, placed, dt, layer, payload_range, Ptheta, "alternative")
+    g = _gains(m, K, placed, dt, layer, payload_range, Ptheta, "alternative", ki)
     return Design(g, float(settle), lam, placed, omega, Dbar, (lo, hi), law, tracking, layer / (2.0 * placed),
-                  floor(final) != (0.0, 0.0), sensing, scale)
+                  floor(final) != (0.0, 0.0), sensing, scale, ki)

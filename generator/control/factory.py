@@ -11,6 +11,7 @@ from .adaptive import SimplifiedAdaptiveLaw
 from .exact import ExactLaw
 from .exact_adaptive import ExactAdaptiveLaw
 from .gains import Gains
+from .integral import IntegralLaw, widened
 from .robust import SimplifiedLaw
 
 # |q_e(0)| in rad: the initial error a law's E_q (Eqs. 41-43) is built for unless told otherwise, and the
@@ -38,9 +39,11 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     """
     if name not in registry.names():
         raise ValueError(f"law = {name!r}: expected one of {', '.join(registry.names())}")
-    return registry.kind(name).make(m, gains, trajectory, zeta=zeta, qe0=qe0, qde0=qde0, boundary_layer=boundary_layer,
-                                    workspace=workspace, coriolis=coriolis, threshold=threshold, rho=rho,
-                                    per_coefficient=per_coefficient, dc1=dc1)
+    law = registry.kind(name).make(m, gains, trajectory, zeta=zeta, qe0=qe0, qde0=qde0, boundary_layer=boundary_layer,
+                                   workspace=workspace, coriolis=coriolis, threshold=threshold, rho=rho,
+                                   per_coefficient=per_coefficient, dc1=dc1)
+    # the gains' integral action wraps every law the same way (its E_q: error_set_for)
+    return IntegralLaw(law) if gains.integral > 0 else law
 
 
 def _make_exact(m, gains, trajectory, coriolis="christoffel", **_):
@@ -107,6 +110,7 @@ def with_gains(law, gains: Gains, trajectory, qe0: float = INITIAL_ERROR, qde0: 
     would build on `gains`, without simplifying again (seconds on the six-joint arms; `control.design` builds its
     law twice). boundary_layer, dc1: as `make_law`'s (None: the new gains').
     """
+    law = getattr(law, "inner", law)  # the law under its integral action, if any: the new gains say whether it has one
     name = law.name
     s = law.simplified
     if name not in ("robust", "adaptive") or "pruning" in s.bounds or law.rho_max is not None or law.errors is None:
@@ -117,7 +121,7 @@ def with_gains(law, gains: Gains, trajectory, qe0: float = INITIAL_ERROR, qde0: 
     errors = error_set_for(name, s.model, gains, q0, qe0, qde0, s=s if name == "adaptive" else None)
     new = simplified_law(name, s, gains, law_bounds(name, s, gains, errors), boundary_layer, None, dc1)
     new.errors = errors
-    return new
+    return IntegralLaw(new) if gains.integral > 0 else new
 
 
 def error_set_for(name: str, m: ExactModel, gains: Gains, q0: np.ndarray, qe0=INITIAL_ERROR, qde0=0.0, s=None,
@@ -133,6 +137,9 @@ def error_set_for(name: str, m: ExactModel, gains: Gains, q0: np.ndarray, qe0=IN
     if name not in registry.names():
         raise ValueError(f"law = {name!r}: expected one of {', '.join(registry.names())}")
     rule = registry.kind(name).error_set or _nominal_errors
+    if gains.integral > 0:  # the law's own error e~ starts at e~'(0) = qd_e(0) + k_i q_e(0); q lies within L of it
+        return widened(rule(m, gains, q0, qe0, np.abs(qde0) + gains.integral * np.abs(qe0), s=s, theta0=theta0),
+                       gains.integral_limit)
     return rule(m, gains, q0, qe0, qde0, s=s, theta0=theta0)
 
 

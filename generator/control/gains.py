@@ -6,8 +6,10 @@ and optionally `dt` (the control sampling period T_s in s), `boundary_layer`
 (the width eps of the saturation that replaces sign in Eq. 35),
 `payload_range` ([low, high] scales of the last link's mass for Eq. 44) and `dc1`
 (the robust laws' Delta C_1 term: "k", the paper's k I, or "alternative", the form
-below Eq. 40; a gain design chooses it with the boundary layer, so it travels with them).
-Missing keys take the paper's values: W = 40I, P_qq = 4I, Omega = I, P_theta = I.
+below Eq. 40; a gain design chooses it with the boundary layer, so it travels with them),
+`integral` (k_i in 1/s, the integral action of `control.integral`; 0, the paper's laws, turns it off) and
+`integral_limit` (rad, the most the integral may shift the reference by, its anti-windup clamp).
+Missing keys take the paper's values: W = 40I, P_qq = 4I, Omega = I, P_theta = I, no integral action.
 """
 from __future__ import annotations
 
@@ -20,9 +22,13 @@ import numpy as np
 from .. import validate
 from ..errors import InputError
 
-KEYS = {"W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range", "dc1"}
+KEYS = {"W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range", "dc1", "integral", "integral_limit"}
 DC1_FORMS = ("k", "alternative")
 MAX_GAIN = 1e12  # |entry| of W, Pqq, Omega, Ptheta: K = W + Pqq Omega^-1 Pqq and the torques stay far from overflow
+# rad: the integral's clamp unless told, |k_i z| per joint. The disturbances it is for (payload, friction, ripple)
+# leave errors of a few mrad on a designed loop; 0.05 rad covers ten times that and bounds the windup from the
+# 0.2 rad initial errors to a quarter of them (the tube of the robust laws' bounds grows by it: `control.integral`)
+INTEGRAL_LIMIT = 0.05
 MAX_PERIOD = 1.0  # s: the sampled-data check integrates the plant over one period in 1 ms steps, 4n times at 41 instants
 
 
@@ -52,6 +58,8 @@ class Gains:
     payload_range: tuple[float, float] = (0.8, 1.2)
     source: str = "defaults"
     dc1: str = "k"  # the robust laws' Delta C_1 form (SimplifiedLaw), unless a law is built with its own
+    integral: float = 0.0  # 1/s, k_i of the integral action (`control.integral`); 0: none, the paper's laws
+    integral_limit: float = INTEGRAL_LIMIT  # rad, the clamp of the integral's shift of the reference
 
     @property
     def n(self) -> int:
@@ -76,11 +84,13 @@ class Gains:
 
 
 def make_gains(n: int, W=40.0, Pqq=4.0, Omega=1.0, Ptheta=1.0, dt: float = 0.01, boundary_layer: float | None = None,
-               payload_range=(0.8, 1.2), source: str = "gains", dc1: str = "k") -> Gains:
-    """Gains for n joints, validated: W, P_qq, Omega, P_theta symmetric positive definite, P_12 >= 0 entrywise."""
+               payload_range=(0.8, 1.2), source: str = "gains", dc1: str = "k", integral: float = 0.0,
+               integral_limit: float = INTEGRAL_LIMIT) -> Gains:
+    """Gains for n joints, validated: W, P_qq, Omega, P_theta symmetric positive definite, P_12 >= 0 entrywise,
+    0 <= k_i T_s < 1 (the integral's forward-Euler update stays a stable first-order filter), the clamp > 0."""
     g = Gains(_matrix(W, n, source, "W"), _matrix(Pqq, n, source, "Pqq"), _matrix(Omega, n, source, "Omega"), Ptheta,
               check_period(dt, source), None if boundary_layer is None else _positive(boundary_layer, source, "boundary_layer"),
-              _payload(payload_range, source), source, _dc1(dc1, source))
+              _payload(payload_range, source), source, _dc1(dc1, source), *_integral(integral, integral_limit, dt, source))
     # P_theta's size is each adaptive law's parameter count (Gains.Ptheta); its values are checked now
     spec = Ptheta.tolist() if isinstance(Ptheta, np.ndarray) else list(Ptheta) if isinstance(Ptheta, tuple) else Ptheta
     _matrix(spec, len(spec) if isinstance(spec, list) and spec else 1, source, "Ptheta")
@@ -101,7 +111,7 @@ def load_gains(path: str | Path, n: int) -> Gains:
     unknown = sorted(set(doc) - KEYS)
     if unknown:
         raise InputError(source, unknown[0], doc[unknown[0]], f"one of {', '.join(sorted(KEYS))}")
-    kw = {k: doc[k] for k in ("W", "Pqq", "Omega", "Ptheta", "dt", "boundary_layer", "payload_range", "dc1") if k in doc}
+    kw = {k: doc[k] for k in sorted(KEYS) if k in doc}
     return make_gains(n, source=source, **kw)
 
 
@@ -119,6 +129,20 @@ def check_period(value, source: str, field: str = "dt") -> float:
     return validate.number(source, value, field, low=validate.MIN_STEP, high=MAX_PERIOD,
                            expected=f"a sampling period in [{validate.MIN_STEP:g}, {MAX_PERIOD:g}] s (the sampled-data "
                            f"check integrates the plant over one period in 1 ms steps)")
+
+
+def _integral(ki, limit, dt, source: str) -> tuple[float, float]:
+    period = check_period(dt, source)
+    ki = validate.number(source, ki, "integral", low=0.0, expected=f"k_i in 1/s, 0 <= k_i < 1 / T_s = {1.0 / period:g}")
+    if ki * period >= 1.0:
+        raise InputError(source, "integral", ki, f"k_i in 1/s with k_i T_s < 1 (T_s = {period:g} s: below {1.0 / period:g})")
+    return ki, validate.number(source, limit, "integral_limit", positive=True)
+
+
+def with_period(g: Gains, dt: float, source: str | None = None) -> Gains:
+    """g at the sampling period dt (s), every other field kept (validated again: k_i T_s < 1 at the new period)."""
+    return make_gains(g.n, g.W, g.Pqq, g.Omega, g.ptheta_spec, dt, g.boundary_layer, g.payload_range,
+                      g.source if source is None else source, g.dc1, g.integral, g.integral_limit)
 
 
 def _dc1(value, source: str) -> str:

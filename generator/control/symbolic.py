@@ -64,7 +64,10 @@ class SymbolicStep:
     candidates: form name -> outputs [(name, SX)], "tau" first (and "theta_next" for a law with state);
     expansion, rest: more candidates, tau = the expansion's forms + rest (the law's other terms);
     inputs: the arguments after the Symbols' (the state, e.g. ("theta", SX)); state_size and
-    state_init: the state the C keeps (its size and theta_hat(0))."""
+    state_init: the state the C keeps (its size and initial value: theta_hat(0), the integral's zero);
+    symbols: the Symbols the expansion's forms are built on (None: the lowering's own; a law that shifts its
+    reference, `control.integral`, gives its own); extra: outputs the expansion's forms carry after tau
+    (the state's update, "theta_next")."""
 
     candidates: dict[str, list[tuple[str, ca.SX]]] = field(default_factory=dict)
     expansion: Expansion | None = None
@@ -72,6 +75,8 @@ class SymbolicStep:
     inputs: list[tuple[str, ca.SX]] = field(default_factory=list)
     state_size: int = 0
     state_init: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    symbols: Symbols | None = None
+    extra: list[tuple[str, ca.SX]] = field(default_factory=list)
 
 
 def feedback(gains, x: Symbols) -> ca.SX:
