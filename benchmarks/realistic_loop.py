@@ -2,7 +2,7 @@
 shipped arms with gains designed for T_s = 2 ms (generator.control.design, settle 1 s), the exact law; the
 same for bartoszewicz3's robust law.
 
-    python benchmarks/realistic_loop.py            # rewrites the blocks imperfections, band, robust, chain of docs/realistic-loop.md
+    python benchmarks/realistic_loop.py            # rewrites the blocks imperfections, band, robust, chain, integral of docs/realistic-loop.md
     python benchmarks/realistic_loop.py --no-write # prints it
 
 `robot_rows(name)` and `band_row(name)` are what tests/test_docs.py recomputes for planar2 and compares
@@ -25,6 +25,7 @@ from benchmarks.docgen import blocks_main, fmt  # noqa: E402
 from firmware_sim import realistic_report as RR  # noqa: E402
 from firmware_sim.loop import reference  # noqa: E402
 from firmware_sim.realistic import Imperfections, coulomb_levels  # noqa: E402
+from firmware_sim.runs import summarize  # noqa: E402
 from generator.control.design import design  # noqa: E402
 from generator.control.factory import default_zeta, make_law  # noqa: E402
 
@@ -86,10 +87,11 @@ def static_stiffness(m, law, traj) -> np.ndarray:
 
 
 def band_row(name: str) -> str:
-    """One robot's stiction band: the largest |S^-1| F_c over the joints, and how close S is to P_qq."""
+    """One robot's stiction band for the paper's law, without integral action: the largest |S^-1| F_c over the
+    joints, and how close S is to P_qq."""
     m = generator.exact_model(name)
     traj = generator.load_trajectory(generator.default_trajectory(name), m.robot)
-    g = design(m, traj, TS).gains
+    g = design(m, traj, TS, integral=False).gains
     law = make_law("exact", m, g, traj)
     S = static_stiffness(m, law, traj)
     Fc = coulomb_levels(m, traj, D)
@@ -150,9 +152,44 @@ def chain_block() -> str:
     return "\n".join(head + rows) + "\n"
 
 
+def integral_block() -> str:
+    """Each robot's exact law, and bartoszewicz3's robust law (zeta 2, the demo's) at 2 and 1 ms, on the designed gains
+    without and with integral action (`control.integral`): the sampled-data check through the chain at T_s and at 2 T_s
+    (twice the delay), and the realistic loop with every default imperfection from 0.2 rad, payload 1x and 1.2x."""
+    from firmware_sim import sampled
+    from firmware_sim.plant import Plant, plant_step
+    from generator.control.sensing import Sensing
+
+    head = ["| robot | law | T_s (ms) | integral k_i (1/s) | spectral radius at T_s / 2 T_s | "
+            "max \\|q_e\\| last second, 1x / 1.2x (rad) | chattering, 1x / 1.2x (N m/s) |", "|---|---|---|---|---|---|---|"]
+    cases = [(name, "exact", TS) for name in ROBOTS] + [("bartoszewicz3", "robust", TS), ("bartoszewicz3", "robust", TS / 2)]
+    rows = []
+    for name, law_name, ts in cases:
+        m = generator.exact_model(name)
+        traj = generator.load_trajectory(generator.default_trajectory(name), m.robot)
+        chain = Sensing().at(ts)
+        twice = replace(chain, delay=2.0 * chain.delay)
+        for integral in (False, True):
+            zeta = None if law_name == "exact" else 2
+            d = design(m, traj, ts, law=law_name, zeta=zeta, integral=integral)
+            law = make_law(law_name, m, d.gains, traj, zeta)
+            at = sampled.check(Plant(m), law, traj, ts, sensing=chain).spectral_radius
+            at2 = sampled.check(Plant(m), law, traj, 2 * ts, h=plant_step(2 * ts), sensing=twice).spectral_radius
+            runs = [RR.loop(m, law, traj, D.at(ts), ts, payload) for payload in (1.0, 1.2)]
+            sums = [summarize(law_name, r, m, d.gains, ts, c) for r, c in zip(runs, (1.0, 1.2))]
+
+            def both(f) -> str:
+                return " / ".join("diverged" if r.diverged else fmt(f(r)) for r in sums)
+
+            rows.append(f"| {name} | {law_name} | {fmt(ts * 1e3)} | {fmt(d.integral) if integral else 'none'} | "
+                        f"{fmt(at, 4)} / {fmt(at2, 4)} | {both(lambda r: r.max_error_final_second)} | "
+                        f"{both(lambda r: r.chattering)} |")
+    return "\n".join(head + rows) + "\n"
+
+
 def main() -> int:
     return blocks_main("realistic-loop.md", {"imperfections": block, "band": band_block, "robust": robust_block,
-                                             "chain": chain_block}, __doc__.splitlines()[0])
+                                             "chain": chain_block, "integral": integral_block}, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

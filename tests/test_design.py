@@ -312,7 +312,7 @@ def test_the_chained_check_gives_the_decay_a_simulation_shows():
     nonlinearity at 1e-4 rad is ~1e-8 relative; central differences 1e-6 steps, ~1e-9)."""
     m = _one_joint()
     traj = parse_trajectory(b'kind = "quintic"\nwaypoints = [[0.5], [0.5]]\ndurations = [4.0]\n', "t.toml", "t", "toml")
-    d = design(m, traj, TS)
+    d = design(m, traj, TS, integral=False)  # with it: tests/test_integral.py
     law = make_law("exact", m, d.gains, traj)
     rho = sampled.check(Plant(m), law, traj, TS, points=3, sensing=Sensing()).spectral_radius
     run = _chain_run(m, law, traj, 3.0, qe0=1e-4)

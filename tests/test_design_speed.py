@@ -26,7 +26,8 @@ def _setup(robot):
 def test_robust_design_is_bit_identical_to_the_recorded_one(robot):
     ref = REFERENCE["designs"][robot]
     m, traj = _setup(robot)
-    d = design(m, traj, ref["dt"], law=ref["law"])
+    # without integral action, which came after the recording: the speed-up's path, and its floats, are what is tested
+    d = design(m, traj, ref["dt"], law=ref["law"], integral=False)
     g = d.gains
     for field in ("W", "Pqq", "Omega"):
         assert getattr(g, field).tolist() == ref[field], field

@@ -54,7 +54,7 @@ def test_integral_action_removes_the_offset_a_payload_leaves_at_rest():
     """The exact law at rest at q_r = 0.5 rad on a plant whose link is 1.2x its mass: the law's model misses
     dG(q) = 0.2 m g c_x cos(q) (hand value at q_r: 0.2 * 2 * 9.81 * 0.3 * cos 0.5 = 1.033 N m), so without integral
     action the loop stops where the stiffness K P_12 - P_qq holds it, q_e = -dG(q) / (K P_12 - P_qq) at the q where it
-    stops (to 1e-3: after 6 s its modes have decayed by e^-20 and more, and RK4's error is far below). With the design's integral action (k_i = 2 lambda') the same
+    stops (to 1e-3: after 6 s its modes have decayed by e^-20 and more, and RK4's error is far below). With the design's integral action (k_i = lambda') the same
     run ends below 1e-3 of that offset: after 6 s the slowest mode, the shift's at k_i or the law's at lambda'
     (both >= 4 1/s), has decayed by e^-20 and more."""
     m = _one_joint()

@@ -316,7 +316,8 @@ def test_the_margin_search_brackets_the_change_to_its_resolution():
 
 
 def test_a_shipped_arm_with_designed_gains_converges_on_the_realistic_loop():
-    """planar2, the exact law with gains designed for 2 ms, every default imperfection: it converges from 0.2 rad
+    """planar2, the exact law (the paper's, no integral action) with gains designed for 2 ms, every default
+    imperfection: it converges from 0.2 rad
     into the band where the unmodelled Coulomb friction can hold it, |q_e| <= |S^-1| F_c with S the law's static
     stiffness at rest (at rest the law is tau = G(q) - S q_e to first order, and sticking needs |tau - G| <= F_c
     on every joint), and it takes the Coulomb friction to leave that much: without it the same loop ends at least
@@ -328,7 +329,7 @@ def test_a_shipped_arm_with_designed_gains_converges_on_the_realistic_loop():
 
     m = exact_model("planar2")
     traj = load_trajectory(default_trajectory("planar2"), m.robot)
-    g = design(m, traj, TS).gains
+    g = design(m, traj, TS, integral=False).gains
     law = make_law("exact", m, g, traj)
     imp = R.Imperfections().at(TS)
     r = RR.report(m, law, "exact", g, traj, imp)

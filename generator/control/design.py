@@ -123,13 +123,14 @@ MIN_BUDGET = 0.02  # the layer's least share of TOTAL_REACH (below it the width 
 ROBUST_REACH = 0.4  # the robust laws: K's share of TOTAL_REACH (half; the layer gets the other)
 TRACK_TARGET = 1e-3  # rad: max |q_e| the robust laws' slow modes are placed for (issue 20's figure)
 TRACK_MARGIN = 2.0  # the quasi-static estimate of q_e times this must meet TRACK_TARGET
-# The integral action (`control.integral`): k_i = INTEGRAL_RATIO lambda'. The shift w follows the law's own error e~
-# at the rate k_i, and e~ settles at lambda': at twice that rate w takes up a disturbance's error as the law settles,
-# and the extra proportional gain it brings (k_d k_i, the PID's) stays within the cascade's (measured on
-# bartoszewicz3's robust design at 2 ms through the drive's chain: k_i = 2 lambda' = 16 1/s leaves the spectral radius
-# at 2 T_s at 0.991, and takes max |q_e| over the realistic loop's last second from 0.040 to 0.0028 rad; 45 1/s
-# multiplied its chattering by 8). MAX_INTEGRAL_STEP caps k_i T_s, well inside the update's stability limit 1.
-INTEGRAL_RATIO = 2.0
+# The integral action (`control.integral`): k_i = INTEGRAL_RATIO lambda', the shift following the law's own error e~ at
+# the rate e~ settles at. Measured on bartoszewicz3's robust design at 2 ms through the drive's chain, from 0.2 rad
+# with a 1.2x last link (benchmarks/realistic_loop.py's loop): max |q_e| over the realistic loop's last second
+# 0.040 rad without, 0.0036 rad at k_i = lambda' (spectral radius at 2 T_s 0.9925), 0.0028 rad at 2 lambda'. At
+# 2 lambda' the windup from the 0.2 rad initial error (the shift runs to its clamp and back) made the ideal loop's
+# torque variation 1.85x the exact law's on the same gains, against 1.19x at lambda', and issue 20 holds it to 1.5x.
+# MAX_INTEGRAL_STEP caps k_i T_s, well inside the update's stability limit 1.
+INTEGRAL_RATIO = 1.0
 MAX_INTEGRAL_STEP = 0.1
 ROBUST = ("robust", "adaptive")
 INITIAL_ERROR = 0.2  # rad, the demo's and assess's initial error on every joint: the adaptive law's P_theta covers it
