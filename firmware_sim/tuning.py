@@ -117,17 +117,20 @@ class Assessment:
                 "tracking": {str(k): v.__dict__.copy() for k, v in self.tracking.items()},
                 "limits": {"tracking": TRACK_TARGET, "chattering_ratio": CHATTER_LIMIT, "slow_share": SLOW_SHARE},
                 "gains": {"W": g.W.tolist(), "Pqq": g.Pqq.tolist(), "Omega": g.Omega.tolist(),
-                          "boundary_layer": g.boundary_layer, "dc1": g.dc1, "layer_bound": d.layer_bound},
+                          "boundary_layer": g.boundary_layer, "dc1": g.dc1, "layer_bound": d.layer_bound,
+                          "integral": g.integral, "integral_limit": g.integral_limit},
                 "failures": self.failures(), "passed": self.passed}
 
     def toml(self) -> str:
-        """The gains as a gains file (`control.load_gains`), the boundary layer and dC1 form with them."""
+        """The gains as a gains file (`control.load_gains`), the boundary layer, dC1 form and integral action with them."""
         g = self.design.gains
 
         def rows(a: np.ndarray) -> str:
             return "[" + ", ".join("[" + ", ".join(repr(float(x)) for x in row) + "]" for row in a) + "]"
 
         extra = "" if g.boundary_layer is None else f"boundary_layer = {g.boundary_layer!r}\n"
+        if g.integral > 0:  # the integral action the design gave (control.integral)
+            extra += f"integral = {g.integral!r}\nintegral_limit = {g.integral_limit!r}\n"
         return (f"# zetagen gains: designed for T_s = {g.dt!r} s, slow modes settling in {self.design.settle!r} s, "
                 f"{self.design.law} law\n"
                 f"dt = {g.dt!r}\nW = {rows(g.W)}\nPqq = {rows(g.Pqq)}\nOmega = {rows(g.Omega)}\n{extra}dc1 = \"{g.dc1}\"\n")

@@ -85,6 +85,7 @@ def _simplify(args: argparse.Namespace) -> None:
 
 
 DEFAULT_DT = 0.01  # s: T_s where neither --dt nor a gains file gives one
+NO_INTEGRAL = "no integral action (k_i = 0: the paper's laws as they stand; default k_i = lambda', docs/realistic-loop.md)"
 
 
 def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
@@ -121,7 +122,8 @@ def _designed(args: argparse.Namespace, m, traj, law: str | None = None):
     zeta = getattr(args, "zeta", None)
     dt = DEFAULT_DT if args.dt is None else args.dt
     return design(m, traj, dt, settle, law=law if law in ("robust", "adaptive") else "exact",
-                  zeta=zeta if law in ("robust", "adaptive") else None, sensing=_sensing(args, dt))
+                  zeta=zeta if law in ("robust", "adaptive") else None, sensing=_sensing(args, dt),
+                  integral=not getattr(args, "no_integral", False))
 
 
 def _sensing(args: argparse.Namespace, Ts: float):
@@ -563,6 +565,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, help="the control sampling period T_s in s (default 0.01)")
     s.add_argument("--initial-error", type=float, default=INITIAL_ERROR, help=f"initial position error on every joint, rad (default {INITIAL_ERROR:g})")
     s.add_argument("--plots", metavar="DIR", help="write PNG plots into DIR")
@@ -578,6 +581,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
     s.add_argument("--dt", type=float, required=True, help="the control sampling period T_s in s")
     s.add_argument("--settle", type=float, help="the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help=NO_INTEGRAL)
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
     s.add_argument("--law", default="exact", help="the law whose sampled loop is checked: exact (default), robust or adaptive")
     s.add_argument("--write", type=Path, metavar="FILE", help="also write the gains as a gains TOML file")
@@ -607,6 +611,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--payload-range", type=float, nargs=2, metavar=("LO", "HI"), help="last-link mass scales for Eq. 44")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--prefix", help="C symbol prefix (default: the robot's name)")
     s.add_argument("--force", action="store_true", help="generate even if the sampled loop is predicted unstable")
@@ -634,6 +639,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--thresholds", help="comma-separated pruning thresholds, fractions of peak torque (default: 21 from 0.5 to 1e-5)")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")
     s.add_argument("--out", default="zetagen-pareto", help="folder for pareto.md, pareto.json, pareto.png (default ./zetagen-pareto)")
     add_arguments(s, margins_flag=False)
@@ -646,6 +652,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--zetas", help="with --zeta-sweep: only these zetas, comma-separated (default: 1..p)")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--json", action="store_true", help="print the sweep as JSON")
     add_arguments(s, margins_flag=False)

@@ -164,6 +164,9 @@ def readme(r: dict) -> str:
              ("W", _matrix(g["W"], "W")), ("P_qq", _matrix(g["Pqq"], "Pqq")), ("Ω", _matrix(g["Omega"], "Omega"))]
     if r["law"] in ("exact-adaptive", "adaptive"):
         gains.append(("P_θ", _matrix(g["Ptheta"], "Ptheta")))
+    if g.get("integral"):
+        gains.append(("integral action", f"k_i = {_num(g['integral'])} 1/s; the step tracks q_r − w, w += k_i T_s (q − q_r) "
+                      f"clamped to ±{_num(g['integral_limit'])} rad, kept in the state (`theta`)"))
     if r["bounds"] is not None:
         gains.append(("boundary layer", "none (sign)" if g["boundary_layer"] is None else f"{_num(g['boundary_layer'])} rad/s"))
         gains.append(("ΔC₁ form", "k I, k = " + _num(r["bounds"]["k"]) if r.get("dc1") != "alternative"

@@ -110,6 +110,7 @@ def test_gains_command_writes_a_gains_file_that_loads_back(tmp_path):
     for a, b in ((g.W, d.gains.W), (g.Pqq, d.gains.Pqq), (g.Omega, d.gains.Omega)):
         assert np.array_equal(a, b)  # repr of every float: read back bit for bit
     assert g.dt == TS
+    assert g.integral == d.gains.integral > 0 and g.integral_limit == d.gains.integral_limit  # the integral action too
 
 
 def _tv(tau: np.ndarray, duration: float) -> float:
