@@ -3,7 +3,7 @@
 bartoszewicz3, the robust law (Eq. 34 with the Eq. 44 bounds for a last-link mass of
 0.8 to 1.2 of nominal) at zeta = 2, on gains designed for the measurement chain a drive has
 (`control.design` with `control.sensing.Sensing()`: one sample of delay, the filtered encoder
-difference) at 2 ms, or 1 ms if the sampled-data check through that chain finds 2 ms unstable;
+difference; with integral action, `control.integral`) at 2 ms, or 1 ms if the sampled-data check through that chain finds 2 ms unstable;
 `--gains paper` takes the paper's printed gains at its 10 ms, or the largest of 5, 2, 1 ms that
 the ideal loop's check finds stable. Generates the C, verifies it host-in-the-loop, runs it
 in closed loop against the plant with the last link at 1.2 of its mass (and, when mujoco is
@@ -83,6 +83,9 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
             v = check(Plant(m, PAYLOAD), law, traj, ts, points=21, sensing=Sensing() if gains == "designed" else None)
             verdicts.append(v)
             step(v.summary())
+            if gains == "designed" and law.gains.integral > 0:
+                step(f"integral action k_i = {law.gains.integral:.4g} 1/s (the designed slow rate), the reference shift "
+                     f"clamped at {law.gains.integral_limit:g} rad")
             if v.stable:
                 chosen = ts
                 break
@@ -126,7 +129,7 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
             "rms_error": summ.rms_error, "max_error_final_second": summ.max_error_final_second,
             "mujoco": None if mj is None else {"rms_error": mj.rms_error, "max_error_final_second": mj.max_error_final_second,
                                                "diverged": mj.diverged, "max_difference_from_rk4": mj_diff},
-            "gains": gains, "realistic": {"rms_error": real.summary.rms_error, "diverged": real.summary.diverged,
+            "gains": gains, "integral": float(law.gains.integral), "realistic": {"rms_error": real.summary.rms_error, "diverged": real.summary.diverged,
                                           "max_error_final_second": real.summary.max_error_final_second,
                                           "tolerance": real.tolerance, "within": real.passed,
                                           "chattering": real.summary.chattering, "saturation_time": real.saturation_time},
