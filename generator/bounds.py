@@ -190,7 +190,8 @@ def attach(s: Simplified, errors: ErrorSet | None = None, payload: tuple[float, 
     return with_bounds(s, b)
 
 
-def rho_bound(b: dict, P12: np.ndarray, velocity_limits: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray) -> np.ndarray:
+def rho_bound(b: dict, P12: np.ndarray, velocity_limits: np.ndarray, qd_r: np.ndarray, qdd_r: np.ndarray,
+              integral: float = 0.0, qe_max: np.ndarray | None = None) -> np.ndarray:
     """(n,) a constant above the braces of Eq. 34 along the motion: max over the rows of
     (dB + dC) v + dG + dD (|qdd_r| + |P12| (v + |qd_r|)), with v the velocity limits.
 
@@ -199,10 +200,21 @@ def rho_bound(b: dict, P12: np.ndarray, velocity_limits: np.ndarray, qd_r: np.nd
     qd_r, qdd_r (N, n) bounds of |qd_r| and |qdd_r|: the expression grows with both, so
     with the proved bounds on every interval of the motion (`prune.Motion.qd_hi`,
     `qdd_hi`) it is a bound over the whole motion, and with samples only at them.
+
+    integral: k_i (1/s) of a law with integral action (`control.integral`), which evaluates the braces on the
+    shifted reference: qdd_r' = qdd_r - k_i qd_e and qd_e' = qd_e + k_i q_e, so |qdd_r| grows by k_i (v + |qd_r|)
+    and |qd_e| by k_i qe_max, qe_max (n,) a bound of |q_e| (the radius of the law's E_q, the shift's box in it).
     """
     v = np.asarray(velocity_limits, dtype=float)
     P12 = np.abs(np.asarray(P12, dtype=float))  # |P12 x| <= |P12| |x| for any sign of the entries
-    a = np.abs(qdd_r) + (v[None, :] + np.abs(qd_r)) @ P12.T
+    qde = v[None, :] + np.abs(qd_r)
+    qdd = np.abs(qdd_r)
+    if integral > 0:
+        if qe_max is None:
+            raise ValueError("rho_bound: integral action needs a bound of |q_e| (qe_max)")
+        qdd = qdd + integral * qde
+        qde = qde + integral * np.asarray(qe_max, dtype=float)[None, :]
+    a = qdd + qde @ P12.T
     rho = (b["B"] + b["C"]) @ v + b["G"] + a @ np.asarray(b["D"]).T
     return rho.max(axis=0)
 

@@ -138,7 +138,7 @@ def cheapest_exact(m, gains, tables: str = "auto") -> tuple[ExactLaw, Built]:
     best = None
     for coriolis in ("christoffel", "slotine-li"):
         law = ExactLaw(m, gains, coriolis)
-        law = IntegralLaw(law) if gains.integral > 0 else law  # as make_law wraps it
+        law = IntegralLaw(law) if gains.integral > 0 else law  # as control.factory.integrated does
         b = build(law, tables=tables)
         key = (b.candidates[b.form]["cycles"], b.candidates[b.form]["total"])
         if best is None or key < best[0]:

@@ -81,7 +81,8 @@ def candidates(m: ExactModel, trajectory, gains, law: str = "robust", zeta: int 
         b = law_bounds(law, s, gains, errors, varied)
         tb = torque_bound(m, s.bounds["Dalpha"], mo)
         for rho in forms:
-            rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi) if rho == "constant" else None
+            rho_max = (eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi, gains.integral,
+                                     errors.radius) if rho == "constant" else None)
             lw = simplified_law(law, s, gains, b, boundary_layer, rho_max)
             lw.errors = errors
             built = build(lw)

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from generator.control import ExactLaw, SimplifiedLaw
-from generator.control.factory import INITIAL_ERROR
+from generator.control import SimplifiedLaw
+from generator.control.factory import INITIAL_ERROR, integrated, make_law
 from generator.lowering import build
 from generator.progress import task
 from generator.simplify import sweep
@@ -71,7 +71,7 @@ def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None
     def closed_loop(law) -> dict:
         if imp is not None:
             return loop_figures(m, law, traj, gains, t_final, INITIAL_ERROR, imp)
-        cl = simulate(plant, law.step, traj, t_final, gains.dt, h, INITIAL_ERROR)
+        cl = simulate(plant, law.step, traj, t_final, gains.dt, h, INITIAL_ERROR, state=law.initial_state())
         if cl.diverged:
             return {"rms_error": float("inf"), "max_error_last_second": float("inf")}
         last = cl.t >= cl.t[-1] - 1.0
@@ -87,7 +87,7 @@ def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None
                 rows.append(dict(cache, zeta=s.zeta))
                 t.advance()
                 continue
-            law = SimplifiedLaw(s, gains, dc1=dc1)
+            law = integrated(SimplifiedLaw(s, gains, dc1=dc1), gains)
             b = build(law)
             loop = closed_loop(law)
             rms = loop["rms_error"]
@@ -105,7 +105,7 @@ def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None
         candidates = dict(b.candidates)
         if all_candidates:
             other = "christoffel" if ex.coriolis == "slotine-li" else "slotine-li"
-            candidates.update(build(ExactLaw(m, gains, other)).candidates)
+            candidates.update(build(make_law("exact", m, gains, None, coriolis=other)).candidates)
         exact = {"form": b.form, "coriolis": ex.coriolis, "ops": b.program.ops(), "cycles": b.program.cycles(),
                  "candidates": candidates, **closed_loop(ex)}
     return {"robot": m.robot.name, "trajectory": traj.name, "dt": gains.dt, "t_final": t_final, "rows": rows, "exact": exact,

@@ -21,8 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from generator.control import ExactLaw
-from generator.control.factory import INITIAL_ERROR
+from generator.control.factory import INITIAL_ERROR, make_law
 from generator.lowering import cheapest_exact
 from generator.progress import task
 from generator.app.front import candidates, front
@@ -76,7 +75,7 @@ def pareto(m, trajectory, gains, law: str = "robust", zeta: int | None = None, q
         exact_law, built = cheapest_exact(m, gains)
         e_rms, _, e_tv = runs(exact_law)
         exact = {"ops": dict(built.program.ops(), cycles=built.program.cycles()), "form": built.form,
-                 "rms": e_rms, "rms_from_rest": runs(ExactLaw(m, gains, exact_law.coriolis))[1], "chattering": e_tv}
+                 "rms": e_rms, "rms_from_rest": runs(make_law("exact", m, gains, None, coriolis=exact_law.coriolis))[1], "chattering": e_tv}
     return {"robot": m.robot.name, "trajectory": trajectory.name, "law": law, "dt": gains.dt, "qe0": qe0,
             "peak": mo.peak, "candidates": cands, "front_bound": front(cands, "relative_bound"),
             "front_rms": front(cands, "rms_from_rest"), "exact": exact, "loop": "ideal" if imp is None else "realistic"}

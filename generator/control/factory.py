@@ -39,19 +39,23 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
     """
     if name not in registry.names():
         raise ValueError(f"law = {name!r}: expected one of {', '.join(registry.names())}")
-    law = registry.kind(name).make(m, gains, trajectory, zeta=zeta, qe0=qe0, qde0=qde0, boundary_layer=boundary_layer,
-                                   workspace=workspace, coriolis=coriolis, threshold=threshold, rho=rho,
-                                   per_coefficient=per_coefficient, dc1=dc1)
-    # the gains' integral action wraps every law the same way (its E_q: error_set_for)
+    return registry.kind(name).make(m, gains, trajectory, zeta=zeta, qe0=qe0, qde0=qde0, boundary_layer=boundary_layer,
+                                    workspace=workspace, coriolis=coriolis, threshold=threshold, rho=rho,
+                                    per_coefficient=per_coefficient, dc1=dc1)
+
+
+def integrated(law, gains: Gains):
+    """`law` with the gains' integral action (`control.integral`) when they have one: every built-in law is made
+    through this, so the shift is the gains' whatever builds the law (its E_q: `error_set_for`)."""
     return IntegralLaw(law) if gains.integral > 0 else law
 
 
 def _make_exact(m, gains, trajectory, coriolis="christoffel", **_):
-    return ExactLaw(m, gains, coriolis)
+    return integrated(ExactLaw(m, gains, coriolis), gains)
 
 
 def _make_exact_adaptive(m, gains, trajectory, **_):
-    return ExactAdaptiveLaw(m, gains)
+    return integrated(ExactAdaptiveLaw(m, gains), gains)
 
 
 def _make_simplified(name: str, m: ExactModel, gains: Gains, trajectory, zeta=None, qe0=INITIAL_ERROR, qde0=0.0,
@@ -92,7 +96,8 @@ def _make_simplified(name: str, m: ExactModel, gains: Gains, trajectory, zeta=No
         from ..prune import motion
 
         mo = motion(m, trajectory) if mo is None else mo
-        rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi)
+        rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi, gains.integral,
+                                None if errors is None else errors.radius)
     elif rho != "state":
         raise ValueError(f"make_law: rho = {rho!r}: expected 'state' or 'constant'")
     law = simplified_law(name, s, gains, b, bl, rho_max, dc1)
@@ -121,7 +126,7 @@ def with_gains(law, gains: Gains, trajectory, qe0: float = INITIAL_ERROR, qde0: 
     errors = error_set_for(name, s.model, gains, q0, qe0, qde0, s=s if name == "adaptive" else None)
     new = simplified_law(name, s, gains, law_bounds(name, s, gains, errors), boundary_layer, None, dc1)
     new.errors = errors
-    return IntegralLaw(new) if gains.integral > 0 else new
+    return new
 
 
 def error_set_for(name: str, m: ExactModel, gains: Gains, q0: np.ndarray, qe0=INITIAL_ERROR, qde0=0.0, s=None,
@@ -233,10 +238,12 @@ def simplified_law(name: str, s, gains: Gains, bounds: dict, boundary_layer: flo
     """The simplified law `name` ("simplified", "robust" or "adaptive") on s with the given bounds."""
     bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
     if name == "simplified":
-        return SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
-    if name == "robust":
-        return SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, name="robust", rho_max=rho_max)
-    return SimplifiedAdaptiveLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
+        law = SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
+    elif name == "robust":
+        law = SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, name="robust", rho_max=rho_max)
+    else:
+        law = SimplifiedAdaptiveLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
+    return integrated(law, gains)
 
 
 def default_zeta(m: ExactModel) -> int:

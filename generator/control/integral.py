@@ -25,7 +25,7 @@ ellipsoid of P_qq's shape that contains that sum: its radius in the P_qq norm is
 largest P_qq norm of a vertex of the box (the norm is convex, so a box's largest is at a vertex),
 and the bounds of Eqs. 10 and 44 are taken over it. The braces of Eq. 34 are evaluated on the
 shifted reference at each step (|qdd_r'|), so they hold as they stand; a constant bound on them
-along the motion (rho "constant") does not, and is refused.
+along the motion (rho "constant") is taken with the shift's terms (`bounds.rho_bound`'s integral).
 """
 from __future__ import annotations
 
@@ -50,9 +50,6 @@ class IntegralLaw:
         g = inner.gains
         if not g.integral > 0:
             raise ValueError(f"{inner.name}: integral action needs gains with integral > 0 (got {g.integral!r})")
-        if getattr(inner, "rho_max", None) is not None:
-            raise ValueError(f"{inner.name}: integral action with rho 'constant': the constant bound of Eq. 34's braces "
-                             "holds along the reference, not along the shifted one (use rho 'state')")
         self.inner, self.n, self.gains = inner, inner.n, g
         self.ki, self.limit, self.dt = float(g.integral), float(g.integral_limit), float(g.dt)
         self.dynamic_state = self.n  # the leading entries of the state the sampled-data check linearises (w)
