@@ -186,3 +186,51 @@ def test_bad_integral_values_in_a_gains_file_are_one_line_errors(tmp_path, text,
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert str(gains) in r.stderr and field in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_generated_adaptive_c_keeps_the_shift_and_the_estimates_in_one_state(tmp_path):
+    """The adaptive law (Eqs. 46/49) with integral action: the C's state is the shift (n entries) then the estimates,
+    its comment says so, and `verify` passes, the torques and closed loop against the Python IntegralLaw around
+    SimplifiedAdaptiveLaw (whose estimates the loop updates through the same state array)."""
+    gains = tmp_path / "g.toml"
+    gains.write_text("W = 20.0\nPqq = 8.0\nOmega = 16.0\nintegral = 4.0\ndt = 0.002\n")
+    out = tmp_path / "c"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "generator", *a], cwd=ROOT, capture_output=True, text=True)  # noqa: E731
+    g = run("generate", "planar2", "--law", "adaptive", "--zeta", "2", "--gains", str(gains), "--out", str(out))
+    assert g.returncode == 0, g.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert "the integral's reference shift w (rad, one per joint), then the adaptive estimates" in (out / "planar2.h").read_text()
+    assert report["state_size"] > 2
+    v = run("verify", str(out))
+    assert v.returncode == 0 and "all checks passed" in v.stdout, v.stdout + v.stderr
+
+
+def test_the_constant_rho_bound_holds_on_the_shifted_reference():
+    """rho "constant" with integral action (`bounds.rho_bound`'s integral terms): at 20000 random states of planar2's
+    robust law (q_e in its E_q's box, |qd| within the velocity limits, the shift w within its clamp, t along the
+    motion), the braces of Eq. 34 the inner law evaluates, on the shifted reference (qdd_r - k_i qd_e,
+    qd_e + k_i q_e), stay below the constant: it is an upper bound, sampled here, not only at the reference. The
+    same constant without the shift's terms is exceeded at some of them, so the terms are needed."""
+    m = generator.exact_model("planar2")
+    traj = generator.load_trajectory("planar2_default", m.robot)
+    g = make_gains(2, 20.0, 8.0, 16.0, dt=TS, integral=5.0, integral_limit=0.05)
+    law = make_law("robust", m, g, traj, 2, rho="constant")
+    assert isinstance(law, IntegralLaw) and law.rho_max is not None
+    from generator.bounds import rho_bound
+    from generator.prune import motion
+
+    mo = motion(m, traj)
+    b = {"B": law.dB, "C": law.dC, "G": law.dG, "D": law.dD}
+    plain = rho_bound(b, g.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi)  # the same bounds, no shift terms
+    rng = np.random.default_rng(3)
+    radius, v = law.errors.radius, m.robot.velocity_limits
+    t = rng.uniform(0.0, float(traj.tf), 20000)
+    qr, qdr, qddr = traj.sample(t)
+    qe = rng.uniform(-1.0, 1.0, qr.shape) * radius
+    qd = rng.uniform(-1.0, 1.0, qr.shape) * v
+    qde = qd - qdr
+    a_qdd = np.abs(qddr - g.integral * qde)
+    a_qde = np.abs(qde + g.integral * qe)
+    braces = (np.abs(qd) @ (law.dB + law.dC).T + law.dG + (a_qdd + a_qde @ np.abs(g.P12).T) @ law.dD.T)
+    assert np.all(braces <= law.rho_max * (1 + 1e-12))
+    assert np.any(braces > plain * (1 + 1e-9))
