@@ -193,48 +193,64 @@ def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decompo
     p_series, p_scale = _clean(p_raw, 4, k)
     p_series = {t: c[0] for t, c in p_series.items() if np.any(c[0])}
 
-    def entry(series: dict[Term, np.ndarray], row: int) -> dict[Term, np.ndarray]:
-        return {t: c[row] for t, c in series.items() if np.any(c[row])}
-
-    d_of = {ij: entry(d_series, r) for r, ij in enumerate(upper)}
-    d_of.update({(j, i): s for (i, j), s in list(d_of.items())})
-    dd = {(i, j, kk): derivative(d_of[(i, j)], kk) for i in range(n) for j in range(i, n) for kk in range(n)}
-    dd.update({(j, i, kk): s for (i, j, kk), s in list(dd.items())})
+    # The D entries and their Christoffel sums live on dense arrays over one index of terms (the D terms and the
+    # terms their first derivatives land on): the same sums, in the same order, as term-by-term dictionaries,
+    # without a Python operation per term (the Panda has 13257 of them and 196 h_ijk).
+    universe = list(d_series)
+    dense = np.zeros((len(upper), len(universe), k))
+    if universe:
+        dense[:] = np.stack([d_series[t] for t in universe], axis=1)
+    maps = _derivative_maps(universe, n)
+    dense = np.concatenate([dense, np.zeros((len(upper), len(universe) - dense.shape[1], k))], axis=1)
+    row_of = {}
+    for r, (i, j) in enumerate(upper):
+        row_of[(i, j)] = row_of[(j, i)] = r
+    # dd[kk][r] = d/dq_kk of D's upper entry r
+    dd = np.stack([_derivative_dense(dense, maps[kk]) for kk in range(n)])  # (n, rows, U, k)
 
     names: list[str] = []
     indices: list[tuple[str, tuple[int, ...]]] = []
-    series_list: list[dict[Term, np.ndarray]] = []
     for i, j in upper:
         names.append(f"d{i + 1}{j + 1}")
         indices.append(("d", (i, j)))
-        series_list.append(d_of[(i, j)])
+    hs = []
     for i in range(n):
         for j in range(n):
             for kk in range(j, n):  # h_ijk = h_ikj
-                acc: dict[Term, np.ndarray] = {}
-                # Eq. 1's h_ijk: Christoffel symbol 1/2 (d_ij,k + d_ik,j - d_jk,i)
-                for part, sign in ((dd[(i, j, kk)], 0.5), (dd[(i, kk, j)], 0.5), (dd[(j, kk, i)], -0.5)):
-                    for t, c in part.items():
-                        acc[t] = acc[t] + sign * c if t in acc else sign * c
+                hs.append((i, j, kk))
                 names.append(f"h{i + 1}{j + 1}{kk + 1}")
                 indices.append(("h", (i, j, kk)))
-                series_list.append(acc)
+    # Eq. 1's h_ijk: Christoffel symbol 1/2 (d_ij,k + d_ik,j - d_jk,i), summed left to right
+    h_dense = np.empty((len(hs), len(universe), k))
+    for m, (i, j, kk) in enumerate(hs):
+        h_dense[m] = (0.5 * dd[kk, row_of[(i, j)]] + 0.5 * dd[j, row_of[(i, kk)]]) + (-0.5) * dd[i, row_of[(j, kk)]]
+    g_series = []
     for i in range(n):
         names.append(f"g{i + 1}")
         indices.append(("g", (i,)))
-        series_list.append(derivative(p_series, i))
+        g_series.append(derivative(p_series, i))
 
     # The Christoffel sums leave rounding residue where terms cancel exactly; a
     # term below the family's rounding level at the nominal theta is absent for this robot.
-    scale = [p_scale if kind == "g" else d_scale for kind, _ in indices]
-    kept = [{t: c for t, c in s.items() if abs(c[0]) > ROUNDING * sc} for s, sc in zip(series_list, scale)]
-    all_terms = sorted({t for s in kept for t in s}, key=Term.sort_key)
+    rows_dense = np.concatenate([dense, h_dense])  # (d and h rows, U, k)
+    keep = np.abs(rows_dense[..., 0]) > ROUNDING * d_scale
+    kept_g = [{t: c for t, c in s.items() if abs(c[0]) > ROUNDING * p_scale} for s in g_series]
+    terms_set = {universe[u] for u in np.flatnonzero(keep.any(axis=0))}
+    terms_set.update(t for s in kept_g for t in s)
+    all_terms = sorted(terms_set, key=Term.sort_key)
     col = {t: l for l, t in enumerate(all_terms)}
-    used_rows = [m for m, s in enumerate(kept) if s]
+    col_of_universe = np.array([col.get(t, -1) for t in universe], dtype=int)
+    used_rows = [m for m in range(len(rows_dense)) if keep[m].any()]
+    used_rows += [len(rows_dense) + m for m, s in enumerate(kept_g) if s]
+    scale = [p_scale if kind == "g" else d_scale for kind, _ in indices]
     kt = np.zeros((len(used_rows), len(all_terms), k))
     for row, m in enumerate(used_rows):
-        for t, c in kept[m].items():
-            kt[row, col[t]] = c
+        if m < len(rows_dense):
+            sel = np.flatnonzero(keep[m])
+            kt[row, col_of_universe[sel]] = rows_dense[m, sel]
+        else:
+            for t, c in kept_g[m - len(rows_dense)].items():
+                kt[row, col[t]] = c
     kt[..., 1][np.abs(kt[..., 1]) <= ROUNDING * np.array([scale[m] for m in used_rows])[:, None]] = 0.0
     return Decomposition(
         terms=tuple(all_terms),
@@ -243,6 +259,50 @@ def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decompo
         K=kt[..., 0],
         K_last=kt[..., 1],
     )
+
+
+def _derivative_maps(universe: list[Term], n: int) -> list[tuple[np.ndarray, ...]]:
+    """Per coordinate k, d/dq_k on term indices (the rule of `derivative`): (source, target, factor) for the
+    trigonometric part and for the monomial part. Appends to `universe` the targets not in it yet."""
+    index = {t: u for u, t in enumerate(universe)}
+    base = len(universe)
+
+    def at(t: Term) -> int:
+        if t not in index:
+            index[t] = len(universe)
+            universe.append(t)
+        return index[t]
+
+    maps = []
+    for kk in range(n):
+        sf, tf, ff, sp, tp, fp = [], [], [], [], [], []
+        for u in range(base):
+            t = universe[u]
+            fk = t.freq[kk]
+            if fk:
+                sf.append(u)
+                tf.append(at(Term(t.powers, t.freq, "sin" if t.trig == "cos" else "cos")))
+                ff.append(-fk if t.trig == "cos" else fk)
+            pk = t.powers[kk]
+            if pk:
+                p = list(t.powers)
+                p[kk] -= 1
+                sp.append(u)
+                tp.append(at(Term(tuple(p), t.freq, t.trig)))
+                fp.append(pk)
+        maps.append(tuple(np.array(a, dtype=dt) for a, dt in
+                          ((sf, int), (tf, int), (ff, float), (sp, int), (tp, int), (fp, float))))
+    return maps
+
+
+def _derivative_dense(dense: np.ndarray, m: tuple[np.ndarray, ...]) -> np.ndarray:
+    """`derivative` on dense coefficients (rows, U, k): the targets of one rule are distinct, and a target
+    reached by both rules gets the sum of two products (the same in either order)."""
+    sf, tf, ff, sp, tp, fp = m
+    out = np.zeros_like(dense)
+    out[:, tf] += ff[:, None] * dense[:, sf]
+    out[:, tp] += fp[:, None] * dense[:, sp]
+    return out
 
 
 def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term, np.ndarray], float]:
