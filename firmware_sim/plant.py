@@ -7,6 +7,13 @@ of RK4 steps is one compiled CasADi call.
 """
 from __future__ import annotations
 
+import atexit
+import ctypes
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
 from collections import OrderedDict
 from typing import Callable
 
@@ -28,6 +35,117 @@ PLANT_STEP = 0.001
 # make a Plant, and building the recursion symbolically is 0.13 s CPU on a six-joint arm, far more than a short run.
 PLANTS = 16
 _BUILT: OrderedDict = OrderedDict()
+
+
+# An interval function called this many times in one process is compiled to C (in a background thread, while the
+# CasADi virtual machine goes on) and the compiled copy is used from then on: a six-joint arm's interval is some
+# 12000 instructions, 250 us a call in the machine and 40 us compiled, and `ops --zeta-sweep` makes 137500 calls.
+# Short runs (a few thousand calls) never pay the 1.7 s CPU of the compile. The C is the same sequence of IEEE
+# operations (no contraction into fused multiply-adds), and the compiled copy is used only if it returns the same
+# bits as the machine on the call it takes over at; no compiler, or any failure: the machine goes on alone.
+COMPILE_AFTER = 3000
+_CFLAGS = ("-O1", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
+_COMPILES: list = []  # the running compilers, stopped at exit so that their folders go too
+
+
+def _stop_compiles() -> None:
+    for interval in list(_COMPILES):
+        interval.stop()
+
+
+atexit.register(_stop_compiles)
+
+
+class _Compiled:
+    """The C of a CasADi function (n inputs, one output) called through ctypes on buffers made once per thread:
+    CasADi's own call converts every argument to a DM and back, 90 us of the 130 us a compiled interval took."""
+
+    def __init__(self, f: ca.Function, lib: str) -> None:
+        self._fn = getattr(ctypes.CDLL(lib), f.name())
+        self._fn.restype = ctypes.c_int
+        self._fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        self._sizes = [f.nnz_in(i) for i in range(f.n_in())], f.nnz_out(0), f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w()
+        self._local = threading.local()  # ctypes lets the GIL go during the call: each thread has its own buffers
+
+    def _buffers(self) -> tuple:
+        b = getattr(self._local, "b", None)
+        if b is None:
+            ins, n_out, sz_arg, sz_res, sz_iw, sz_w = self._sizes
+            inputs = [np.zeros(k) for k in ins]
+            out, iw, w = np.zeros(n_out), np.zeros(max(sz_iw, 1), dtype=np.int64), np.zeros(max(sz_w, 1))
+            arg = (ctypes.c_void_p * max(sz_arg, 1))(*[a.ctypes.data for a in inputs])
+            res = (ctypes.c_void_p * max(sz_res, 1))(out.ctypes.data)
+            b = self._local.b = (inputs, out, arg, res, iw, w)
+        return b
+
+    def __call__(self, *args) -> np.ndarray:
+        inputs, out, arg, res, iw, w = self._buffers()
+        for buf, a in zip(inputs, args):
+            buf[:] = np.ravel(a)
+        if self._fn(ctypes.addressof(arg), ctypes.addressof(res), iw.ctypes.data, w.ctypes.data, 0):
+            raise RuntimeError("compiled plant interval failed")
+        return out.copy()
+
+
+class _Interval:
+    """One ZOH interval's CasADi function, replaced by its compiled C copy after COMPILE_AFTER calls."""
+
+    def __init__(self, f: ca.Function) -> None:
+        self.f = f
+        self.calls = 0
+        self.compiled: ca.Function | None = None
+        self._ready: ca.Function | None = None
+        self._thread: threading.Thread | None = None
+        self._proc: subprocess.Popen | None = None
+        self._stopped = False
+
+    def __call__(self, x: np.ndarray, tau: np.ndarray, h: float):
+        if self.compiled is not None:
+            return self.compiled(x, tau, h)
+        self.calls += 1
+        if self.calls == COMPILE_AFTER and os.environ.get("ZETAGEN_PLANT_COMPILE", "1") != "0":
+            self._thread = threading.Thread(target=self._compile, name="zetagen-plant-compile", daemon=True)
+            _COMPILES.append(self)
+            self._thread.start()
+        out = self.f(x, tau, h)
+        ready = self._ready
+        if ready is not None:
+            self._ready = None
+            if np.array_equal(np.asarray(ready(x, tau, h)).ravel(), np.asarray(out).ravel()):
+                self.compiled = ready
+        return out
+
+    def _compile(self) -> None:
+        try:
+            cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+            if cc is None:
+                return
+            with tempfile.TemporaryDirectory(prefix="zetagen-plant-") as d:
+                gen = ca.CodeGenerator("interval.c", {"with_header": False})
+                gen.add(self.f)
+                gen.generate(d + os.sep)
+                lib = os.path.join(d, "interval.so")
+                if self._stopped:
+                    return
+                self._proc = subprocess.Popen([cc, *_CFLAGS, "-o", lib, os.path.join(d, "interval.c"), "-lm"],
+                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                              env=dict(os.environ, TMPDIR=d))  # its own temporaries go with d
+                if self._proc.wait(timeout=300) == 0 and not self._stopped:
+                    self._ready = _Compiled(self.f, lib)  # loaded now: the folder may go
+        except Exception:  # noqa: BLE001 - any failure leaves the CasADi machine in use, which is correct
+            self._ready = None
+        finally:
+            if self in _COMPILES:
+                _COMPILES.remove(self)
+
+    def stop(self) -> None:
+        """Stop a running compile (at exit) and wait for its folder to be removed."""
+        self._stopped = True
+        proc = self._proc
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+        if self._thread is not None:
+            self._thread.join(timeout=30)
 
 
 def plant_step(Ts: float, finest: float = PLANT_STEP) -> float:
@@ -114,5 +232,5 @@ class Plant:
         if f is None:
             xs, ts, hs = ca.SX.sym("x", 2 * self.n), ca.SX.sym("tau", self.n), ca.SX.sym("h")
             acc = self._step.mapaccum("advance", steps, [0], [0])
-            f = self._advance[steps] = ca.Function("advance", [xs, ts, hs], [acc(xs, ts, hs)[:, -1]])
+            f = self._advance[steps] = _Interval(ca.Function("advance", [xs, ts, hs], [acc(xs, ts, hs)[:, -1]]))
         return np.asarray(f(x, tau, h)).ravel()
