@@ -1,6 +1,6 @@
 """Wall time of the tool's own slow commands against issue 21 item 4's targets, on this machine.
 
-    python benchmarks/tool_speed.py [--only NAME] [--repeat N]
+    python benchmarks/tool_speed.py [--only NAME] [--repeat N] [--keep DIR]
 
 Each command runs as `python -m generator ...` in a fresh process, from a fresh temporary folder, with its own
 empty ZETAGEN_CACHE_DIR: every figure is a cold run (no cached basis decomposition). The "exact-verified" row
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -52,8 +53,9 @@ def commit() -> str:
     return git("rev-parse", "--short", "HEAD") + ("+changes" if dirty else "")
 
 
-def run(name: str) -> tuple[float, list[float], float, str]:
-    """Wall time (s) of NAME's commands, each command's time, the load when it started, and the outcome."""
+def run(name: str, keep: Path | None = None) -> tuple[float, list[float], float, str]:
+    """Wall time (s) of NAME's commands, each command's time, the load when it started, and the outcome.
+    keep: a folder to copy each command's standard output and written files into (to compare two commits' outputs)."""
     _, cmds = COMMANDS[name]
     load = os.getloadavg()[0]
     times = []
@@ -65,6 +67,11 @@ def run(name: str) -> tuple[float, list[float], float, str]:
             p = subprocess.run([sys.executable, "-m", "generator", *cmd], cwd=work, env=env,
                                capture_output=True, text=True)
             times.append(time.perf_counter() - t0)
+            if keep is not None:
+                keep.mkdir(parents=True, exist_ok=True)
+                (keep / f"{name}.{cmds.index(cmd)}.stdout").write_text(p.stdout)
+                if (Path(work) / "ctl").is_dir():
+                    shutil.copytree(Path(work) / "ctl", keep / f"{name}.ctl", dirs_exist_ok=True)
             if p.returncode:
                 outcome = f"exit {p.returncode}: {(p.stderr.strip().splitlines() or [''])[-1][:100]}"
                 break
@@ -74,6 +81,7 @@ def run(name: str) -> tuple[float, list[float], float, str]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=sorted(COMMANDS), action="append", help="run only this one (repeatable)")
+    ap.add_argument("--keep", type=Path, help="copy every command's standard output and written folder here")
     ap.add_argument("--repeat", type=int, default=1, help="runs per command; the table shows each")
     args = ap.parse_args()
     names = args.only or list(COMMANDS)
@@ -85,7 +93,7 @@ def main() -> int:
     for name in names:
         target, cmds = COMMANDS[name]
         for _ in range(args.repeat):
-            total, times, load, outcome = run(name)
+            total, times, load, outcome = run(name, args.keep)
             failed |= outcome != "exit 0"
             shown = " ; ".join("zetagen " + " ".join(c) for c in cmds)
             per = " + ".join(f"{t:.1f}" for t in times)

@@ -45,6 +45,24 @@ def reference(trajectory, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return q, np.zeros_like(q), np.zeros_like(q)
 
 
+class References:
+    """`reference` at the instants of one sampling period, computed once for any number of closed loops on the
+    same trajectory (`ops --zeta-sweep` runs 55 of them): the same values, copied out so that no run sees
+    another's arrays. Has the trajectory's `tf` and `sample`, so `simulate` takes it in the trajectory's place."""
+
+    def __init__(self, trajectory) -> None:
+        self.trajectory = trajectory
+        self.tf = trajectory.tf
+        self._at: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q_r, qd_r, qdd_r (n,) at the scalar t (s), as `trajectory.sample(t)`."""
+        got = self._at.get(t)
+        if got is None:
+            got = self._at[t] = tuple(np.array(v, copy=True) for v in self.trajectory.sample(t))
+        return tuple(v.copy() for v in got)
+
+
 def simulate(plant: Plant, step, trajectory, t_final: float | None = None, Ts: float = 0.01, h: float = 0.001,
              qe0=0.2, qde0=0.0, state=None, limit: float = 1e3) -> ClosedLoop:
     """Run the loop from q(0) = q_r(0) + qe0, qd(0) = qd_r(0) + qde0 (rad, rad/s; numbers or (n,)) to t_final (s).

@@ -25,7 +25,7 @@ from generator.progress import task
 from generator.simplify import sweep
 
 from firmware_sim import realistic
-from firmware_sim.loop import simulate
+from firmware_sim.loop import References, simulate
 from firmware_sim.plant import Plant, plant_step
 from firmware_sim.runs import summarize
 
@@ -67,11 +67,12 @@ def ops_sweep(m, traj, gains, zetas=None, t_final: float | None = None, say=None
     t_final = float(traj.tf) if t_final is None else t_final
     h = plant_step(gains.dt)
     plant = Plant(m)
+    refs = References(traj)  # every closed loop below samples the same instants
 
     def closed_loop(law) -> dict:
         if imp is not None:
             return loop_figures(m, law, traj, gains, t_final, INITIAL_ERROR, imp)
-        cl = simulate(plant, law.step, traj, t_final, gains.dt, h, INITIAL_ERROR)
+        cl = simulate(plant, law.step, refs, t_final, gains.dt, h, INITIAL_ERROR)
         if cl.diverged:
             return {"rms_error": float("inf"), "max_error_last_second": float("inf")}
         last = cl.t >= cl.t[-1] - 1.0
