@@ -264,31 +264,34 @@ def decompose(sym: Symbolic, revolute: np.ndarray, theta: np.ndarray) -> Decompo
 def _derivative_maps(universe: list[Term], n: int) -> list[tuple[np.ndarray, ...]]:
     """Per coordinate k, d/dq_k on term indices (the rule of `derivative`): (source, target, factor) for the
     trigonometric part and for the monomial part. Appends to `universe` the targets not in it yet."""
-    index = {t: u for u, t in enumerate(universe)}
+    # keyed by the fields' tuple, hashed and compared in C (a Term's dataclass hash and eq are Python calls)
+    index = {(t.powers, t.freq, t.trig): u for u, t in enumerate(universe)}
     base = len(universe)
+    fields = [(t.powers, t.freq, t.trig) for t in universe]
 
-    def at(t: Term) -> int:
-        if t not in index:
-            index[t] = len(universe)
-            universe.append(t)
-        return index[t]
+    def at(powers: tuple[int, ...], freq: tuple[int, ...], trig: str) -> int:
+        u = index.get((powers, freq, trig))
+        if u is None:
+            u = index[(powers, freq, trig)] = len(universe)
+            universe.append(Term(powers, freq, trig))
+        return u
 
     maps = []
     for kk in range(n):
         sf, tf, ff, sp, tp, fp = [], [], [], [], [], []
         for u in range(base):
-            t = universe[u]
-            fk = t.freq[kk]
+            powers, freq, trig = fields[u]
+            fk = freq[kk]
             if fk:
                 sf.append(u)
-                tf.append(at(Term(t.powers, t.freq, "sin" if t.trig == "cos" else "cos")))
-                ff.append(-fk if t.trig == "cos" else fk)
-            pk = t.powers[kk]
+                tf.append(at(powers, freq, "sin" if trig == "cos" else "cos"))
+                ff.append(-fk if trig == "cos" else fk)
+            pk = powers[kk]
             if pk:
-                p = list(t.powers)
+                p = list(powers)
                 p[kk] -= 1
                 sp.append(u)
-                tp.append(at(Term(tuple(p), t.freq, t.trig)))
+                tp.append(at(tuple(p), freq, trig))
                 fp.append(pk)
         maps.append(tuple(np.array(a, dtype=dt) for a, dt in
                           ((sf, int), (tf, int), (ff, float), (sp, int), (tp, int), (fp, float))))
@@ -308,16 +311,17 @@ def _derivative_dense(dense: np.ndarray, m: tuple[np.ndarray, ...]) -> np.ndarra
 def _clean(series: dict[Term, np.ndarray], rows: int, k: int) -> tuple[dict[Term, np.ndarray], float]:
     """Reshape to (rows, k directions), zero what is rounding noise; returns the series and its scale.
 
-    The noise level is set by the family's largest nominal coefficient (column 0).
+    The noise level is set by the family's largest nominal coefficient (column 0). On one stacked array, the
+    same comparisons as term by term.
     """
-    series = {t: c.reshape(rows, k) for t, c in series.items()}
-    scale = max((np.abs(c[:, 0]).max() for c in series.values()), default=0.0)
-    out = {}
-    for t, c in series.items():
-        c = np.where(np.abs(c) <= ROUNDING * scale, 0.0, c)
-        if np.any(c):
-            out[t] = c
-    return out, scale
+    terms = list(series)
+    if not terms:
+        return {}, 0.0
+    c = np.stack([series[t] for t in terms]).reshape(len(terms), rows, k)
+    scale = float(np.abs(c[:, :, 0]).max())
+    c = np.where(np.abs(c) <= ROUNDING * scale, 0.0, c)
+    alive = np.flatnonzero(c.reshape(len(terms), -1).any(axis=1))
+    return {terms[u]: c[u] for u in alive}, scale
 
 
 def _arrays(terms: tuple[Term, ...], n: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

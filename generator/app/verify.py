@@ -584,14 +584,17 @@ def verify(directory: str | Path, target: str | None = None, plant: str = "rk4",
     prefix, scalar = report["prefix"], report["scalar"]
     sanitized = start_sanitizers(d)  # runs alongside the other checks
     # so do the build scripts' and the MISRA checks: external processes, a thread waits on them
-    pool = ThreadPoolExecutor(max_workers=1)
+    pool = ThreadPoolExecutor(max_workers=2)
     side = pool.submit(lambda: check_build_scripts(d, prefix) + [check_misra(d, prefix)])
+    # the firmware checks too: the cross build, qemu's loop and its trace are mostly other processes, and they
+    # read only the folder (and the model, which the host checks build first while the image is compiled)
+    firmware = pool.submit(check_firmware, report, d, target) if target else None
     try:
         out = _checks(report, d, prefix, scalar, plant) + side.result() + [end_sanitizers(sanitized)]
         na = op_count_applies(report)
         if na is None:
             out.append(check_op_count(d, report))
-        out += check_firmware(report, d, target) if target else []
+        out += firmware.result() if firmware is not None else []
         if realistic is not None:
 
             out.append(check_realistic(report, d, *realistic))
