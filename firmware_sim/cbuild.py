@@ -13,6 +13,7 @@ import re
 import shutil
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import cffi
@@ -35,6 +36,15 @@ _LIMIT = 2**31 - 1
 # working directory into its folder while it runs, and a check in another thread (verify runs them side by side)
 # may have started a tool there; removing the folder under it fails that tool ("getcwd() failed").
 BUILDS: list[Path] = []
+
+
+# The extension modules built in this process, by their name (which hashes the header, the source and the flags):
+# verify's host checks and its firmware checks run the same C side by side, and it is built once. The generated C
+# has no mutable globals (the state is the caller's, the torque goes to each controller's own buffer), so one
+# module serves any number of controllers, in any thread. cffi's compile changes the process's working directory:
+# one compile at a time.
+_MODULES: dict[str, object] = {}
+_COMPILE = threading.Lock()
 
 
 @atexit.register
@@ -61,14 +71,19 @@ class CController:
         ffi.cdef(cdef_of(header, prefix, scalar))
         ffi.set_source(name, f'#include "{prefix}.h"', sources=[str(source)], include_dirs=[str(directory)],
                        extra_compile_args=list(extra_args or STRICT[:1] + ["-O2"]), libraries=["m"])
-        build = Path(build_dir) if build_dir else Path(tempfile.mkdtemp(prefix="zetagen-build-"))
-        if not build_dir:
-            BUILDS.append(build)
-        so = ffi.compile(tmpdir=str(build), verbose=False)
-        spec = importlib.util.spec_from_file_location(name, so)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
+        with _COMPILE:
+            mod = None if build_dir else _MODULES.get(name)
+            if mod is None:
+                build = Path(build_dir) if build_dir else Path(tempfile.mkdtemp(prefix="zetagen-build-"))
+                if not build_dir:
+                    BUILDS.append(build)
+                so = ffi.compile(tmpdir=str(build), verbose=False)
+                spec = importlib.util.spec_from_file_location(name, so)
+                mod = importlib.util.module_from_spec(spec)
+                sys.modules[name] = mod
+                spec.loader.exec_module(mod)
+                if not build_dir:
+                    _MODULES[name] = mod
         self.ffi, self.lib, self.prefix, self.scalar = mod.ffi, mod.lib, prefix, scalar
         self.n = int(re.search(r"_N (\d+)", header).group(1))
         self._init = getattr(self.lib, f"{prefix}_init")
