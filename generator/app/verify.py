@@ -581,6 +581,9 @@ def verify(directory: str | Path, target: str | None = None, plant: str = "rk4",
 
         check_plant(plant)
     report, d = load(directory)
+    # absolute before any thread starts: cffi's compile moves the process's working directory while it runs, and
+    # the checks side by side (the host build's, the firmware's) would read a relative folder from there
+    d = d.absolute()
     prefix, scalar = report["prefix"], report["scalar"]
     sanitized = start_sanitizers(d)  # runs alongside the other checks
     # so do the build scripts' and the MISRA checks: external processes, a thread waits on them
