@@ -62,7 +62,8 @@ class CController:
 
     def __init__(self, directory: str | Path, prefix: str, scalar: str = "double", extra_args: list[str] | None = None,
                  build_dir: str | Path | None = None) -> None:
-        directory = Path(directory).resolve()
+        with _COMPILE:  # a relative folder is resolved while no compile has the working directory elsewhere
+            directory = Path(directory).resolve()
         header = (directory / f"{prefix}.h").read_text()
         source = directory / f"{prefix}.c"
         key = hashlib.sha256((header + source.read_text() + repr(extra_args)).encode()).hexdigest()[:12]

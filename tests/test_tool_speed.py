@@ -4,15 +4,18 @@
   the public `basis.derivative` give on its own D rows;
 - `firmware_sim.plant` compiles a much-called interval function to C: the compiled copy returns the CasADi
   machine's bits, a failed compile leaves the machine in use, and no folder is left in the temporary directory;
-- `loop.References` (the ζ sweep's shared reference samples) gives `simulate` the trajectory's own values.
+- `loop.References` (the ζ sweep's shared reference samples) gives `simulate` the trajectory's own values;
+- `cbuild.CController` builds one C once per process (verify's host and firmware checks share it, side by side):
+  the shared module steps as a fresh build does, and builds in two threads at once succeed.
 """
 import os
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
-from conftest import PRISMATIC_ROBOT, ROOT, random_states
+from conftest import PRISMATIC_ROBOT, ROOT, needs, random_states
 
 import generator
 from firmware_sim import plant as P
@@ -164,3 +167,55 @@ def test_shared_references_give_the_trajectorys_own_loop():
     q1, _, _ = refs.sample(0.0)
     q1[:] = 99.0  # a caller writing into what it got changes nothing the next caller gets
     assert np.array_equal(refs.sample(0.0)[0], traj.sample(0.0)[0])
+
+
+@pytest.fixture(scope="module")
+def exact_b3(tmp_path_factory):
+    d = tmp_path_factory.mktemp("b3")
+    r = subprocess.run([sys.executable, "-m", "generator", "generate", "bartoszewicz3", "--law", "exact", "--dt", "0.003",
+                        "--out", str(d / "ctl")], capture_output=True, text=True, cwd=d, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 0, r.stderr
+    return d / "ctl"
+
+
+@needs("gcc")
+def test_one_build_serves_every_controller_of_the_same_c(exact_b3, tmp_path):
+    """Two controllers of one folder share the compiled module, another flag gets its own, and the shared one's
+    torques are, bit for bit, those of a build of its own (build_dir: never shared) at 50 random states."""
+    from firmware_sim.cbuild import CController
+
+    a, b = CController(exact_b3, "bartoszewicz3"), CController(exact_b3, "bartoszewicz3")
+    own = CController(exact_b3, "bartoszewicz3", build_dir=tmp_path / "own")
+    other = CController(exact_b3, "bartoszewicz3", extra_args=["-std=c99", "-O0"])
+    assert a.lib is b.lib and own.lib is not a.lib and other.lib is not a.lib
+    m = generator.exact_model("bartoszewicz3")
+    q, qd, qdd = random_states(m.robot, 50, 5)
+    for k in range(50):
+        args = (q[k], qd[k], q[k] + 0.01, qd[k], qdd[k])
+        assert np.array_equal(a.step(a.initial_state(), *args), own.step(own.initial_state(), *args))
+
+
+@needs("gcc")
+def test_builds_in_two_threads_from_a_relative_folder(exact_b3, monkeypatch):
+    """verify's host build and its firmware checks' build run side by side: two threads building from a relative
+    folder (cffi's compile moves the working directory) both get a controller that steps."""
+    from firmware_sim import cbuild
+
+    monkeypatch.chdir(exact_b3.parent)
+    monkeypatch.setattr(cbuild, "_MODULES", {})  # both threads build (or wait for the other's build)
+    got, errors = [], []
+
+    def build():
+        try:
+            got.append(cbuild.CController("ctl", "bartoszewicz3"))
+        except Exception as e:  # noqa: BLE001 - reported by the assertion below
+            errors.append(e)
+
+    threads = [threading.Thread(target=build) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and len(got) == 2
+    z = np.zeros(3)
+    assert np.array_equal(got[0].step(got[0].initial_state(), z, z, z, z, z), got[1].step(got[1].initial_state(), z, z, z, z, z))
