@@ -245,7 +245,17 @@ class Trajectory:
         """
         if order not in (0, 1, 2, 3, 4):
             raise ValueError(f"trajectory {self.name}: sup(order = {order!r}): expected 0, 1, 2, 3 or 4")
-        return self._curve.sup(order, self.tf) if isinstance(self._curve, _Fourier) else self._curve.sup(order)
+        # made once per order (a Fourier curve's takes 20001 samples; the ζ sweep's searches ask 196 times), and
+        # a copy returned, so that no caller changes another's
+        got = self._sups.get(order)
+        if got is None:
+            got = self._sups[order] = (self._curve.sup(order, self.tf) if isinstance(self._curve, _Fourier)
+                                       else self._curve.sup(order))
+        return np.array(got, copy=True)
+
+    @cached_property
+    def _sups(self) -> dict[int, np.ndarray]:
+        return {}
 
     def check(self, robot: "Robot") -> None:
         """Raise InputError unless this trajectory fits `robot`: its joint count, and its

@@ -219,3 +219,16 @@ def test_builds_in_two_threads_from_a_relative_folder(exact_b3, monkeypatch):
     assert errors == [] and len(got) == 2
     z = np.zeros(3)
     assert np.array_equal(got[0].step(got[0].initial_state(), z, z, z, z, z), got[1].step(got[1].initial_state(), z, z, z, z, z))
+
+
+def test_trajectory_sup_is_made_once_and_handed_out_as_copies():
+    """Trajectory.sup keeps each order's bound: the kept one is the curve's own computation's (bit for bit, also
+    after a caller wrote into what it got), for a Fourier and a quintic trajectory."""
+    for name in ("puma560_default", "bartoszewicz3_default"):
+        traj = generator.load_trajectory(name)
+        for order in range(5):
+            first = traj.sup(order)
+            first[:] = -1.0
+            curve = traj._curve
+            fresh = curve.sup(order, traj.tf) if type(curve).__name__ == "_Fourier" else curve.sup(order)
+            assert np.array_equal(traj.sup(order), fresh), (name, order)
