@@ -90,8 +90,9 @@ class _Compiled:
 class _Interval:
     """One ZOH interval's CasADi function, replaced by its compiled C copy after COMPILE_AFTER calls."""
 
-    def __init__(self, f: ca.Function) -> None:
+    def __init__(self, f: ca.Function, compile_: bool = True) -> None:
         self.f = f
+        self.compile_ = compile_
         self.calls = 0
         self.compiled: ca.Function | None = None
         self._ready: ca.Function | None = None
@@ -103,7 +104,7 @@ class _Interval:
         if self.compiled is not None:
             return self.compiled(x, tau, h)
         self.calls += 1
-        if self.calls == COMPILE_AFTER and os.environ.get("ZETAGEN_PLANT_COMPILE", "1") != "0":
+        if self.calls == COMPILE_AFTER and self.compile_ and os.environ.get("ZETAGEN_PLANT_COMPILE", "1") != "0":
             self._thread = threading.Thread(target=self._compile, name="zetagen-plant-compile", daemon=True)
             _COMPILES.append(self)
             self._thread.start()
@@ -202,6 +203,7 @@ class Plant:
         self.model = model
         self.n = model.n
         self.payload_scale = float(payload_scale)
+        self.compiles = actuation is None  # whether its much-called intervals go to C (COMPILE_AFTER)
         key = None if actuation is not None else (cache.key(model.robot), model.B.tobytes(), self.payload_scale)
         built = _BUILT.get(key) if key is not None else None
         if built is None:
@@ -232,5 +234,8 @@ class Plant:
         if f is None:
             xs, ts, hs = ca.SX.sym("x", 2 * self.n), ca.SX.sym("tau", self.n), ca.SX.sym("h")
             acc = self._step.mapaccum("advance", steps, [0], [0])
-            f = self._advance[steps] = _Interval(ca.Function("advance", [xs, ts, hs], [acc(xs, ts, hs)[:, -1]]))
+            # not with an actuation: its friction and ripple bring operations (sign, tanh ...) whose C the checks
+            # above have not compared with the machine
+            f = self._advance[steps] = _Interval(ca.Function("advance", [xs, ts, hs], [acc(xs, ts, hs)[:, -1]]),
+                                                 compile_=self.compiles)
         return np.asarray(f(x, tau, h)).ravel()

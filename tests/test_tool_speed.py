@@ -232,3 +232,18 @@ def test_trajectory_sup_is_made_once_and_handed_out_as_copies():
             curve = traj._curve
             fresh = curve.sup(order, traj.tf) if type(curve).__name__ == "_Fourier" else curve.sup(order)
             assert np.array_equal(traj.sup(order), fresh), (name, order)
+
+
+def test_a_plant_with_an_actuation_is_never_compiled(monkeypatch):
+    """The realistic loop's actuation (friction, ripple) stays on the CasADi machine: its operations are not among
+    those compared above. A plain plant of the same model does start its compile."""
+    monkeypatch.setattr(P, "COMPILE_AFTER", 1)
+    m = generator.exact_model("bartoszewicz3")
+    acted = P.Plant(m, actuation=lambda x, tau: 2.0 * tau)
+    acted.advance(np.zeros(6), np.ones(3), 1e-3, 2)
+    assert not acted.compiles and acted._advance[2]._thread is None
+    monkeypatch.setattr(P, "_BUILT", type(P._BUILT)())
+    plain = P.Plant(m)
+    plain.advance(np.zeros(6), np.ones(3), 1e-3, 2)
+    plain._advance[2]._thread.join()
+    assert plain.compiles and plain._advance[2]._thread is not None
