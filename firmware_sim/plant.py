@@ -124,7 +124,10 @@ class _Interval:
             with tempfile.TemporaryDirectory(prefix="zetagen-plant-") as d:
                 gen = ca.CodeGenerator("interval.c", {"with_header": False})
                 gen.add(self.f)
-                gen.generate(d + os.sep)
+                # the text written here, not by gen.generate: that loads CasADi's filesystem plugin, whose
+                # RTLD_DEEPBIND an address-sanitized process (verify's sanitized loop) aborts on
+                with open(os.path.join(d, "interval.c"), "w") as src:
+                    src.write(gen.dump())
                 lib = os.path.join(d, "interval.so")
                 if self._stopped:
                     return

@@ -247,3 +247,21 @@ def test_a_plant_with_an_actuation_is_never_compiled(monkeypatch):
     plain.advance(np.zeros(6), np.ones(3), 1e-3, 2)
     plain._advance[2]._thread.join()
     assert plain.compiles and plain._advance[2]._thread is not None
+
+
+@needs("gcc")
+def test_the_compile_survives_the_sanitizer_runtime(tmp_path):
+    """verify's sanitized loop preloads libasan; CasADi's own file writer loads a plugin with RTLD_DEEPBIND, which
+    that runtime aborts on. The compile writes its C itself: under the preload it still compiles, and the process
+    exits 0 (verify also keeps that process's plant on the machine, ZETAGEN_PLANT_COMPILE=0)."""
+    libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    code = ("import numpy as np, generator\n"
+            "from firmware_sim import plant as P\n"
+            "p = P.Plant(generator.exact_model('bartoszewicz3'))\n"
+            "p.advance(np.zeros(6), np.ones(3), 1e-3, 2)\n"
+            "i = p._advance[2]\n"
+            "i._compile()\n"
+            "assert i._ready is not None\n")
+    env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]

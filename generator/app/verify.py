@@ -462,7 +462,10 @@ def start_sanitizers(d: Path) -> subprocess.Popen | Check:
     libasan = _run(["gcc", "-print-file-name=libasan.so"]).stdout.strip()
     if not os.path.isabs(libasan) or not os.path.exists(libasan):
         return not_run("sanitizers", "libasan")
-    env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="halt_on_error=1")
+    # the plant stays on CasADi's machine there (firmware_sim.plant.COMPILE_AFTER): a C compile under the sanitizer
+    # runtime would be the plant's, not the controller's, and need not be clean
+    env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="halt_on_error=1",
+               ZETAGEN_PLANT_COMPILE="0")
     code = "import sys; from generator.app.verify import sanitized_loop; sanitized_loop(sys.argv[1])"
     return subprocess.Popen([sys.executable, "-c", code, str(d)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
