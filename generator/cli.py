@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import signal
 import sys
 from pathlib import Path
@@ -84,6 +85,7 @@ def _simplify(args: argparse.Namespace) -> None:
 
 
 DEFAULT_DT = 0.01  # s: T_s where neither --dt nor a gains file gives one
+NO_INTEGRAL = "no integral action (k_i = 0: the paper's laws as they stand; default k_i = lambda', docs/realistic-loop.md)"
 
 
 def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
@@ -91,7 +93,7 @@ def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
     what no --gains gives) or `designed` (`control.design` for --dt and --settle along the trajectory)."""
     from .control import load_gains, make_gains
 
-    from .control.gains import check_period
+    from .control.gains import check_period, with_period
 
     if args.dt is not None:
         check_period(args.dt, "command line", "--dt")
@@ -101,7 +103,7 @@ def _gains(args: argparse.Namespace, n: int, m=None, traj=None):
         return _designed(args, m, traj).gains
     g = load_gains(args.gains, n) if args.gains and args.gains != "paper" else make_gains(n)
     if args.dt is not None:
-        g = make_gains(n, g.W, g.Pqq, g.Omega, g.ptheta_spec, args.dt, g.boundary_layer, g.payload_range, g.source, g.dc1)
+        g = with_period(g, args.dt)
     return g
 
 
@@ -120,7 +122,8 @@ def _designed(args: argparse.Namespace, m, traj, law: str | None = None):
     zeta = getattr(args, "zeta", None)
     dt = DEFAULT_DT if args.dt is None else args.dt
     return design(m, traj, dt, settle, law=law if law in ("robust", "adaptive") else "exact",
-                  zeta=zeta if law in ("robust", "adaptive") else None, sensing=_sensing(args, dt))
+                  zeta=zeta if law in ("robust", "adaptive") else None, sensing=_sensing(args, dt),
+                  integral=not getattr(args, "no_integral", False))
 
 
 def _sensing(args: argparse.Namespace, Ts: float):
@@ -246,11 +249,7 @@ def _simulate(args: argparse.Namespace) -> None:
         from .outputs import staged
 
         with staged(args.plots, "--plots") as out:
-            plots.trajectory(cl, out / "trajectory.png", f"{m.robot.name}, {args.law}: desired (dashed) and actual")
-            plots.torques({args.law: cl}, out / "torques.png", f"{m.robot.name}, {args.law}: joint torques", plots.remedy(law))
-            for j in range(m.n):
-                plots.error({args.law: cl}, j, out / f"error_q{j + 1}.png", f"{m.robot.name}, {args.law}: |q_e{j + 1}|",
-                            band=CONVERGED, log=True, band_label="converged below")
+            plots.figures(cl, args.law, out, f"{m.robot.name}, {args.law}", plots.remedy(law), CONVERGED, "converged below")
     row = summary.row()
     row.update({"robot": m.robot.name, "trajectory": traj.name, "t_final": t_final, "plant": args.plant, "sampled_check": verdict.__dict__ | {"stable": verdict.stable}})
     if args.json:
@@ -429,9 +428,8 @@ def _verify(args: argparse.Namespace) -> int:
     allow = parse_allow_missing(args.allow_missing)
     checks = verify(args.dir, args.target, args.plant, _realistic_for_verify(args))
     text, code = summary(checks, allow)
-    command = " ".join(["zetagen verify", args.dir] + ([f"--target {args.target}"] if args.target else [])
-                       + ([f"--plant {args.plant}"] if args.plant != "rk4" else []) + (["--realistic"] if args.realistic else [])
-                       + ([f"--allow-missing {args.allow_missing}"] if args.allow_missing else []))
+    # the command as it was typed (main's argv), so that a flag added to verify is in the record without more code
+    command = shlex.join(["zetagen", *getattr(args, "words", ["verify", args.dir])])
     _record(args.dir, checks, text, command)
     if args.json:
         sys.stdout.write(json.dumps({"checks": [c.as_dict() for c in checks],
@@ -567,6 +565,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, help="the control sampling period T_s in s (default 0.01)")
     s.add_argument("--initial-error", type=float, default=INITIAL_ERROR, help=f"initial position error on every joint, rad (default {INITIAL_ERROR:g})")
     s.add_argument("--plots", metavar="DIR", help="write PNG plots into DIR")
@@ -582,6 +581,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("robot", help="a shipped robot name or a path to a robot .toml file")
     s.add_argument("--dt", type=float, required=True, help="the control sampling period T_s in s")
     s.add_argument("--settle", type=float, help="the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help=NO_INTEGRAL)
     s.add_argument("--trajectory", help="a shipped trajectory name or a .toml/.csv file (default: the robot's shipped one)")
     s.add_argument("--law", default="exact", help="the law whose sampled loop is checked: exact (default), robust or adaptive")
     s.add_argument("--write", type=Path, metavar="FILE", help="also write the gains as a gains TOML file")
@@ -611,6 +611,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--payload-range", type=float, nargs=2, metavar=("LO", "HI"), help="last-link mass scales for Eq. 44")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--prefix", help="C symbol prefix (default: the robot's name)")
     s.add_argument("--force", action="store_true", help="generate even if the sampled loop is predicted unstable")
@@ -638,6 +639,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--thresholds", help="comma-separated pruning thresholds, fractions of peak torque (default: 21 from 0.5 to 1e-5)")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, default=0.002, help="the control sampling period in s (default 0.002)")
     s.add_argument("--out", default="zetagen-pareto", help="folder for pareto.md, pareto.json, pareto.png (default ./zetagen-pareto)")
     add_arguments(s, margins_flag=False)
@@ -650,6 +652,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--zetas", help="with --zeta-sweep: only these zetas, comma-separated (default: 1..p)")
     s.add_argument("--gains", help="a gains TOML file; `paper`: the paper's W = 40I, P_qq = 4I, Omega = I (the default); `designed`: gains placed for --dt and --settle (`zetagen gains`)")
     s.add_argument("--settle", type=float, help="with --gains designed: the slow modes' 2 %% settling time in s (default 1)")
+    s.add_argument("--no-integral", action="store_true", help="with --gains designed: " + NO_INTEGRAL)
     s.add_argument("--dt", type=float, help="the control sampling period in s (default 0.01)")
     s.add_argument("--json", action="store_true", help="print the sweep as JSON")
     add_arguments(s, margins_flag=False)
@@ -747,12 +750,13 @@ def main(argv: list[str] | None = None) -> int:
     from . import progress
 
     args = parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args.words = words  # the command as given: what verify records
     # a long command's measured time (docs/cli.md, generator/runtimes.json), when its first long step starts: after
     # its arguments were checked. Not with --quiet, nor with --json, whose stderr carries JSON lines only
     if not (getattr(args, "quiet", False) or getattr(args, "json", False)):
         from .app.runtimes import announce
 
-        words = sys.argv[1:] if argv is None else list(argv)
         progress.on_first_task(lambda: announce(words))
     main_thread = threading.current_thread() is threading.main_thread()  # signal handlers are the main thread's only
     # a signal the parent set to be ignored (`nohup`, a shell's background job's SIGINT) stays ignored

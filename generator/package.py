@@ -7,6 +7,9 @@ report gives the same bytes (verify's `regenerate` check compares this file too)
 """
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 
 from .report import environment
@@ -161,6 +164,9 @@ def readme(r: dict) -> str:
              ("W", _matrix(g["W"], "W")), ("P_qq", _matrix(g["Pqq"], "Pqq")), ("Ω", _matrix(g["Omega"], "Omega"))]
     if r["law"] in ("exact-adaptive", "adaptive"):
         gains.append(("P_θ", _matrix(g["Ptheta"], "Ptheta")))
+    if g.get("integral"):
+        gains.append(("integral action", f"k_i = {_num(g['integral'])} 1/s; the step tracks q_r − w, w += k_i T_s (q − q_r) "
+                      f"clamped to ±{_num(g['integral_limit'])} rad, kept in the state (`theta`)"))
     if r["bounds"] is not None:
         gains.append(("boundary layer", "none (sign)" if g["boundary_layer"] is None else f"{_num(g['boundary_layer'])} rad/s"))
         gains.append(("ΔC₁ form", "k I, k = " + _num(r["bounds"]["k"]) if r.get("dc1") != "alternative"
@@ -190,16 +196,12 @@ VERIFICATION = "verification.txt"
 
 
 def _digest(path) -> str:
-    import hashlib
-
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def verification_text(folder, files: list[str], table: str, summary: str, command: str) -> str:
     """The text of the folder's verification record: `command` as run, the checks' table and summary, and the SHA-256
     of each of `files` (names in `folder`) as the check saw them."""
-    from pathlib import Path
-
     d = Path(folder)
     lines = [f"Written by `{command}`: the checks these files passed, failed or could not run. `zetagen generate`",
              "removes this file when it writes files other than the ones hashed below.", "", table, "", summary, "",
@@ -210,8 +212,6 @@ def verification_text(folder, files: list[str], table: str, summary: str, comman
 
 def verification_current(folder) -> bool:
     """Whether the folder's verification record exists and every file it hashes is still there with those bytes."""
-    from pathlib import Path
-
     d = Path(folder)
     try:
         text = (d / VERIFICATION).read_text(encoding="utf-8")

@@ -3,7 +3,7 @@
 bartoszewicz3, the robust law (Eq. 34 with the Eq. 44 bounds for a last-link mass of
 0.8 to 1.2 of nominal) at zeta = 2, on gains designed for the measurement chain a drive has
 (`control.design` with `control.sensing.Sensing()`: one sample of delay, the filtered encoder
-difference) at 2 ms, or 1 ms if the sampled-data check through that chain finds 2 ms unstable;
+difference; with integral action, `control.integral`) at 2 ms, or 1 ms if the sampled-data check through that chain finds 2 ms unstable;
 `--gains paper` takes the paper's printed gains at its 10 ms, or the largest of 5, 2, 1 ms that
 the ideal loop's check finds stable. Generates the C, verifies it host-in-the-loop, runs it
 in closed loop against the plant with the last link at 1.2 of its mass (and, when mujoco is
@@ -83,6 +83,9 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
             v = check(Plant(m, PAYLOAD), law, traj, ts, points=21, sensing=Sensing() if gains == "designed" else None)
             verdicts.append(v)
             step(v.summary())
+            if gains == "designed" and law.gains.integral > 0:
+                step(f"integral action k_i = {law.gains.integral:.4g} 1/s (the designed slow rate), the reference shift "
+                     f"clamped at {law.gains.integral_limit:g} rad")
             if v.stable:
                 chosen = ts
                 break
@@ -117,11 +120,7 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
                 mj_diff = float(np.abs(mj_run.q - cl.q).max())
         step("the compiled controller on the realistic loop: " + "; ".join(realistic.Imperfections().at(chosen).describe(m.robot)))
         real = realistic_report.report(m, c, LAW, law.gains, traj, realistic.Imperfections(), PAYLOAD, INITIAL_ERROR)
-        plots.trajectory(cl, work / "trajectory.png", f"{ROBOT}, generated {LAW} law: desired (dashed) and actual")
-        plots.torques({LAW: cl}, work / "torques.png", f"{ROBOT}, generated {LAW} law: joint torques", plots.remedy(law))
-        for j in range(m.n):
-            plots.error({LAW: cl}, j, work / f"error_q{j + 1}.png", f"{ROBOT}, generated {LAW} law: |q_e{j + 1}|",
-                        band=real.tolerance, log=True)
+        plots.figures(cl, LAW, work, f"{ROBOT}, generated {LAW} law", plots.remedy(law), real.tolerance)
         ops, ops_exact = gen.report["ops"], gen.report["ops_exact"]
         summary = {
             "robot": ROBOT, "law": LAW, "zeta": ZETA, "dt": chosen, "paper_dt_stable": verdicts[0].stable,
@@ -130,7 +129,7 @@ def run(out: str | Path = "zetagen-demo", say=print, allow: tuple[str, ...] = ()
             "rms_error": summ.rms_error, "max_error_final_second": summ.max_error_final_second,
             "mujoco": None if mj is None else {"rms_error": mj.rms_error, "max_error_final_second": mj.max_error_final_second,
                                                "diverged": mj.diverged, "max_difference_from_rk4": mj_diff},
-            "gains": gains, "realistic": {"rms_error": real.summary.rms_error, "diverged": real.summary.diverged,
+            "gains": gains, "integral": float(law.gains.integral), "realistic": {"rms_error": real.summary.rms_error, "diverged": real.summary.diverged,
                                           "max_error_final_second": real.summary.max_error_final_second,
                                           "tolerance": real.tolerance, "within": real.passed,
                                           "chattering": real.summary.chattering, "saturation_time": real.saturation_time},

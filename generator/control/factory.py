@@ -11,6 +11,7 @@ from .adaptive import SimplifiedAdaptiveLaw
 from .exact import ExactLaw
 from .exact_adaptive import ExactAdaptiveLaw
 from .gains import Gains
+from .integral import IntegralLaw, widened
 from .robust import SimplifiedLaw
 
 # |q_e(0)| in rad: the initial error a law's E_q (Eqs. 41-43) is built for unless told otherwise, and the
@@ -43,12 +44,18 @@ def make_law(name: str, m: ExactModel, gains: Gains, trajectory, zeta: int | Non
                                     per_coefficient=per_coefficient, dc1=dc1)
 
 
+def integrated(law, gains: Gains):
+    """`law` with the gains' integral action (`control.integral`) when they have one: every built-in law is made
+    through this, so the shift is the gains' whatever builds the law (its E_q: `error_set_for`)."""
+    return IntegralLaw(law) if gains.integral > 0 else law
+
+
 def _make_exact(m, gains, trajectory, coriolis="christoffel", **_):
-    return ExactLaw(m, gains, coriolis)
+    return integrated(ExactLaw(m, gains, coriolis), gains)
 
 
 def _make_exact_adaptive(m, gains, trajectory, **_):
-    return ExactAdaptiveLaw(m, gains)
+    return integrated(ExactAdaptiveLaw(m, gains), gains)
 
 
 def _make_simplified(name: str, m: ExactModel, gains: Gains, trajectory, zeta=None, qe0=INITIAL_ERROR, qde0=0.0,
@@ -89,7 +96,8 @@ def _make_simplified(name: str, m: ExactModel, gains: Gains, trajectory, zeta=No
         from ..prune import motion
 
         mo = motion(m, trajectory) if mo is None else mo
-        rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi)
+        rho_max = eqs.rho_bound(b, gains.P12, m.robot.velocity_limits, mo.qd_hi, mo.qdd_hi, gains.integral,
+                                None if errors is None else errors.radius)
     elif rho != "state":
         raise ValueError(f"make_law: rho = {rho!r}: expected 'state' or 'constant'")
     law = simplified_law(name, s, gains, b, bl, rho_max, dc1)
@@ -107,6 +115,7 @@ def with_gains(law, gains: Gains, trajectory, qe0: float = INITIAL_ERROR, qde0: 
     would build on `gains`, without simplifying again (seconds on the six-joint arms; `control.design` builds its
     law twice). boundary_layer, dc1: as `make_law`'s (None: the new gains').
     """
+    law = getattr(law, "inner", law)  # the law under its integral action, if any: the new gains say whether it has one
     name = law.name
     s = law.simplified
     if name not in ("robust", "adaptive") or "pruning" in s.bounds or law.rho_max is not None or law.errors is None:
@@ -133,6 +142,9 @@ def error_set_for(name: str, m: ExactModel, gains: Gains, q0: np.ndarray, qe0=IN
     if name not in registry.names():
         raise ValueError(f"law = {name!r}: expected one of {', '.join(registry.names())}")
     rule = registry.kind(name).error_set or _nominal_errors
+    if gains.integral > 0:  # the law's own error e~ starts at e~'(0) = qd_e(0) + k_i q_e(0); q lies within L of it
+        return widened(rule(m, gains, q0, qe0, np.abs(qde0) + gains.integral * np.abs(qe0), s=s, theta0=theta0),
+                       gains.integral_limit)
     return rule(m, gains, q0, qe0, qde0, s=s, theta0=theta0)
 
 
@@ -226,10 +238,12 @@ def simplified_law(name: str, s, gains: Gains, bounds: dict, boundary_layer: flo
     """The simplified law `name` ("simplified", "robust" or "adaptive") on s with the given bounds."""
     bl = boundary_layer if boundary_layer is not None else gains.boundary_layer
     if name == "simplified":
-        return SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
-    if name == "robust":
-        return SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, name="robust", rho_max=rho_max)
-    return SimplifiedAdaptiveLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
+        law = SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
+    elif name == "robust":
+        law = SimplifiedLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, name="robust", rho_max=rho_max)
+    else:
+        law = SimplifiedAdaptiveLaw(s, gains, bounds=bounds, dc1=dc1, boundary_layer=bl, rho_max=rho_max)
+    return integrated(law, gains)
 
 
 def default_zeta(m: ExactModel) -> int:
