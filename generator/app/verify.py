@@ -462,7 +462,10 @@ def start_sanitizers(d: Path) -> subprocess.Popen | Check:
     libasan = _run(["gcc", "-print-file-name=libasan.so"]).stdout.strip()
     if not os.path.isabs(libasan) or not os.path.exists(libasan):
         return not_run("sanitizers", "libasan")
-    env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="halt_on_error=1")
+    # the plant stays on CasADi's machine there (firmware_sim.plant.COMPILE_AFTER): a C compile under the sanitizer
+    # runtime would be the plant's, not the controller's, and need not be clean
+    env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="halt_on_error=1",
+               ZETAGEN_PLANT_COMPILE="0")
     code = "import sys; from generator.app.verify import sanitized_loop; sanitized_loop(sys.argv[1])"
     return subprocess.Popen([sys.executable, "-c", code, str(d)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -581,17 +584,23 @@ def verify(directory: str | Path, target: str | None = None, plant: str = "rk4",
 
         check_plant(plant)
     report, d = load(directory)
+    # absolute before any thread starts: cffi's compile moves the process's working directory while it runs, and
+    # the checks side by side (the host build's, the firmware's) would read a relative folder from there
+    d = d.absolute()
     prefix, scalar = report["prefix"], report["scalar"]
     sanitized = start_sanitizers(d)  # runs alongside the other checks
     # so do the build scripts' and the MISRA checks: external processes, a thread waits on them
-    pool = ThreadPoolExecutor(max_workers=1)
+    pool = ThreadPoolExecutor(max_workers=2)
     side = pool.submit(lambda: check_build_scripts(d, prefix) + [check_misra(d, prefix)])
+    # the firmware checks too: the cross build, qemu's loop and its trace are mostly other processes, and they
+    # read only the folder (and the model, which the host checks build first while the image is compiled)
+    firmware = pool.submit(check_firmware, report, d, target) if target else None
     try:
         out = _checks(report, d, prefix, scalar, plant) + side.result() + [end_sanitizers(sanitized)]
         na = op_count_applies(report)
         if na is None:
             out.append(check_op_count(d, report))
-        out += check_firmware(report, d, target) if target else []
+        out += firmware.result() if firmware is not None else []
         if realistic is not None:
 
             out.append(check_realistic(report, d, *realistic))
