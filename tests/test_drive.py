@@ -18,7 +18,7 @@ from generator.cli import main
 
 TS = 0.002
 EFFORT = 40.0  # N m on the shoulder: the designed loop's transient from 0.2 rad asks for up to 223 N m there
-BASE = ["--law", "exact", "--gains", "designed", "--dt", str(TS)]
+BASE = ["--law", "exact", "--gains", "designed", "--no-integral", "--dt", str(TS)]  # the hand counts below: no shift
 
 
 def _generate(out: Path, robot: str, *extra: str) -> Path:

@@ -234,3 +234,16 @@ def test_the_constant_rho_bound_holds_on_the_shifted_reference():
     braces = (np.abs(qd) @ (law.dB + law.dC).T + law.dG + (a_qdd + a_qde @ np.abs(g.P12).T) @ law.dD.T)
     assert np.all(braces <= law.rho_max * (1 + 1e-12))
     assert np.any(braces > plain * (1 + 1e-9))
+
+
+def test_the_encoder_entry_point_runs_the_shift_too(tmp_path):
+    """`--gains designed` (integral action by default) with `--velocity-filter`: the C's P_step_encoder estimates qd and
+    runs the step with its shift; `verify` passes, its operation count executing the encoder entry point too."""
+    out = tmp_path / "c"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "generator", *a], cwd=ROOT, capture_output=True, text=True)  # noqa: E731
+    g = run("generate", "planar2", "--law", "exact", "--gains", "designed", "--dt", "0.002", "--velocity-filter", "50",
+            "--out", str(out))
+    assert g.returncode == 0, g.stderr
+    assert json.loads((out / "report.json").read_text())["spec"]["integral"] > 0
+    v = run("verify", str(out))
+    assert v.returncode == 0 and "all checks passed" in v.stdout and "planar2_step_encoder" in v.stdout, v.stdout + v.stderr
