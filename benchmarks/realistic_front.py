@@ -9,8 +9,8 @@ compiled with cffi and run on the realistic loop with every default imperfection
 counts/rev, 1 count of noise, the filter, one sample of delay, the robot file's torque limits, Coulomb friction 5 % of
 the peak torque, 2 % ripple) from 0.2 rad, nominal payload, to t_f + 1 s; then the delay, noise and payload margins
 (firmware_sim.realistic_report.margins: the largest value at which max |q_e| over the last second stays within the
-tolerance). The tolerance is the issue's 1e-3 rad and, since no controller meets it on this loop (docs/realistic-loop.md:
-the Coulomb band), also a looser 5e-2 rad at which the margins say something.
+tolerance). The tolerance is the issue's 1e-3 rad and, for a controller that does not meet it, also a looser
+5e-2 rad at which the margins say something.
 
     python benchmarks/realistic_front.py            # rewrites the block `front` of docs/realistic-loop.md
     python benchmarks/realistic_front.py --no-write # prints it
