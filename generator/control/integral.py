@@ -38,7 +38,7 @@ import numpy as np
 from .common import check_inputs
 from .symbolic import Symbols, SymbolicStep
 
-MAX_ENUMERATED = 12  # joints up to which the box's vertices (2^n) are enumerated; beyond, a bound by the trace
+MAX_ENUMERATED = 12  # joints up to which the box's vertices (2^n) are enumerated; beyond, n lambda_max(P_qq) bounds them
 
 
 class IntegralLaw:
