@@ -19,6 +19,7 @@ import re
 import shutil
 import sys
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -161,11 +162,13 @@ def staged(path: str | os.PathLike, field: str = "--out", replace: bool = False)
     or, with replace, replaced whole. The temporary goes on every path out (exceptions, KeyboardInterrupt)."""
     out = check_dir(path, field)
     parent = out.absolute().parent
+    prefix = _staging_prefix(out)
+    tmp = None
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=_staging_prefix(out), dir=parent))
-    except OSError as e:
-        raise _refused(field, out, e) from None
-    try:
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+        except OSError as e:
+            raise _refused(field, out, e) from None
         yield tmp
         check_interrupt()  # a signal whose exception a CasADi call swallowed: the output is not moved in
         try:
@@ -187,8 +190,21 @@ def staged(path: str | os.PathLike, field: str = "--out", replace: bool = False)
         except OSError as e:
             raise _refused(field, out, e) from None
     finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        # tmp None: a signal between mkdtemp's mkdir and its return; the folder is this process's by its name
+        for left in ([tmp] if tmp is not None else list(parent.glob(prefix + "*"))):
+            _remove(left)
+
+
+def _remove(folder: Path, tries: int = 20) -> None:
+    """rmtree until the folder is gone (at most `tries` times, 0.1 s apart). A file that another thread or process
+    adds while rmtree runs makes its last rmdir fail, and ignore_errors hides it. CI once found a demo's staging
+    folder left after SIGINT; the cause was not pinned down, and a late writer is one way to get there."""
+    for _ in range(tries):
+        if not folder.exists():
+            return
+        shutil.rmtree(folder, ignore_errors=True)
+        if folder.exists():
+            time.sleep(0.1)
 
 
 def _merge(src: Path, dst: Path) -> None:
