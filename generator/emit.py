@@ -196,10 +196,11 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         theta0 = [f"INT32_C({quantise(v, ftheta)})," for v in built.state_init]
     else:
         theta0 = [printer.constant(v) + "," for v in built.state_init]
+    # what the state holds, for its member's comment and its initial value's: the shift, the estimates or both
     k = int(getattr(law, "dynamic_state", 0))
-    what = ("the adaptive estimates" if not k else "the integral's reference shift w (rad, one per joint)" if ntheta == k
-            else "the integral's reference shift w (rad, one per joint), then the adaptive estimates")
-    members = [f"{real} theta[{ntheta}]; /* {what} */"] if ntheta else []
+    held = [("the integral's reference shift w (rad, one per joint)", "no shift")] if k else []
+    held += [("the adaptive estimates", "the initial parameter estimates")] if ntheta > k else []
+    members = [f"{real} theta[{ntheta}]; /* {', then '.join(a for a, _ in held)} */"] if ntheta else []
     if fixed is not None:
         members.append("uint32_t saturation; /* set to 1 when a value saturated (outside the envelope); the caller clears it */")
     init = ["s->saturation = 0u;"] if fixed is not None else ([] if ntheta else ["s->reserved = 0;"])
@@ -216,8 +217,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
         "version": __version__, "prefix": prefix, "macro": prefix.upper(), "guard": prefix.upper() + "_H", "robot": m.robot.name,
         "n": m.n, "law": law_name, "zeta": zeta_out, "scalar": scalar, "dt": repr(float(g.dt)), "form": built.form, "digest": digest,
         "basis": basis, "basis_form": evaluates_basis(built.form), "form_name": FORMS.get(built.form, built.form).replace("–", "-"), "ops_line": _ops_line(ops), "ntheta": ntheta,
-        "state_init_comment": ("initial parameter estimates" if not k else "initial state: no shift" if ntheta == k
-                               else "initial state: no shift, then the initial parameter estimates"),
+        "state_init_comment": "initial state: " + ", then ".join(b for _, b in held) if k else "initial parameter estimates",
         "state_members": members or ["int reserved; /* this law keeps no state */"], "init_lines": init,
         "theta0_rows": [" ".join(theta0[i : i + 4]) for i in range(0, len(theta0), 4)],
         "body": body, "writes": writes, "helpers": helpers, "includes": includes,

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import ir
 from .control import ExactLaw
-from .control.integral import IntegralLaw
+from .control.factory import integrated
 from .control.symbolic import Expansion, Symbols, basis_model, combinations, multiplied, symbols
 
 # Nonzero coefficients of K over the used functions above which the basis form is built as table
@@ -137,8 +137,7 @@ def cheapest_exact(m, gains, tables: str = "auto") -> tuple[ExactLaw, Built]:
     """The exact law (Eq. 16) in whichever C factorisation lowers to fewer estimated cycles."""
     best = None
     for coriolis in ("christoffel", "slotine-li"):
-        law = ExactLaw(m, gains, coriolis)
-        law = IntegralLaw(law) if gains.integral > 0 else law  # as control.factory.integrated does
+        law = integrated(ExactLaw(m, gains, coriolis), gains)  # with the gains' integral action, as make_law builds it
         b = build(law, tables=tables)
         key = (b.candidates[b.form]["cycles"], b.candidates[b.form]["total"])
         if best is None or key < best[0]:

@@ -30,6 +30,31 @@ needs_verify = needs(*VERIFY_TOOLS)
 LARGE_ROBOTS = ["panda"]
 ROBOTS = [r for r in generator.shipped_robots() if r not in LARGE_ROBOTS]
 
+# A one-joint arm with constant D (and G constant at rest): its loop is linear about a fixed reference, so its
+# modes and offsets can be computed by hand (tests/test_design.py, tests/test_integral.py)
+ONE_JOINT = """
+name = "one"
+gravity = [0.0, -9.81, 0.0]
+viscous_friction = [0.1]
+[[joints]]
+name = "a"
+type = "revolute"
+mdh = { a = 0.0, alpha = 0.0, d = 0.0, theta = 0.0 }
+limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
+link = { mass = 2.0, com = [0.3, 0.0, 0.0], inertia = [0.03, 0.03, 0.05, 0.0, 0.0, 0.0] }
+"""
+
+
+def one_joint_model():
+    """The exact model of ONE_JOINT, read from a file as a user's robot is."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "one.toml"
+        path.write_text(ONE_JOINT)
+        return generator.exact_model(str(path))
+
+
 # a revolute-prismatic-revolute arm in all three joint forms (mdh, origin + axis)
 PRISMATIC_ROBOT = """
 name = "rp"

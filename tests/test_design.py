@@ -1,12 +1,10 @@
 """Designed gains (generator.control.design): the margins they claim, checked on the sampled loop and in simulation."""
 import subprocess
 import sys
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, one_joint_model
 
 import generator
 from firmware_sim import sampled
@@ -19,26 +17,6 @@ from generator.control.sensing import IDEAL, Sensing, split
 from generator.trajectory import parse_trajectory
 
 TS = 0.002  # s: the period issue 20 asks every shipped arm to be stable at
-# A one-joint arm with constant D (and G constant at rest): its loop is linear about a fixed reference, so its
-# modes can be computed by hand
-ONE_JOINT = """
-name = "one"
-gravity = [0.0, -9.81, 0.0]
-viscous_friction = [0.1]
-[[joints]]
-name = "a"
-type = "revolute"
-mdh = { a = 0.0, alpha = 0.0, d = 0.0, theta = 0.0 }
-limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
-link = { mass = 2.0, com = [0.3, 0.0, 0.0], inertia = [0.03, 0.03, 0.05, 0.0, 0.0, 0.0] }
-"""
-
-
-def _one_joint():
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "one.toml"
-        path.write_text(ONE_JOINT)
-        return generator.exact_model(str(path))
 
 
 def test_designed_gains_meet_their_margins_on_every_shipped_arm(model):
@@ -72,7 +50,7 @@ def test_the_design_places_the_cascade_modes_it_states():
     """A one-joint arm (constant D, so K = omega D exactly and mu_lo = mu_hi = 1): the linearised loop's modes are
     the roots of x^2 + (2 lambda' + omega) x + lambda' omega, computed here by hand from the design's numbers, to the
     central differences' accuracy (1e-6 steps: ~1e-6 relative); the slow one is -lambda = -4 1/s."""
-    m = _one_joint()
+    m = one_joint_model()
     traj = parse_trajectory(b'kind = "quintic"\nwaypoints = [[0.0], [1.0]]\ndurations = [2.0]\n', "t.toml", "t", "toml")
     d = design(m, traj, TS, settle=1.0)
     assert d.spread[0] == pytest.approx(1.0, rel=1e-12) and d.spread[1] == pytest.approx(1.0, rel=1e-12)
@@ -311,7 +289,7 @@ def test_the_chained_check_gives_the_decay_a_simulation_shows():
     decay per sample of |q_e| in a simulation through the chain (`realistic.simulate`) from 1e-4 rad, measured once
     the fast modes have died (their radius is below rho^3 here): the two agree to 1e-4 in rho (the simulation's own
     nonlinearity at 1e-4 rad is ~1e-8 relative; central differences 1e-6 steps, ~1e-9)."""
-    m = _one_joint()
+    m = one_joint_model()
     traj = parse_trajectory(b'kind = "quintic"\nwaypoints = [[0.5], [0.5]]\ndurations = [4.0]\n', "t.toml", "t", "toml")
     d = design(m, traj, TS, integral=False)  # with it: tests/test_integral.py
     law = make_law("exact", m, d.gains, traj)

@@ -3,12 +3,10 @@ the robust laws' bounds are taken over, and the generated C that carries it."""
 import json
 import subprocess
 import sys
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, one_joint_model
 
 import generator
 from firmware_sim import sampled
@@ -23,27 +21,13 @@ from generator.control.sensing import Sensing
 from generator.trajectory import parse_trajectory
 
 TS = 0.002
-# A one-joint arm (its link along x, gravity along -y): at rest its gravity torque is m g c_x cos(q), so a payload
-# error is a constant torque there, the case integral action is for
-ONE_JOINT = """
-name = "one"
-gravity = [0.0, -9.81, 0.0]
-viscous_friction = [0.1]
-[[joints]]
-name = "a"
-type = "revolute"
-mdh = { a = 0.0, alpha = 0.0, d = 0.0, theta = 0.0 }
-limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
-link = { mass = 2.0, com = [0.3, 0.0, 0.0], inertia = [0.03, 0.03, 0.05, 0.0, 0.0, 0.0] }
-"""
+# the one-joint arm (conftest.ONE_JOINT: its link along x, gravity along -y) held at rest: its gravity torque is
+# m g c_x cos(q), so a payload error is a constant torque there, the case integral action is for
 HOLD = b'kind = "quintic"\nwaypoints = [[0.5], [0.5]]\ndurations = [6.0]\n'
 
 
-def _one_joint():
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "one.toml"
-        path.write_text(ONE_JOINT)
-        return generator.exact_model(str(path))
+def _zetagen(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "generator", *args], cwd=ROOT, capture_output=True, text=True)
 
 
 def _hold():
@@ -54,10 +38,10 @@ def test_integral_action_removes_the_offset_a_payload_leaves_at_rest():
     """The exact law at rest at q_r = 0.5 rad on a plant whose link is 1.2x its mass: the law's model misses
     dG(q) = 0.2 m g c_x cos(q) (hand value at q_r: 0.2 * 2 * 9.81 * 0.3 * cos 0.5 = 1.033 N m), so without integral
     action the loop stops where the stiffness K P_12 - P_qq holds it, q_e = -dG(q) / (K P_12 - P_qq) at the q where it
-    stops (to 1e-3: after 6 s its modes have decayed by e^-20 and more, and RK4's error is far below). With the design's integral action (k_i = lambda') the same
-    run ends below 1e-3 of that offset: after 6 s the slowest mode, the shift's at k_i or the law's at lambda'
-    (both >= 4 1/s), has decayed by e^-20 and more."""
-    m = _one_joint()
+    stops (to 1e-3: after 6 s its modes have decayed by e^-20 and more, and RK4's error is far below). With the
+    design's integral action (k_i = lambda') the same run ends below 1e-3 of that offset: after 6 s the slowest mode,
+    the shift's at k_i or the law's at lambda' (both >= 4 1/s), has decayed by e^-20 and more."""
+    m = one_joint_model()
     traj = _hold()
     dG = 0.2 * 2.0 * 9.81 * 0.3 * np.cos(0.5)
     assert dG == pytest.approx(1.033, abs=5e-4)
@@ -84,7 +68,7 @@ def test_the_sampled_check_linearises_the_shift_and_predicts_what_a_simulation_s
     with w frozen (the check without `dynamic_state`, as it saw every law's state before): the check's own handling
     of w is what is tested. A k_i of 0.9 / T_s, which the design would never give, is predicted unstable, and its
     simulation grows."""
-    m = _one_joint()
+    m = one_joint_model()
     traj = _hold()
     d = design(m, traj, TS)
     assert d.integral == pytest.approx(INTEGRAL_RATIO * d.placed)
@@ -161,14 +145,13 @@ def test_generated_c_with_integral_action_verifies_and_carries_the_shift(tmp_pat
     gains = tmp_path / "g.toml"
     gains.write_text("W = 20.0\nPqq = 8.0\nOmega = 16.0\nintegral = 5.0\nintegral_limit = 0.02\ndt = 0.002\n")
     out = tmp_path / "c"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "generator", *a], cwd=ROOT, capture_output=True, text=True)  # noqa: E731
-    g = run("generate", "planar2", "--law", "robust", "--zeta", "2", "--gains", str(gains), "--out", str(out))
+    g = _zetagen("generate", "planar2", "--law", "robust", "--zeta", "2", "--gains", str(gains), "--out", str(out))
     assert g.returncode == 0, g.stderr
     header = (out / "planar2.h").read_text()
     assert "theta[2]; /* the integral's reference shift w (rad, one per joint) */" in header
     spec = json.loads((out / "report.json").read_text())["spec"]
     assert spec["integral"] == 5.0 and spec["integral_limit"] == 0.02
-    v = run("verify", str(out))
+    v = _zetagen("verify", str(out))
     assert v.returncode == 0 and "all checks passed" in v.stdout, v.stdout + v.stderr
 
 
@@ -195,13 +178,12 @@ def test_generated_adaptive_c_keeps_the_shift_and_the_estimates_in_one_state(tmp
     gains = tmp_path / "g.toml"
     gains.write_text("W = 20.0\nPqq = 8.0\nOmega = 16.0\nintegral = 4.0\ndt = 0.002\n")
     out = tmp_path / "c"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "generator", *a], cwd=ROOT, capture_output=True, text=True)  # noqa: E731
-    g = run("generate", "planar2", "--law", "adaptive", "--zeta", "2", "--gains", str(gains), "--out", str(out))
+    g = _zetagen("generate", "planar2", "--law", "adaptive", "--zeta", "2", "--gains", str(gains), "--out", str(out))
     assert g.returncode == 0, g.stderr
     report = json.loads((out / "report.json").read_text())
     assert "the integral's reference shift w (rad, one per joint), then the adaptive estimates" in (out / "planar2.h").read_text()
     assert report["state_size"] > 2
-    v = run("verify", str(out))
+    v = _zetagen("verify", str(out))
     assert v.returncode == 0 and "all checks passed" in v.stdout, v.stdout + v.stderr
 
 
@@ -240,10 +222,9 @@ def test_the_encoder_entry_point_runs_the_shift_too(tmp_path):
     """`--gains designed` (integral action by default) with `--velocity-filter`: the C's P_step_encoder estimates qd and
     runs the step with its shift; `verify` passes, its operation count executing the encoder entry point too."""
     out = tmp_path / "c"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "generator", *a], cwd=ROOT, capture_output=True, text=True)  # noqa: E731
-    g = run("generate", "planar2", "--law", "exact", "--gains", "designed", "--dt", "0.002", "--velocity-filter", "50",
+    g = _zetagen("generate", "planar2", "--law", "exact", "--gains", "designed", "--dt", "0.002", "--velocity-filter", "50",
             "--out", str(out))
     assert g.returncode == 0, g.stderr
     assert json.loads((out / "report.json").read_text())["spec"]["integral"] > 0
-    v = run("verify", str(out))
+    v = _zetagen("verify", str(out))
     assert v.returncode == 0 and "all checks passed" in v.stdout and "planar2_step_encoder" in v.stdout, v.stdout + v.stderr

@@ -88,9 +88,10 @@ def make_gains(n: int, W=40.0, Pqq=4.0, Omega=1.0, Ptheta=1.0, dt: float = 0.01,
                integral_limit: float = INTEGRAL_LIMIT) -> Gains:
     """Gains for n joints, validated: W, P_qq, Omega, P_theta symmetric positive definite, P_12 >= 0 entrywise,
     0 <= k_i T_s < 1 (the integral's forward-Euler update stays a stable first-order filter), the clamp > 0."""
+    period = check_period(dt, source)
     g = Gains(_matrix(W, n, source, "W"), _matrix(Pqq, n, source, "Pqq"), _matrix(Omega, n, source, "Omega"), Ptheta,
-              check_period(dt, source), None if boundary_layer is None else _positive(boundary_layer, source, "boundary_layer"),
-              _payload(payload_range, source), source, _dc1(dc1, source), *_integral(integral, integral_limit, dt, source))
+              period, None if boundary_layer is None else _positive(boundary_layer, source, "boundary_layer"),
+              _payload(payload_range, source), source, _dc1(dc1, source), *_integral(integral, integral_limit, period, source))
     # P_theta's size is each adaptive law's parameter count (Gains.Ptheta); its values are checked now
     spec = Ptheta.tolist() if isinstance(Ptheta, np.ndarray) else list(Ptheta) if isinstance(Ptheta, tuple) else Ptheta
     _matrix(spec, len(spec) if isinstance(spec, list) and spec else 1, source, "Ptheta")
@@ -131,8 +132,8 @@ def check_period(value, source: str, field: str = "dt") -> float:
                            f"check integrates the plant over one period in 1 ms steps)")
 
 
-def _integral(ki, limit, dt, source: str) -> tuple[float, float]:
-    period = check_period(dt, source)
+def _integral(ki, limit, period: float, source: str) -> tuple[float, float]:
+    """k_i (1/s) and its clamp (rad), validated against the (validated) sampling period."""
     ki = validate.number(source, ki, "integral", low=0.0, expected=f"k_i in 1/s, 0 <= k_i < 1 / T_s = {1.0 / period:g}")
     if ki * period >= 1.0:
         raise InputError(source, "integral", ki, f"k_i in 1/s with k_i T_s < 1 (T_s = {period:g} s: below {1.0 / period:g})")
