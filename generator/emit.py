@@ -202,7 +202,7 @@ def render(law, law_name: str, scalar: str = "double", prefix: str | None = None
     held += [("the adaptive estimates", "the initial parameter estimates")] if ntheta > k else []
     members = [f"{real} theta[{ntheta}]; /* {', then '.join(a for a, _ in held)} */"] if ntheta else []
     if fixed is not None:
-        members.append("uint32_t saturation; /* set to 1 when a value saturated (outside the envelope); the caller clears it */")
+        members.append("uint32_t saturation; /* set to 1 when an input lay outside the envelope (clamped) or a value saturated; the caller clears it */")
     init = ["s->saturation = 0u;"] if fixed is not None else ([] if ntheta else ["s->reserved = 0;"])
     if fixed is not None:
         ftau = fixed.plan.output_frac["tau"]

@@ -2,14 +2,17 @@
 
 Every IR temporary becomes an int32 value x with real value x * 2^-F (F its
 fractional bits, chosen from its range); products and alignments go through
-int64, right shifts round to nearest, and every store saturates to
-+-(2^31 - 1). The range of each temporary comes from interval arithmetic over
-the step's straight-line program, starting from the envelope the controller is
-verified on: q in the trajectory's range widened by the tracking-error set E_q
-(Eqs. 41-42), qd within the velocity limits (Eq. 30's premise), the reference
-within its own range. Interval arithmetic never underestimates a range, so no
-value of a step whose inputs lie in the envelope can saturate; one headroom bit
-more covers the rounding errors themselves.
+int64 and right shifts round to nearest. The range of each temporary comes from
+interval arithmetic over the step's straight-line program, starting from the
+envelope the controller is verified on: q in the trajectory's range widened by
+the tracking-error set E_q (Eqs. 41-42), qd within the velocity limits (Eq. 30's
+premise), the reference within its own range. The step first clamps every input
+to that envelope (setting the state's saturation flag when one lay outside), so
+the analysis holds for every call: interval arithmetic never underestimates a
+range, and a store whose range plus its error bound fits int32 (`Plan.proved`;
+one headroom bit leaves room for the error) is a plain conversion. Only a store
+the analysis cannot prove saturates to +-(2^31 - 1): the saturations and their
+comparisons are spent where the ranges need them, not on every value.
 
 sin and cos are a table of 2^B + 1 entries over one turn, linearly interpolated,
 indexed by a 32-bit phase (2^32 = one turn, so angles wrap for free).
@@ -83,6 +86,13 @@ class Plan:
     lut_bits: int = LUT_BITS
     envelope: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
+    def proved(self, i: int, f: int | None = None) -> bool:
+        """Temporary i, stored with f fractional bits (default its own), provably within +-(2^31 - 1) for
+        inputs in the envelope: its range widened by its error bound and the store's rounding, in int32."""
+        lo, hi = self.ranges[i]
+        f = self.frac[i] if f is None else f
+        return (max(abs(lo), abs(hi)) + self.error[i]) * 2.0**f + 1.0 <= 2.0**WORD - 1
+
     def headroom(self) -> list[float]:
         """Spare magnitude bits of each temporary over its analysed range."""
         out = []
@@ -140,6 +150,16 @@ def theta_envelope(law, V_max: float) -> tuple[np.ndarray, np.ndarray]:
     return T.min(axis=0) - r, T.max(axis=0) + r
 
 
+def _fits32(x: tuple[float, float], ex: float, fx: int | None, f: int) -> bool:
+    """An operand (interval x, error ex, format fx; None for a constant) aligned to f fractional bits fits int32."""
+    if fx is None:
+        return abs(quantise(x[0], f)) <= 2**WORD - 1
+    stored = (max(abs(x[0]), abs(x[1])) + ex) * 2.0**fx + 1.0  # the operand's largest int32 value
+    if fx > f:  # shifted right by `rs32`, whose rounding bias must not carry it past 2^31
+        return stored + 2.0 ** (fx - f - 1) < 2.0**WORD
+    return (max(abs(x[0]), abs(x[1])) + ex) * 2.0**f + 1.0 <= 2.0**WORD - 1
+
+
 def _mul_iv(a, b):
     p = (a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1])
     return min(p), max(p)
@@ -190,7 +210,9 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
             else:
                 iv = (max(a[0], b[0]), max(a[1], b[1]))
             fc = frac_for(max(abs(iv[0]), abs(iv[1])))
-            fw = work_frac(args, fc)
+            # in int32 at the result's own format when every operand fits it there (one rounding per operand
+            # shifted right, none after): a 32-bit add on the part, where the int64 form takes a dozen instructions
+            fw = fc if all(_fits32(x, ex, fx, fc) for x, ex, fx in args) else work_frac(args, fc)
             # alignment of each operand to the work format, then the result to its own
             for (x, ex, fx) in args if op not in ("neg",) else args[:1]:
                 if fx is None:
@@ -280,7 +302,25 @@ class FixedPrinter:
     def _ref(self, o: Operand) -> tuple[str, int]:
         if o.kind == "t":
             return f"t{o.ref}", self.plan.frac[o.ref]
-        return f"{self.names[o.ref]}[{o.index}]", self.plan.input_frac[o.ref]
+        return f"{o.ref}_in{o.index}", self.plan.input_frac[o.ref]  # the input clamped to the envelope (`clamps`)
+
+    def clamps(self) -> list[str]:
+        """Each input element the step reads, clamped to its envelope in its Q format: what the range analysis
+        assumes, so that it holds for every call (the flag says when an input lay outside)."""
+        used = {(o.ref, o.index) for ins in self.plan.program.body for o in ins.args if o.kind == "in"}
+        used |= {(o.ref, o.index) for _, _, o in self.plan.program.writes if o.kind == "in"}
+        out = []
+        for name, size in self.plan.program.inputs:
+            lo, hi = self.plan.envelope[name]
+            f = self.plan.input_frac[name]
+            for i in range(size):
+                if (name, i) in used:
+                    self.counts["sat"] += 1
+                    self.counts["cmp"] += 2
+                    self.used.add("clamp")
+                    out.append(f"const int32_t {name}_in{i} = {self.P}_clamp({self.names[name]}[{i}], "
+                               f"INT32_C({quantise(float(lo[i]), f)}), INT32_C({quantise(float(hi[i]), f)}), &s->saturation);")
+        return out
 
     def aligned(self, o: Operand, to: int) -> str:
         """An int64 expression of the operand in `to` fractional bits."""
@@ -296,8 +336,32 @@ class FixedPrinter:
         self.used.add("rs")
         return f"{self.P}_rs((int64_t){x}, {f - to})"
 
-    def store(self, expr: str, f: int, fc: int) -> str:
-        """The int64 expression `expr` (f fractional bits) as a saturated int32 with fc."""
+    def aligned32(self, o: Operand, to: int) -> str:
+        """An int32 expression of the operand in `to` fractional bits (`analyse` checked that it fits)."""
+        if o.kind == "const":
+            return f"INT32_C({quantise(o.ref, to)})"
+        x, f = self._ref(o)
+        if to == f:
+            return x
+        self.counts["shift"] += 1
+        if to > f:
+            return f"({x} * INT32_C({2 ** (to - f)}))"
+        self.counts["add"] += 1  # the rounding bias
+        self.used.add("rs32")
+        return f"{self.P}_rs32({x}, {f - to}u)"
+
+    def store(self, expr: str, f: int, fc: int, proved: bool = False) -> str:
+        """The int64 expression `expr` (f fractional bits) as an int32 with fc: saturated unless `proved` in range."""
+        if proved:
+            if f > fc:
+                self.counts["shift"] += 1
+                self.counts["add"] += 1
+                self.used.add("rs")
+                return f"(int32_t){self.P}_rs({expr}, {f - fc})"
+            if f < fc:
+                self.counts["shift"] += 1
+                return f"(int32_t)(({expr}) * INT64_C({2 ** (fc - f)}))"
+            return f"(int32_t)({expr})"
         self.counts["sat"] += 1
         if f > fc:
             self.counts["shift"] += 1
@@ -315,19 +379,21 @@ class FixedPrinter:
         plan, op = self.plan, ins.op
         fc = plan.frac[ins.out]
         a = ins.args
+        ok = plan.proved(ins.out)
         if op in ("add", "sub", "twice", "fmin", "fmax", "neg"):
             args = [a[0], a[0]] if op == "twice" else list(a)
             fw = plan.work[ins.out]
-            xs = [self.aligned(x, fw) for x in args]
+            narrow = fw == fc and ok  # every operand fits int32 at fc (`analyse`) and so does the result: int32 throughout
+            xs = [self.aligned32(x, fw) if narrow else self.aligned(x, fw) for x in args]
             if op == "neg":
                 self.counts["add"] += 1
-                return self.store(f"-({xs[0]})", fw, fc)
+                return self.store(f"-({xs[0]})", fw, fc, ok)
             if op in ("fmin", "fmax"):
                 self.counts["cmp"] += 1
                 rel = "<" if op == "fmin" else ">"
-                return self.store(f"((({xs[0]}) {rel} ({xs[1]})) ? ({xs[0]}) : ({xs[1]}))", fw, fc)
+                return self.store(f"((({xs[0]}) {rel} ({xs[1]})) ? ({xs[0]}) : ({xs[1]}))", fw, fc, ok)
             self.counts["add"] += 1
-            return self.store(f"{xs[0]} {'-' if op == 'sub' else '+'} {xs[1]}", fw, fc)
+            return self.store(f"{xs[0]} {'-' if op == 'sub' else '+'} {xs[1]}", fw, fc, ok)
         if op in ("mul", "sq"):
             args = [a[0], a[0]] if op == "sq" else list(a)
             parts, f = [], 0
@@ -341,7 +407,7 @@ class FixedPrinter:
                     parts.append(f"(int64_t){name}")
                     f += fx
             self.counts["mul"] += 1
-            return self.store(" * ".join(parts), f, fc)
+            return self.store(" * ".join(parts), f, fc, ok)
         if op in ("sin", "cos"):
             x, fa = self._ref(a[0])
             c = round(2.0**33 / (2 * math.pi))
@@ -351,11 +417,11 @@ class FixedPrinter:
             self.counts["lut"] += 1
             self.used |= {"sin", "rs"}
             quarter = " + UINT32_C(1073741824)" if op == "cos" else ""
-            return self.store(f"(int64_t){self.P}_sin((uint32_t)(((int64_t){x} * INT64_C({c})) >> {fa + 1}){quarter})", 30, fc)
+            return self.store(f"(int64_t){self.P}_sin((uint32_t)(((int64_t){x} * INT64_C({c})) >> {fa + 1}){quarter})", 30, fc, ok)
         if op == "fabs":
             x, fa = self._ref(a[0])
             self.counts["cmp"] += 1
-            return self.store(f"(((int64_t){x} < INT64_C(0)) ? -(int64_t){x} : (int64_t){x})", fa, fc)
+            return self.store(f"(((int64_t){x} < INT64_C(0)) ? -(int64_t){x} : (int64_t){x})", fa, fc, ok)
         if op == "sign":
             x, _ = self._ref(a[0])
             self.counts["cmp"] += 2
@@ -364,7 +430,7 @@ class FixedPrinter:
         raise ValueError(f"fixed point: the operation {op!r} has no fixed-point form yet")
 
     def body(self) -> list[str]:
-        return [f"const int32_t t{ins.out} = {self.expression(ins)};" for ins in self.plan.program.body]
+        return self.clamps() + [f"const int32_t t{ins.out} = {self.expression(ins)};" for ins in self.plan.program.body]
 
     def writes(self, targets: dict[str, str]) -> list[str]:
         out = []
@@ -374,7 +440,12 @@ class FixedPrinter:
                 out.append(f"{targets[n]}[{i}] = INT32_C({quantise(o.ref, fo)});")
                 continue
             x, f = self._ref(o)
-            out.append(f"{targets[n]}[{i}] = {self.store(f'(int64_t){x}', f, fo)};" if f != fo else f"{targets[n]}[{i}] = {x};")
+            if o.kind == "t":
+                ok = self.plan.proved(o.ref, fo)
+            else:  # a clamped input: its envelope in the output's format
+                lo, hi = self.plan.envelope[o.ref]
+                ok = max(abs(float(lo[o.index])), abs(float(hi[o.index]))) * 2.0**fo + 1.0 <= 2.0**WORD - 1
+            out.append(f"{targets[n]}[{i}] = {self.store(f'(int64_t){x}', f, fo, ok)};" if f != fo else f"{targets[n]}[{i}] = {x};")
         return out
 
     def helpers(self) -> list[str]:
@@ -397,6 +468,16 @@ class FixedPrinter:
                 "{",
                 "    return (x + (INT64_C(1) << (k - 1))) >> k;",
                 "}"],
+            # offset by 2^31 into unsigned arithmetic: MISRA C:2012 10.1 forbids shifting a signed value; `analyse`
+            # uses it only where x + 2^(k-1) < 2^31 (`_fits32`), so the sum cannot wrap
+            "rs32": [
+                "/* x / 2^k rounded to nearest (half up), in int32, for x + 2^(k-1) < 2^31 */",
+                f"static int32_t {P}_rs32(int32_t x, uint32_t k)",
+                "{",
+                "    const uint32_t v = ((uint32_t)x + (UINT32_C(2147483648) + (UINT32_C(1) << (k - 1u)))) >> k;",
+                "    const uint32_t off = UINT32_C(1) << (31u - k);",
+                "    return (int32_t)v - (int32_t)off;",
+                "}"],
             "shl": [
                 "/* x * 2^k, saturated before it could overflow */",
                 f"static int32_t {P}_shl(int64_t x, int k, uint32_t *flag)",
@@ -406,6 +487,15 @@ class FixedPrinter:
                 "    if (x > lim) {", "        *flag = 1u;", "        r = INT32_C(2147483647);",
                 "    } else if (x < -lim) {", "        *flag = 1u;", "        r = -INT32_C(2147483647);",
                 "    } else {", "        r = (int32_t)(x * (INT64_C(1) << k));", "    }",
+                "    return r;",
+                "}"],
+            "clamp": [
+                "/* x within [lo, hi]; the flag set when it was not */",
+                f"static int32_t {P}_clamp(int32_t x, int32_t lo, int32_t hi, uint32_t *flag)",
+                "{",
+                "    int32_t r = x;",
+                "    if (x < lo) {", "        *flag = 1u;", "        r = lo;", "    }",
+                "    if (x > hi) {", "        *flag = 1u;", "        r = hi;", "    }",
                 "    return r;",
                 "}"],
             # sign(x) in Q30 chosen by two comparisons, not computed from their ints (MISRA C:2012 10.4)
@@ -440,7 +530,7 @@ class FixedPrinter:
         out = ["/* right shifts of negative values must be arithmetic (GCC, Clang and Arm's compilers do): checked here */",
                "#if (-2 >> 1) != -1", f"#error \"{P}.c needs arithmetic right shifts of negative values\"",
                "#endif"]
-        for key in ("sat", "rs", "shl", "sign", "sin"):
+        for key in ("clamp", "sat", "rs", "rs32", "shl", "sign", "sin"):
             if key in self.used:
                 out += [""] + parts[key]
         return out + [""]

@@ -135,7 +135,7 @@ def _validity(r: dict, units: dict[str, str]) -> list[str]:
         parts = [f"{k} from ({', '.join(_num(x) for x in env[k][0])}) to ({', '.join(_num(x) for x in env[k][1])})"
                  for k in ("q", "qd", "qr", "qdr", "qddr") if k in env]  # the arguments' (the estimates' too: report.json)
         out.append("Fixed point: the formats are verified for inputs inside the envelope " + "; ".join(parts)
-                   + "; outside it values saturate (never wrap) and `s->saturation` is set.")
+                   + "; the step clamps each input to it (so no value can wrap) and sets `s->saturation` when one lay outside.")
     return out
 
 

@@ -1,5 +1,6 @@
 """Fixed-point controllers (--scalar q) and the sine table (--trig lut)."""
 import json
+import re
 import subprocess
 import sys
 
@@ -53,24 +54,31 @@ def test_fixed_point_controller_verifies(fixed_dirs, name):
     rep = json.loads((fixed_dirs[name] / "report.json").read_text())
     fx = rep["fixed"]
     assert fx["min_headroom_bits"] >= 1.0 and all(0 <= v["frac"] <= 60 for v in fx["variables"])
-    # the counts the C itself shows, one construct per operation: every saturating store calls _sat or _shl, every
-    # table sine _sin, every min, max and |x| is a ?:, every sign a call of _sign (two comparisons) (add, mul and shift have no
-    # construct of their own in the text: an aligning multiply by 2^k is a shift, a constant's may be a power of 2)
+    # the counts the C itself shows, one construct per operation: every saturating store calls _sat or _shl and every
+    # input's clamp _clamp (two comparisons), every table sine _sin, every min, max and |x| is a ?:, every sign a call of
+    # _sign (two comparisons) (add, mul and shift have no construct of their own in the text: an aligning multiply by
+    # 2^k is a shift, a constant's may be a power of 2)
     P = rep["prefix"]
     src = (fixed_dirs[name] / f"{P}.c").read_text()
     step = src[src.index(f"void {P}_step("):]
     step = step[:step.index("\n}\n")]
-    assert fx["ops"]["sat"] == step.count(f"{P}_sat(") + step.count(f"{P}_shl(")
+    clamps = step.count(f"{P}_clamp(")
+    assert fx["ops"]["sat"] == step.count(f"{P}_sat(") + step.count(f"{P}_shl(") + clamps
     assert fx["ops"]["lut"] == step.count(f"{P}_sin(")
-    assert fx["ops"]["cmp"] == step.count("?") + 2 * step.count(f"{P}_sign(")
-    # every store saturates (a sign is exactly +-1 or 0)
-    assert fx["ops"]["sat"] >= sum(v["op"] != "sign" for v in fx["variables"])
+    assert fx["ops"]["cmp"] == step.count("?") + 2 * step.count(f"{P}_sign(") + 2 * clamps
+    # each input element the step reads is clamped once, before anything reads it; on these controllers the analysis
+    # proves every store in range (the "ranges" check above measured the closed loop's values inside the analysed
+    # intervals), so no store saturates
+    reads = {m.group(0) for m in re.finditer(r"\b(?:q|qd|qr|qdr|qddr|s->theta)\[\d+\]", step[step.index("{"):])}
+    assert clamps == len(reads) and step.index(f"{P}_clamp(") < step.index("const int32_t t0 ")
+    assert step.count(f"{P}_sat(") + step.count(f"{P}_shl(") == 0
 
 
 @needs_gcc
-def test_outside_the_envelope_saturates_and_flags(tmp_path):
-    """A controller analysed for a sixteenth of the envelope, run on the whole trajectory: the step raises the flag,
-    and every torque is the double law's or at the rail on its side (saturation, never wrap-around)."""
+def test_outside_the_envelope_clamps_and_flags(tmp_path):
+    """A controller analysed for a sixteenth of the envelope, run on the whole trajectory: the step raises the flag
+    exactly when an input lies outside, and its torque is the double law's at the inputs clamped to the envelope
+    (no wrap-around: the analysis then holds)."""
     from generator.control import make_gains
     from generator.lowering import cheapest_exact
     from generator.fixed import envelope
@@ -92,24 +100,49 @@ def test_outside_the_envelope_saturates_and_flags(tmp_path):
         st = c.initial_state()
         got = c.step(st, q, qd, qr, qdr, qddr)
         flagged += int(st.saturation)
-        assert not (inside and st.saturation)
+        assert bool(st.saturation) == (not inside)
         assert np.all(np.abs(got) <= rail)
+        clip = {k: np.clip(x, *small[k]) for k, x in (("q", q), ("qd", qd), ("qr", qr), ("qdr", qdr), ("qddr", qddr))}
+        want = law.step(law.initial_state(), clip["q"], clip["qd"], clip["qr"], clip["qdr"], clip["qddr"])
+        # the generator's error bound over the envelope (the exact law has no sign term, so it holds everywhere in
+        # it); the clamp bound's rounding to the input's Q format is the input quantisation that bound already covers
+        bound = np.asarray(json.loads((tmp_path / "report.json").read_text())["fixed"]["error_bound"]["tau"])
+        assert np.all(np.abs(got - want) <= bound), (t, got - want, bound)
     assert flagged > 0
+    mid = {k: 0.5 * (lo + hi) for k, (lo, hi) in small.items()}  # and inside it: no flag, the double law's torque
+    st = c.initial_state()
+    got = c.step(st, mid["q"], mid["qd"], mid["qr"], mid["qdr"], mid["qddr"])
+    assert not st.saturation
+    assert np.all(np.abs(got - law.step(law.initial_state(), mid["q"], mid["qd"], mid["qr"], mid["qdr"], mid["qddr"])) <= bound)
 
 
 @needs_gcc
-def test_saturating_helpers_clamp_and_round(fixed_dirs, tmp_path):
-    """The helpers every store goes through: beyond +-(2^31 - 1) they return the rail and set the flag (no
-    wrap-around); right shifts round to nearest, halves up."""
+def test_saturating_helpers_clamp_and_round(tmp_path, monkeypatch):
+    """The helpers: the input clamp returns its bound beyond it and sets the flag; a store the analysis could not
+    prove (forced here on every store) saturates at +-(2^31 - 1) and sets the flag (no wrap-around); right shifts
+    round to nearest, halves up."""
+    from generator.control import make_gains
+    from generator.emit import render, write
+    from generator.fixed import Plan
+    from generator.lowering import cheapest_exact
+
+    monkeypatch.setattr(Plan, "proved", lambda self, i, f=None: False)
+    m = generator.exact_model("bartoszewicz3")
+    law, built = cheapest_exact(m, make_gains(3, dt=0.002))
+    write(render(law, "exact", "q", None, generator.load_trajectory("bartoszewicz3_default"), built=built), tmp_path)
     body = """    uint32_t f = 0u;
-    long long r[10];
+    long long r[16];
     r[0] = bartoszewicz3_sat(INT64_C(1) << 40, &f); r[1] = (long long)f; f = 0u;
     r[2] = bartoszewicz3_sat(-(INT64_C(1) << 40), &f); r[3] = (long long)f; f = 0u;
     r[4] = bartoszewicz3_sat(INT64_C(2147483647), &f); r[5] = (long long)f;
     r[6] = bartoszewicz3_rs(5, 1); r[7] = bartoszewicz3_rs(-5, 1); r[8] = bartoszewicz3_rs(-6, 2); r[9] = bartoszewicz3_rs(7, 2);
-    printf("%lld %lld %lld %lld %lld %lld %lld %lld %lld %lld\\n", r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9]);"""
-    out = _harness(tmp_path, fixed_dirs["b-exact"], "bartoszewicz3", body, parse=str).split()
-    assert [int(v) for v in out] == [2**31 - 1, 1, -(2**31 - 1), 1, 2**31 - 1, 0, 3, -2, -1, 2]
+    r[10] = bartoszewicz3_clamp(-7, -5, 9, &f); r[11] = (long long)f; f = 0u;
+    r[12] = bartoszewicz3_clamp(10, -5, 9, &f); r[13] = (long long)f; f = 0u;
+    r[14] = bartoszewicz3_clamp(9, -5, 9, &f); r[15] = (long long)f;
+    for (int k = 0; k < 16; ++k) printf("%lld ", r[k]);
+    printf("\\n");"""
+    out = _harness(tmp_path, tmp_path, "bartoszewicz3", body, parse=str).split()
+    assert [int(v) for v in out] == [2**31 - 1, 1, -(2**31 - 1), 1, 2**31 - 1, 0, 3, -2, -1, 2, -5, 1, 9, 1, 9, 0]
 
 
 def _harness(tmp_path, d, prefix, body, parse=float):

@@ -184,7 +184,7 @@ def test_the_readme_says_what_the_controller_is_and_where_it_holds(folders):
     assert "`zetagen verify .`" in text and "holds no verify table" in text
     fixed = (folders["fixed"] / "README.md").read_text()
     frac = json.loads((folders["fixed"] / "report.json").read_text())["fixed"]["inputs"]["q"]
-    assert f"Q format BARTOSZEWICZ3_FRAC_Q = {frac}" in fixed and "`s->saturation` is set" in fixed
+    assert f"Q format BARTOSZEWICZ3_FRAC_Q = {frac}" in fixed and "sets `s->saturation` when one lay outside" in fixed
 
 
 def test_the_readmes_build_lines_use_what_the_build_scripts_define(folders):

@@ -29,8 +29,8 @@ extern "C" {
 
 /* Q formats: an argument x holds the value x * 2^-FRAC (q in rad, qd in rad/s, tau in N m);
  * round to nearest when converting. The step is verified for inputs inside
- * the envelope of report.json ("fixed"); outside it, values saturate (never wrap)
- * and s->saturation is set. */
+ * the envelope of report.json ("fixed"); the step clamps every input to it
+ * (so no value can wrap) and sets s->saturation when one lay outside. */
 #define BARTOSZEWICZ3_FRAC_Q 27
 #define BARTOSZEWICZ3_FRAC_QD 28
 #define BARTOSZEWICZ3_FRAC_QR 29
@@ -45,7 +45,7 @@ typedef int32_t bartoszewicz3_real;
 /* cdef: begin */
 typedef struct {
     bartoszewicz3_real theta[19]; /* the adaptive estimates */
-    uint32_t saturation; /* set to 1 when a value saturated (outside the envelope); the caller clears it */
+    uint32_t saturation; /* set to 1 when an input lay outside the envelope (clamped) or a value saturated; the caller clears it */
 } bartoszewicz3_state;
 
 void bartoszewicz3_init(bartoszewicz3_state *s);
