@@ -36,6 +36,10 @@ from .ir import Operand, Program
 
 WORD = 31  # magnitude bits of an int32 (saturation at +-(2^31 - 1))
 MAX_FRAC = 60
+# fractional bits a product gives up to be rounded at its high word (`analyse`): 4 took the PUMA 560's
+# --max-ops 300 law from 1904 to 1817 Cortex-M3 instructions per step (2: 1904) with its worst torque error
+# at 1000 envelope states unchanged (2.65e-4 N m, `zetagen verify`'s torques check)
+WORD_LOSS = 4
 LUT_BITS = 10  # 1024 segments: interpolation error (2 pi / 1024)^2 / 8 = 4.7e-6
 
 
@@ -233,6 +237,10 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
                     eb_q = abs(x[0] - quantise(x[0], const_frac(x[0])) * 2.0 ** -const_frac(x[0]))
                     e_round += eb_q * other
             f_prod = (fa if fa is not None else const_frac(a[0])) + (fb if fb is not None else const_frac(b[0]))
+            if 0 < f_prod - 32 < fc <= f_prod - 32 + WORD_LOSS:
+                # a shift of exactly 32 keeps the product's high word (one add with carry rounds it) where another
+                # takes two more instructions on a 32-bit part: worth up to WORD_LOSS bits of the result's precision
+                fc = f_prod - 32
             if f_prod > fc:
                 e_round += 2.0 ** -(fc + 1)
             e = A * eb + B * ea + ea * eb + e_round
