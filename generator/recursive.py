@@ -235,62 +235,132 @@ def christoffel_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX
     return D(a) + Cv + inverse_dynamics(robot, q, z, z, bodies=bodies) + ca.DM(B) @ qd
 
 
-def _mcross(w1, u1, w2, u2):
-    """Spatial motion cross product (w1, u1) x (w2, u2)."""
-    return ca.cross(w1, w2), ca.cross(w1, u2) + ca.cross(u1, w2)
+def _constant_times(M: np.ndarray, x: ca.SX) -> ca.SX:
+    """M (3, 3) constant times x (3,): a term per nonzero entry, a +-1 entry an addition or a subtraction (the
+    placements' signed permutations of `geometry.exact` cost nothing)."""
+    out = []
+    for row in np.asarray(M, dtype=float):
+        acc = ca.SX(0)
+        for j, mij in enumerate(row):
+            if mij == 1.0:
+                acc = acc + x[j]
+            elif mij == -1.0:
+                acc = acc - x[j]
+            elif mij != 0.0:
+                acc = acc + mij * x[j]
+        out.append(acc)
+    return ca.vertcat(*out)
+
+
+class _Carry:
+    """Joint i's transform R = R_p Rot(axis, q_i) from the parent's frame to its own, applied to vectors.
+
+    R_p is the placement's constant rotation (`geometry.exact`: entries 0 and +-1 at the multiples of 90 deg);
+    about a coordinate axis k, Rot is cos/sin in the 2x2 block across k, so R^T x = Rot^T (R_p^T x) costs
+    4 multiplications and 2 additions, not the 15 of a 3x3 product. Another axis takes Rodrigues' matrix."""
+
+    def __init__(self, joint, qi: ca.SX) -> None:
+        pl = np.asarray(joint.placement, dtype=float)
+        ax = np.asarray(joint.axis, dtype=float)
+        self.Rp = pl[:3, :3]
+        self.p = ca.DM(pl[:3, 3]) if joint.kind == "revolute" else ca.DM(pl[:3, 3]) + ca.DM(self.Rp @ ax) * qi
+        self.axis = ca.DM(ax)
+        self.rot = None  # (j1, j2, c, s, sign) about a coordinate axis, or Rodrigues' (3, 3) SX
+        if joint.kind == "revolute":
+            k = np.flatnonzero(np.abs(ax) == 1.0)
+            if len(k) == 1:
+                k = int(k[0])
+                self.rot = ((k + 1) % 3, (k + 2) % 3, ca.cos(qi), ca.sin(qi), float(ax[k]))
+            else:
+                self.rot = _rotation(ax, qi)
+
+    def _turn(self, x: ca.SX, inverse: bool) -> ca.SX:
+        if self.rot is None:
+            return x
+        if not isinstance(self.rot, tuple):
+            return (self.rot.T if inverse else self.rot) @ x
+        j1, j2, c, s, sign = self.rot
+        y = [x[0], x[1], x[2]]
+        # about +e_k by q: Rot x = (c x1 - s x2, s x1 + c x2) in (j1, j2); R^T turns by -q, as does a -e_k axis
+        if (sign > 0) == inverse:
+            y[j1], y[j2] = c * x[j1] + s * x[j2], c * x[j2] - s * x[j1]
+        else:
+            y[j1], y[j2] = c * x[j1] - s * x[j2], s * x[j1] + c * x[j2]
+        return ca.vertcat(*y)
+
+    def to_child(self, x: ca.SX) -> ca.SX:
+        """R^T x: a vector of the parent's frame in the joint's."""
+        return self._turn(_constant_times(self.Rp.T, x), inverse=True)
+
+    def to_parent(self, x: ca.SX) -> ca.SX:
+        """R x: a vector of the joint's frame in the parent's."""
+        return _constant_times(self.Rp, self._turn(x, inverse=False))
 
 
 def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX, v: ca.SX,
-                     bodies: list[Body] | None = None) -> ca.SX:
+                     bodies: list[Body] | None = None, stage=None) -> ca.SX:
     """D(q) a + C~(q, qd) v + B qd + G(q) in one modified recursion (the form of Slotine and Li's adaptive controller).
 
-    C~ v, with B(V) = 1/2 [V x* M + M (V x) - bar(M V)] below, is the Christoffel C of
-    Eq. 1 times v: measured column by column against Pinocchio's computeCoriolisMatrix,
-    to ~1e-14 of its largest entry on every shipped arm (benchmarks/peers.py,
-    docs/performance.md). Ddot - 2 C~ is skew-symmetric, so the Lyapunov argument of
-    Eqs. 15-19 holds unchanged.
-    Per body, in spatial (body-frame) terms with velocity V = (w, u), the
-    reference velocity V_r = J v and acceleration A_r = J a + Jdot v:
+    C~ v is the Christoffel C of Eq. 1 times v: the spatial form below was measured column by column against
+    Pinocchio's computeCoriolisMatrix, to ~1e-14 of its largest entry on every shipped arm (benchmarks/peers.py,
+    docs/performance.md). Ddot - 2 C~ is skew-symmetric, so the Lyapunov argument of Eqs. 15-19 holds unchanged.
+    Per body, in spatial (body-frame) terms with velocity V = (w, u), the reference velocity V_r = J v = (w_r, u_r)
+    and acceleration A_r = J a + Jdot v = (dw_r, du_r):
         V_r,i = X_i V_r,i-1 + S_i v_i,   A_r,i = X_i A_r,i-1 + S_i a_i + V_r,i x S_i qd_i,
         F_i = M_i A_r,i + B_i(V_i) V_r,i,   B(V) = 1/2 [V x* M + M (V x) - bar(M V)],
     with bar(n, f) = [[n x, f x], [f x, 0]], which makes B(V) skew and B(V) V = V x* M V.
-    The inertias are by default the regrouped ones (`base_bodies`): C~ is linear in
-    them and blind to matter on a joint axis, so it is the same C~, with fewer operations.
+
+    Computed here without the linear velocities (Khalil and Kleinfinger's customized Newton-Euler, in the
+    joint's own frame): with M = [[I_o, h x], [-h x, m]] and S the second moment (I_o = tr S - S), the u and u_r
+    terms of M A_r + B(V) V_r cancel (Jacobi's identity) but for a_r = du_r + w x u_r, which is carried as a
+    classical acceleration, a_r,i = R^T (a_r,i-1 + dw_r,i-1 x p + w_i-1 x (w_r,i-1 x p)) (+ the prismatic terms),
+    and with (S w) x w_r + w x (S w_r) = I_o (w x w_r) for symmetric S:
+        f = m a_r + dw_r x h + w_r (w . h) - h (w . w_r),   n = h x a_r + I_o dw_r + (S w) x w_r,
+    the same torques as the spatial products to rounding (tests/test_control.py), in fewer operations.
+    The inertias are by default the regrouped ones (`base_bodies`): C~ is linear in them and blind to matter
+    on a joint axis, so it is the same C~, with fewer operations.
+    stage(name, SX) -> SX, if given, sees each pass's quantities (a per-pass count cuts them there).
     """
+    stage = stage or (lambda name, e: e)
     bodies = base_bodies(robot) if bodies is None else bodies
-    g = ca.DM(robot.gravity)
-    w, u = ca.DM.zeros(3), ca.DM.zeros(3)  # actual spatial velocity of the parent
-    wr, ur = ca.DM.zeros(3), ca.DM.zeros(3)  # reference velocity
-    dwr, dur = ca.DM.zeros(3), -g  # reference acceleration; gravity as a base acceleration
-    frames, forces = [], []
+    z3 = ca.SX.zeros(3)
+    w, wr, dwr = z3, z3, z3  # the parent's angular velocity, reference velocity and acceleration (its frame)
+    ar = -ca.DM(robot.gravity)  # the reference's classical linear acceleration of the origin; gravity as the base's
+    carries, forces = [], []
     for i, joint in enumerate(robot.joints):
-        R, p, ax = _joint(joint, q[i])
-
-        def carry(wp, up):
-            return R.T @ wp, R.T @ (up + ca.cross(wp, p))
-
-        Sw, Su = (ax, ca.DM.zeros(3)) if joint.kind == "revolute" else (ca.DM.zeros(3), ax)
-        w, u = carry(w, u)
-        w, u = w + Sw * qd[i], u + Su * qd[i]
-        wr, ur = carry(wr, ur)
-        wr, ur = wr + Sw * v[i], ur + Su * v[i]
-        dwr, dur = carry(dwr, dur)
-        cw, cu = _mcross(wr, ur, Sw * qd[i], Su * qd[i])
-        dwr, dur = dwr + Sw * a[i] + cw, dur + Su * a[i] + cu
+        X = _Carry(joint, q[i])
+        p, ax = X.p, X.axis
+        ar = X.to_child(ar + ca.cross(dwr, p) + ca.cross(w, ca.cross(wr, p)))
+        w_in, wr_in = X.to_child(w), X.to_child(wr)
+        dwr = X.to_child(dwr)
+        if joint.kind == "revolute":
+            w = stage("forward velocity (w, u)", w_in + ax * qd[i])
+            wr = stage("reference velocity (wr, ur)", wr_in + ax * v[i])
+            dwr = dwr + ax * a[i] + ca.cross(wr_in, ax * qd[i])
+        else:
+            w = stage("forward velocity (w, u)", w_in)
+            wr = stage("reference velocity (wr, ur)", wr_in)
+            ar = ar + ax * a[i] + ca.cross(wr, ax * qd[i]) + ca.cross(w, ax * v[i])
+        dwr, ar = stage("reference acceleration", dwr), stage("reference acceleration", ar)
         body = bodies[i]
-        m, h, Io = body.mass, ca.DM(body.first_moment), ca.DM(origin_inertia(body))
-
-        def H(wx, ux):  # half the spatial inertia
-            return (0.5 * Io) @ wx + ca.cross(0.5 * h, ux), (0.5 * m) * ux - ca.cross(0.5 * h, wx)
-
-        # M A_r + B(V) V_r = H (2 A_r + V x V_r) + [V x* (H V_r) - bar(H V) V_r] with H = M / 2: M is
-        # linear, so one product less, and the halves are folded into the constants of H
-        cw2, cu2 = _mcross(w, u, wr, ur)
-        nA, fA = H(2 * dwr + cw2, 2 * dur + cu2)
-        n1, f1 = H(wr, ur)
-        nv, fv = H(w, u)
-        N = nA + ca.cross(w, n1) + ca.cross(u, f1) - ca.cross(nv, wr) - ca.cross(fv, ur)
-        F = fA + ca.cross(w, f1) - ca.cross(fv, wr)
-        frames.append((R, p))
-        forces.append((F, N))
-    return _backward(robot, frames, forces, a) + ca.DM(B) @ qd
+        m, h, S = body.mass, ca.DM(body.first_moment), ca.DM(body.pseudo[:3, :3])
+        Io = ca.DM(origin_inertia(body))
+        F = m * ar + ca.cross(dwr, h) + wr * ca.dot(w, h) - h * ca.dot(w, wr)
+        N = ca.cross(h, ar) + Io @ dwr + ca.cross(S @ w, wr)
+        carries.append(X)
+        forces.append((stage("body forces (F, N)", F), stage("body forces (F, N)", N)))
+    n = robot.n
+    tau = [None] * n
+    f_next = n_next = None
+    for i in reversed(range(n)):
+        f, nm = forces[i]
+        if f_next is not None:
+            X = carries[i + 1]
+            Rf = X.to_parent(f_next)
+            f = f + Rf
+            nm = nm + X.to_parent(n_next) + ca.cross(X.p, Rf)
+        f, nm = stage("backward pass (f, n)", f), stage("backward pass (f, n)", nm)
+        joint = robot.joints[i]
+        tau[i] = ca.dot(ca.DM(joint.axis), nm if joint.kind == "revolute" else f) + robot.armature[i] * a[i]
+        f_next, n_next = f, nm
+    return ca.vertcat(*tau) + ca.DM(B) @ qd
