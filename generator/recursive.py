@@ -259,7 +259,7 @@ class _Carry:
     about a coordinate axis k, Rot is cos/sin in the 2x2 block across k, so R^T x = Rot^T (R_p^T x) costs
     4 multiplications and 2 additions, not the 15 of a 3x3 product. Another axis takes Rodrigues' matrix."""
 
-    def __init__(self, joint, qi: ca.SX) -> None:
+    def __init__(self, joint, qi: ca.SX, stage) -> None:
         pl = np.asarray(joint.placement, dtype=float)
         ax = np.asarray(joint.axis, dtype=float)
         self.Rp = pl[:3, :3]
@@ -270,7 +270,8 @@ class _Carry:
             k = np.flatnonzero(np.abs(ax) == 1.0)
             if len(k) == 1:
                 k = int(k[0])
-                self.rot = ((k + 1) % 3, (k + 2) % 3, ca.cos(qi), ca.sin(qi), float(ax[k]))
+                c, s = stage("joint transforms (cos, sin, R)", ca.vertcat(ca.cos(qi), ca.sin(qi))).nz
+                self.rot = ((k + 1) % 3, (k + 2) % 3, c, s, float(ax[k]))
             else:
                 self.rot = _rotation(ax, qi)
 
@@ -328,7 +329,7 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
     ar = -ca.DM(robot.gravity)  # the reference's classical linear acceleration of the origin; gravity as the base's
     carries, forces = [], []
     for i, joint in enumerate(robot.joints):
-        X = _Carry(joint, q[i])
+        X = _Carry(joint, q[i], stage)
         p, ax = X.p, X.axis
         ar = X.to_child(ar + ca.cross(dwr, p) + ca.cross(w, ca.cross(wr, p)))
         w_in, wr_in = X.to_child(w), X.to_child(wr)

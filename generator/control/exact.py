@@ -10,6 +10,36 @@ from .gains import Gains
 from .symbolic import Expansion, Symbols, SymbolicStep, feedback
 
 
+# P_12 = Omega^-1 P_qq is computed by a solve: with a full Omega (docs/examples/panda_gains.toml) its off-diagonal
+# entries come out at 1e-16 of its diagonal where the gains mean 0, and each would cost a multiplication and an
+# addition per step. Entries below this fraction of the largest are taken as 0 in the recursion's arithmetic (a, v,
+# the feedback): the torque moves by that fraction of |P_12 q_e| times D, far below the rounding the C check allows.
+P12_NOISE = 1e-13
+# (K P_12 - P_qq) within this fraction of c K (gains scaled by one matrix, docs/examples/*_gains.toml) is taken as
+# c K: then -K qd_e - (K P_12 - P_qq) q_e = -K (qd_e + c q_e) is one matrix product, not two.
+PROPORTIONAL = 1e-13
+
+
+def _snapped(M: np.ndarray, tol: float) -> np.ndarray:
+    M = np.asarray(M, dtype=float)
+    return np.where(np.abs(M) <= tol * np.abs(M).max(), 0.0, M)
+
+
+def folded_terms(gains: Gains, x: Symbols) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(a, v, feedback) (n,) each, of Eq. 12 and Eq. 16, in the fewest operations: a = qdd_r - P_12 qd_e,
+    v = qd_r - P_12 q_e with P_12's rounding noise dropped (P12_NOISE), and -K s + P_qq q_e as
+    -K qd_e - (K P_12 - P_qq) q_e (s = qd_e + P_12 q_e is not formed), or -K (qd_e + c q_e) when
+    K P_12 - P_qq = c K (PROPORTIONAL). The same torques as `feedback` to rounding."""
+    P = _snapped(gains.P12, P12_NOISE)
+    K = np.asarray(gains.feedback, dtype=float)
+    L = K @ P - np.asarray(gains.Pqq, dtype=float)
+    a, v = x.qddr - ca.DM(P) @ x.qde, x.qdr - ca.DM(P) @ x.qe
+    c = float(np.sum(L * K) / np.sum(K * K))
+    if np.abs(L - c * K).max() <= PROPORTIONAL * np.abs(L).max():
+        return a, v, -(ca.DM(_snapped(K, P12_NOISE)) @ (x.qde + c * x.qe))
+    return a, v, -(ca.DM(_snapped(K, P12_NOISE)) @ x.qde) - ca.DM(_snapped(L, P12_NOISE)) @ x.qe
+
+
 def model_terms(m: ExactModel, theta=None) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """SX of D(q) a + C(q, qd) v + B qd + G(q) in symbols (q, qd, a, v, theta); theta numeric if given."""
     s = m.symbolic
@@ -66,7 +96,8 @@ class ExactLaw:
 
         m, fb = self.model, feedback(self.gains, x)
         if self.coriolis == "slotine-li":
-            return SymbolicStep({"slotine-li": [("tau", slotine_li_terms(m.robot, m.B, x.q, x.qd, x.a, x.v) + fb)]})
+            a, v, fb = folded_terms(self.gains, x)
+            return SymbolicStep({"slotine-li": [("tau", slotine_li_terms(m.robot, m.B, x.q, x.qd, a, v) + fb)]})
         expr, sq, sqd, sa, sv, _ = model_terms(m, m.theta)
         lag = ca.substitute([expr], [sq, sqd, sa, sv], [x.q, x.qd, x.a, x.v])[0]
         rnea = christoffel_terms(m.robot, m.B, x.q, x.qd, x.a, x.v)
