@@ -7,7 +7,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import LARGE_ROBOTS, ROBOTS, ROOT
+from conftest import LARGE_ROBOTS, PRISMATIC_ROBOT, ROBOTS, ROOT
 from pinocchio_ref import pinocchio_model
 
 from generator import ir
@@ -18,18 +18,35 @@ from generator.control.gains import load_gains
 from generator.control.symbolic import feedback, symbols
 from generator.lowering import build
 from generator.recursive import slotine_li_terms
-from generator.robot import load_robot
+from generator.robot import load_robot, parse_robot
 
 ALL = ROBOTS + sorted(LARGE_ROBOTS)  # the recursion is cheap to build for the Panda too (its basis is what is slow)
+# the carries' other paths: a negative coordinate axis, a prismatic joint (revolute-prismatic arm, and prismatic first), and an axis that is not a
+# coordinate axis behind a placement that is not a signed permutation (Rodrigues' matrix, a full 3x3 R_p)
+VARIANTS = {
+    "rp": PRISMATIC_ROBOT,
+    "pp": PRISMATIC_ROBOT.replace('name = "a"\ntype = "revolute"', 'name = "a"\ntype = "prismatic"')
+    .replace("position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0",
+             "position = [0.0, 0.5], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0"),
+    "tilted": PRISMATIC_ROBOT.replace("mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }",
+                                      'origin = { xyz = [0.1, 0.05, 0.0], rpy = [0.3, 0.4, 0.2] }\naxis = [0.0, 1.0, 1.0]'),
+    # a joint turning about -y behind a placement of 90 deg (a signed permutation): the 2x2 carry turned the other way
+    "flipped": PRISMATIC_ROBOT.replace("mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }",
+                                       'origin = { xyz = [0.1, 0.0, 0.3], rpy = [1.5707963267948966, 0.0, 0.0] }\naxis = [0.0, -1.0, 0.0]'),
+}
 
 
-@pytest.mark.parametrize("name", ALL)
+def _robot(name):
+    return parse_robot(VARIANTS[name].encode(), f"{name}.toml") if name in VARIANTS else load_robot(name)
+
+
+@pytest.mark.parametrize("name", ALL + sorted(VARIANTS))
 def test_the_recursion_is_pinocchios_christoffel_law(name):
     """D(q) a + C(q, qd) v + G(q) + B qd with v != qd, a != qdd: Pinocchio's crba (with the armature),
     computeCoriolisMatrix (the Christoffel C of Eq. 1) and computeGeneralizedGravity, on the unregrouped links.
     The torque differs from the law's only through C v, so this is the check that the customized recursion,
     which never forms a linear velocity, is the same C and not merely the same inverse dynamics."""
-    robot = load_robot(name)
+    robot = _robot(name)
     n = robot.n
     pm = pinocchio_model(robot)
     data = pm.createData()
