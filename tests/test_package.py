@@ -76,8 +76,10 @@ def test_the_cli_names_the_form(tmp_path, capsys):
     assert code == 0
     line = out.splitlines()[-1]
     report = json.loads((tmp_path / "p" / "report.json").read_text())
-    assert line == f"exact law, all p = {report['p']} basis functions, basis expansion, each function by its own cos and sin: " \
-                   f"{report['ops']['total']} operations per step (exact law: {report['ops_exact']['total']})", line
+    # the two-joint arm's exact law is the customized Slotine-Li recursion: 53 operations, fewer than its basis forms
+    assert report["form"] == "slotine-li"
+    assert line == f"exact law, Slotine–Li recursion: {report['ops']['total']} operations per step " \
+                   f"(exact law: {report['ops_exact']['total']})", line
 
 
 # --- item 4: an output folder holds one controller ---
