@@ -100,10 +100,10 @@ def _fake_model(robot):
 # the spatial-vector recursion before took 802, 755 and 1851). CasADi's CSE is deterministic, so these are exact;
 # a change of the recursion that costs operations fails here.
 COUNTS = {
-    ("puma560", "paper"): 518,  # target <= 550
-    ("ur5", "paper"): 465,  # target <= 550 (477 emitted with the 12 comparisons of the torque clamp)
-    ("panda", "panda_gains.toml"): 918,  # target <= 1100 (932 emitted with the clamp)
-    ("puma560", "paper, integral"): 584,  # with the integral action's shifted reference and its clamped state
+    ("puma560", "paper"): 514,  # target <= 550
+    ("ur5", "paper"): 461,  # target <= 550 (473 emitted with the 12 comparisons of the torque clamp)
+    ("panda", "panda_gains.toml"): 914,  # target <= 1100 (928 emitted with the clamp)
+    ("puma560", "paper, integral"): 580,  # with the integral action's shifted reference and its clamped state
 }
 
 
