@@ -12,6 +12,8 @@ inertia about the origin I_o = tr(S) 1 - S with S = int r r^T dm.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 
@@ -270,7 +272,7 @@ class _Carry:
             k = np.flatnonzero(np.abs(ax) == 1.0)
             if len(k) == 1:
                 k = int(k[0])
-                c, s = stage("joint transforms (cos, sin, R)", ca.vertcat(ca.cos(qi), ca.sin(qi))).nz
+                c, s = stage("joint cos, sin", ca.vertcat(ca.cos(qi), ca.sin(qi))).nz
                 self.rot = ((k + 1) % 3, (k + 2) % 3, c, s, float(ax[k]))
             else:
                 self.rot = _rotation(ax, qi)
@@ -299,28 +301,34 @@ class _Carry:
 
 
 def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX, v: ca.SX,
-                     bodies: list[Body] | None = None, stage=None) -> ca.SX:
+                     bodies: list[Body] | None = None,
+                     stage: Callable[[str, ca.SX], ca.SX] | None = None) -> ca.SX:
     """D(q) a + C~(q, qd) v + B qd + G(q) in one modified recursion (the form of Slotine and Li's adaptive controller).
 
-    C~ v is the Christoffel C of Eq. 1 times v: the spatial form below was measured column by column against
-    Pinocchio's computeCoriolisMatrix, to ~1e-14 of its largest entry on every shipped arm (benchmarks/peers.py,
-    docs/performance.md). Ddot - 2 C~ is skew-symmetric, so the Lyapunov argument of Eqs. 15-19 holds unchanged.
-    Per body, in spatial (body-frame) terms with velocity V = (w, u), the reference velocity V_r = J v = (w_r, u_r)
-    and acceleration A_r = J a + Jdot v = (dw_r, du_r):
+    C~ v is the Christoffel C of Eq. 1 times v (Pinocchio's computeCoriolisMatrix times v, to 6.4e-16 of the
+    largest term at v != qd on every shipped arm: tests/test_exact_limit.py). Ddot - 2 C~ is skew-symmetric, so
+    the Lyapunov argument of Eqs. 15-19 holds unchanged. Per body, in spatial (body-frame) terms with velocity
+    V = (w, u), the reference velocity V_r = (w_r, u_r) and acceleration A_r = (dw_r, du_r):
         V_r,i = X_i V_r,i-1 + S_i v_i,   A_r,i = X_i A_r,i-1 + S_i a_i + V_r,i x S_i qd_i,
         F_i = M_i A_r,i + B_i(V_i) V_r,i,   B(V) = 1/2 [V x* M + M (V x) - bar(M V)],
     with bar(n, f) = [[n x, f x], [f x, 0]], which makes B(V) skew and B(V) V = V x* M V.
 
-    Computed here without the linear velocities (Khalil and Kleinfinger's customized Newton-Euler, in the
-    joint's own frame): with M = [[I_o, h x], [-h x, m]] and S the second moment (I_o = tr S - S), the u and u_r
-    terms of M A_r + B(V) V_r cancel (Jacobi's identity) but for a_r = du_r + w x u_r, which is carried as a
-    classical acceleration, a_r,i = R^T (a_r,i-1 + dw_r,i-1 x p + w_i-1 x (w_r,i-1 x p)) (+ the prismatic terms),
-    and with (S w) x w_r + w x (S w_r) = I_o (w x w_r) for symmetric S:
+    It is computed without the linear velocities, in each joint's own frame (the customized Newton-Euler of Khalil
+    and Kleinfinger). With M = [[I_o, h x], [-h x, m]] (mass m, first moment h, second moment S, I_o = tr S - S),
+    Jacobi's identity cancels every term of M A_r + B(V) V_r in u, and u_r is left only in
+    a_r = du_r + w x u_r, the classical linear acceleration of the reference, which is carried as such:
+        a_r,i = R^T (a_r,i-1 + dw_r,i-1 x p + w_i-1 x (w_r,i-1 x p))   (+ a_i ax + w_r,i x ax qd_i + w_i x ax v_i
+                                                                          behind a prismatic joint);
+    with (S w) x w_r + w x (S w_r) = I_o (w x w_r) (S symmetric) the force and moment about the origin are
         f = m a_r + dw_r x h + w_r (w . h) - h (w . w_r),   n = h x a_r + I_o dw_r + (S w) x w_r,
-    the same torques as the spatial products to rounding (tests/test_control.py), in fewer operations.
+    the spatial products' values to rounding, in about two thirds of their operations. The joint rotations
+    are carried as 2x2 cos/sin blocks (`_Carry`), and CasADi's lowering keeps only what reaches a torque (the
+    axis component of the first link's moment, no force of a link without mass or first moment, ...).
     The inertias are by default the regrouped ones (`base_bodies`): C~ is linear in them and blind to matter
     on a joint axis, so it is the same C~, with fewer operations.
-    stage(name, SX) -> SX, if given, sees each pass's quantities (a per-pass count cuts them there).
+    stage(name, SX) -> SX, if given, sees each pass's quantities by name ("joint cos, sin", "forward velocity w",
+    "reference velocity w_r", "reference acceleration (dw_r, a_r)", "body forces (f, n)", "backward pass") and
+    returns what the recursion goes on with: a per-pass count replaces them by symbols there.
     """
     stage = stage or (lambda name, e: e)
     bodies = base_bodies(robot) if bodies is None else bodies
@@ -338,24 +346,24 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
         else:
             mixed = ca.cross(w, ca.cross(wr, p))
         ar = X.to_child(ar + ca.cross(dwr, p) + mixed)
-        w_in, wr_in = X.to_child(w), X.to_child(wr)
+        w_in, wr_in = stage("forward velocity w", X.to_child(w)), stage("reference velocity w_r", X.to_child(wr))
         dwr = X.to_child(dwr)
         if joint.kind == "revolute":
-            w = stage("forward velocity (w, u)", w_in + ax * qd[i])
-            wr = stage("reference velocity (wr, ur)", wr_in + ax * v[i])
+            w = stage("forward velocity w", w_in + ax * qd[i])
+            wr = stage("reference velocity w_r", wr_in + ax * v[i])
             dwr = dwr + ax * a[i] + ca.cross(wr_in, ax * qd[i])
         else:
-            w = stage("forward velocity (w, u)", w_in)
-            wr = stage("reference velocity (wr, ur)", wr_in)
+            w = stage("forward velocity w", w_in)
+            wr = stage("reference velocity w_r", wr_in)
             ar = ar + ax * a[i] + ca.cross(wr, ax * qd[i]) + ca.cross(w, ax * v[i])
-        dwr, ar = stage("reference acceleration", dwr), stage("reference acceleration", ar)
+        dwr, ar = stage("reference acceleration (dw_r, a_r)", dwr), stage("reference acceleration (dw_r, a_r)", ar)
         body = bodies[i]
         m, h, S = body.mass, ca.DM(body.first_moment), ca.DM(body.pseudo[:3, :3])
         Io = ca.DM(origin_inertia(body))
         F = m * ar + ca.cross(dwr, h) + wr * ca.dot(w, h) - h * ca.dot(w, wr)
         N = ca.cross(h, ar) + Io @ dwr + ca.cross(S @ w, wr)
         carries.append(X)
-        forces.append((stage("body forces (F, N)", F), stage("body forces (F, N)", N)))
+        forces.append((stage("body forces (f, n)", F), stage("body forces (f, n)", N)))
     n = robot.n
     tau = [None] * n
     f_next = n_next = None
@@ -366,7 +374,7 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
             Rf = X.to_parent(f_next)
             f = f + Rf
             nm = nm + X.to_parent(n_next) + ca.cross(X.p, Rf)
-        f, nm = stage("backward pass (f, n)", f), stage("backward pass (f, n)", nm)
+        f, nm = stage("backward pass", f), stage("backward pass", nm)
         joint = robot.joints[i]
         tau[i] = ca.dot(ca.DM(joint.axis), nm if joint.kind == "revolute" else f) + robot.armature[i] * a[i]
         f_next, n_next = f, nm

@@ -57,7 +57,8 @@ class ExactLaw:
 
     coriolis: "christoffel" for the C of Eq. 1 from its Christoffel symbols, or "slotine-li"
     for the same C v computed by the modified Newton-Euler recursion
-    (`recursive.slotine_li_terms`, measured equal to Pinocchio's C column by column).
+    (`recursive.slotine_li_terms`, measured equal to Pinocchio's C column by column), whose step forms a, v
+    and the feedback in the fewest operations (`folded_terms`).
     """
 
     name = "exact"
@@ -91,7 +92,8 @@ class ExactLaw:
     def symbolic(self, x: Symbols) -> SymbolicStep:
         """Eq. 16 as SX: with the Christoffel C, the model terms from the Lagrange-Euler expressions, from
         Newton-Euler recursions (D x by recursion, C v from the Christoffel symbols differentiated: the same C)
-        and from the basis expansion; with Slotine-Li's C, its recursion alone."""
+        and from the basis expansion; with Slotine-Li's C, its recursion alone, on a, v and the feedback of
+        `folded_terms`."""
         from ..recursive import christoffel_terms, slotine_li_terms
 
         m, fb = self.model, feedback(self.gains, x)
