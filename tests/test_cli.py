@@ -220,7 +220,8 @@ def test_ops_zeta_sweep(tmp_path):
         law = SimplifiedLaw(generator.simplify(m, r["zeta"], traj), g)
         check = executed_ops(law, "simplified", r["ops"], tmp_path / str(r["zeta"]))
         assert check.passed is True, (r["zeta"], check.detail)
-    check = executed_ops(ExactLaw(m, g), "exact", data["exact"]["ops"], tmp_path / "exact")
+    # the exact law in the factorisation of C the sweep counted (the cheaper one, what generate emits)
+    check = executed_ops(ExactLaw(m, g, data["exact"]["coriolis"]), "exact", data["exact"]["ops"], tmp_path / "exact")
     assert check.passed is True, check.detail
     bad = zetagen("ops", "planar2")
     assert bad.returncode == 2 and "--zeta-sweep" in bad.stderr

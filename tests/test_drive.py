@@ -140,7 +140,8 @@ def test_the_clamps_comparisons_and_the_filters_operations_are_counted(clamped_c
     report, d = load(clamped_c)
     assert report["drive"]["velocity_filter"]["ops"] == {"add": 4, "mul": 4, "div": 2}  # 2 joints: u's sub and div, a y + b u
     r = check_op_count(d, report)
-    assert r.passed and "planar2lim_step_encoder 86, the step's and the filter's 86" in r.detail, r.detail
+    # the step (the exact law's Slotine-Li recursion with the clamp, 59) and the filter's 10
+    assert r.passed and "planar2lim_step_encoder 69, the step's and the filter's 69" in r.detail, r.detail
 
 
 @needs("gcc")
