@@ -78,7 +78,8 @@ def test_the_folded_law_arithmetic_is_the_feedback_of_Eq_16(name):
     for g in cases:
         x = symbols(n, g.P12)
         a, v, fb = folded_terms(g, x)
-        f = ca.Function("f", x_inputs := [s for _, s in x.inputs], [a - x.a, v - x.v, fb - feedback(g, x), x.a, x.v, feedback(g, x)])
+        x_inputs = [s for _, s in x.inputs]
+        f = ca.Function("f", x_inputs, [a - x.a, v - x.v, fb - feedback(g, x), x.a, x.v, feedback(g, x)])
         for _ in range(5):
             vals = f(*(rng.normal(size=n) for _ in x_inputs))
             for diff, ref in zip(vals[:3], vals[3:]):
