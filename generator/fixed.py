@@ -89,6 +89,7 @@ class Plan:
     discontinuities: list[tuple[int, float]] = field(default_factory=list)  # (temp of a sign argument, its error)
     lut_bits: int = LUT_BITS
     envelope: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    narrow: list[bool] = field(default_factory=list)  # per temporary: a sum whose operands fit int32 at its format
 
     def proved(self, i: int, f: int | None = None) -> bool:
         """Temporary i, stored with f fractional bits (default its own), provably within +-(2^31 - 1) for
@@ -183,6 +184,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
     err: list[float] = []
     work: list[int | None] = []
     disc: list[tuple[int, float]] = []
+    narrow: list[bool] = []
 
     def info(o: Operand) -> tuple[tuple[float, float], float, int | None]:
         """(interval, error, frac) of an operand; frac None for a constant."""
@@ -199,6 +201,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
         op = ins.op
         e_round = 0.0
         fw = None
+        fits = False
         if op in ("add", "sub", "twice", "neg", "fmin", "fmax"):
             if op == "twice":
                 args = [args[0], args[0]]
@@ -216,7 +219,8 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
             fc = frac_for(max(abs(iv[0]), abs(iv[1])))
             # in int32 at the result's own format when every operand fits it there (one rounding per operand
             # shifted right, none after): a 32-bit add on the part, where the int64 form takes a dozen instructions
-            fw = fc if all(_fits32(x, ex, fx, fc) for x, ex, fx in args) else work_frac(args, fc)
+            fits = all(_fits32(x, ex, fx, fc) for x, ex, fx in args)
+            fw = fc if fits else work_frac(args, fc)
             # alignment of each operand to the work format, then the result to its own
             for (x, ex, fx) in args if op not in ("neg",) else args[:1]:
                 if fx is None:
@@ -267,6 +271,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
             disc.append((ins.out, ea))
         else:
             raise ValueError(f"fixed point: the operation {op!r} has no fixed-point form yet")
+        narrow.append(fw is not None and fits)
         ranges.append((float(iv[0]), float(iv[1])))
         frac.append(fc)
         err.append(float(e))
@@ -282,7 +287,7 @@ def analyse(program: Program, env: dict[str, tuple[np.ndarray, np.ndarray]], lut
             _, e, fx = info(o)
             vec[i] = e + (2.0 ** -(output_frac[name] + 1) if fx is None or fx > output_frac[name] else 0.0)
         output_error[name] = vec
-    return Plan(program, input_frac, output_frac, ranges, frac, err, work, output_error, disc, lut_bits, env)
+    return Plan(program, input_frac, output_frac, ranges, frac, err, work, output_error, disc, lut_bits, env, narrow)
 
 
 def work_frac(args, fc: int) -> int:
@@ -391,7 +396,7 @@ class FixedPrinter:
         if op in ("add", "sub", "twice", "fmin", "fmax", "neg"):
             args = [a[0], a[0]] if op == "twice" else list(a)
             fw = plan.work[ins.out]
-            narrow = fw == fc and ok  # every operand fits int32 at fc (`analyse`) and so does the result: int32 throughout
+            narrow = plan.narrow[ins.out] and ok  # every operand fits int32 at fc (`analyse`), and so does the result
             xs = [self.aligned32(x, fw) if narrow else self.aligned(x, fw) for x in args]
             if op == "neg":
                 self.counts["add"] += 1
