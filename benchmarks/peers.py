@@ -333,6 +333,7 @@ def markdown(results: list[dict], took: float) -> str:
         for s in r["sweep"]:
             out.append(f"| {s['zeta']} | {s['ops']} | {s['instructions']:.0f} | {s['ns']:.0f} | {s['instructions'] / base['instructions']:.3g} |")
         out.append("")
+    out += published_section(next(x for x in results if x["robot"] == "puma560"))
     out += ["## Targets (puma560)", ""]
     r = next(x for x in results if x["robot"] == "puma560")
     base = r["rows"][0]["instructions"]
@@ -380,6 +381,34 @@ def plot(results: list[dict], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def inverse_dynamics_ops(name: str) -> int:
+    """Operations of zetagen's recursion as inverse dynamics alone: D(q) qdd + C(q, qd) qd + G(q) + B qd on the
+    regrouped parameters (`slotine_li_terms` with v = qd, a = qdd), no control law, lowered by the code generator's
+    counter: what the published counts of the dynamics alone count."""
+    from generator.ir import lower
+    from generator.recursive import slotine_li_terms
+
+    m = generator.exact_model(name)
+    q, qd, qdd = (ca.SX.sym(k, m.n) for k in ("q", "qd", "qdd"))
+    tau = slotine_li_terms(m.robot, m.B, q, qd, qdd, qd)
+    return lower("f", [("q", q), ("qd", qd), ("qdd", qdd)], [("tau", tau)]).ops()["total"]
+
+
+def published_section(r: dict) -> list[str]:
+    """The PUMA 560's exact-law counts beside the published ones, each with what it counts."""
+    ex = next(x for x in r["rows"] if x["kind"] == "zetagen")
+    rows = [(f"zetagen exact law as emitted ({ex['label'].split('(')[-1].rstrip(')')})", ex["ops"],
+             "the whole law: D(q) a + C(q, qd) v + G(q) + B qd with the rotor inertias, a, v and the feedback of Eq. 16"),
+            ("zetagen's recursion as inverse dynamics", inverse_dynamics_ops("puma560"),
+             "the dynamics alone: D(q) qdd + C(q, qd) qd + G(q) + B qd with the rotor inertias, regrouped parameters")]
+    rows += [(f"Armstrong, Khatib and Burdick 1986, {label}", ops, "the dynamics alone") for label, ops in PUBLISHED]
+    return ["## The exact law beside the published counts (puma560)", "",
+            "Operations per evaluation, additions and multiplications with the code generator's counter for zetagen's "
+            "rows (sin and cos included). The customized Newton–Euler counts of Khalil and Kleinfinger and of Khalil and "
+            "Dombre are not among the sources this project holds, so no figure of theirs is quoted here.", "",
+            "| model | operations | what it counts |", "|---|---|---|"] + [f"| {a} | {b} | {c} |" for a, b, c in rows] + [""]
 
 
 def main() -> int:
