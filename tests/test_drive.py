@@ -152,10 +152,15 @@ def test_fixed_point_clamps_at_the_limit_in_taus_q_format(tmp_path, limited):
     d = _generate(tmp_path / "q", robot, "--trajectory", traj, "--scalar", "q")
     c = _c(d, "planar2lim", "q")
     f = c.frac["tau"]
-    z, q = np.zeros(2), np.array([0.3, -0.4])
+    # inside the envelope the step was analysed for (it clamps its inputs to it, fixed.FixedPrinter.clamps), with the
+    # largest negative position error it holds: the feedback asks for far more than EFFORT on joint 1
+    env = json.loads((d / "report.json").read_text())["fixed"]["envelope"]
+    q, qr = np.array(env["q"][0]), np.array(env["qr"][1])
+    z = np.zeros(2)
     s = c.initial_state()
-    tau = c.step(s, q, z, q, z, np.array([60.0, 0.0]))
-    assert tau[0] == quantise(EFFORT, f) * 2.0**-f and int(s.torque_saturated) == 1
+    tau = c.step(s, q, z, qr, z, z)
+    assert tau[0] == quantise(EFFORT, f) * 2.0**-f and int(s.torque_saturated) & 1
+    assert int(s.saturation) == 0  # the drive's clamp, not an input outside the envelope
     assert "torque_saturated" in (d / "planar2lim.h").read_text() and "saturation;" in (d / "planar2lim.h").read_text()
 
 
