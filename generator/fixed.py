@@ -335,31 +335,21 @@ class FixedPrinter:
                                f"INT32_C({quantise(float(lo[i]), f)}), INT32_C({quantise(float(hi[i]), f)}), &s->saturation);")
         return out
 
-    def aligned(self, o: Operand, to: int) -> str:
-        """An int64 expression of the operand in `to` fractional bits."""
+    def aligned(self, o: Operand, to: int, bits: int = 64) -> str:
+        """An int64 (or, with bits=32, an int32: `analyse` checked that it fits) expression of the operand in `to`
+        fractional bits."""
         if o.kind == "const":
-            return f"INT64_C({quantise(o.ref, to)})"
+            return f"INT{bits}_C({quantise(o.ref, to)})"
         x, f = self._ref(o)
         if to == f:
-            return f"(int64_t){x}"
+            return f"(int64_t){x}" if bits == 64 else x
         self.counts["shift"] += 1
         if to > f:
-            return f"(int64_t){x} * INT64_C({2 ** (to - f)})"
+            return f"(int64_t){x} * INT64_C({2 ** (to - f)})" if bits == 64 else f"({x} * INT32_C({2 ** (to - f)}))"
         self.counts["add"] += 1  # the rounding bias
-        self.used.add("rs")
-        return f"{self.P}_rs((int64_t){x}, {f - to})"
-
-    def aligned32(self, o: Operand, to: int) -> str:
-        """An int32 expression of the operand in `to` fractional bits (`analyse` checked that it fits)."""
-        if o.kind == "const":
-            return f"INT32_C({quantise(o.ref, to)})"
-        x, f = self._ref(o)
-        if to == f:
-            return x
-        self.counts["shift"] += 1
-        if to > f:
-            return f"({x} * INT32_C({2 ** (to - f)}))"
-        self.counts["add"] += 1  # the rounding bias
+        if bits == 64:
+            self.used.add("rs")
+            return f"{self.P}_rs((int64_t){x}, {f - to})"
         self.used.add("rs32")
         return f"{self.P}_rs32({x}, {f - to}u)"
 
@@ -397,7 +387,7 @@ class FixedPrinter:
             args = [a[0], a[0]] if op == "twice" else list(a)
             fw = plan.work[ins.out]
             narrow = plan.narrow[ins.out] and ok  # every operand fits int32 at fc (`analyse`), and so does the result
-            xs = [self.aligned32(x, fw) if narrow else self.aligned(x, fw) for x in args]
+            xs = [self.aligned(x, fw, 32 if narrow else 64) for x in args]
             if op == "neg":
                 self.counts["add"] += 1
                 return self.store(f"-({xs[0]})", fw, fc, ok)

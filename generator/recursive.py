@@ -126,18 +126,33 @@ def _joint(joint, qi: ca.SX) -> tuple[ca.SX, ca.SX, ca.DM]:
     return Rp, p + Rp @ a * qi, a
 
 
-def _backward(robot: Robot, frames: list, forces: list, qdd: ca.SX) -> ca.SX:
+class _Frame:
+    """A joint's transform as `_Carry` presents it to the backward pass: R (3, 3) and origin p in the parent."""
+
+    def __init__(self, R: ca.SX, p: ca.SX) -> None:
+        self.R, self.p = R, p
+
+    def to_parent(self, x: ca.SX) -> ca.SX:
+        return self.R @ x
+
+
+def _backward(robot: Robot, carries: list, forces: list, qdd: ca.SX,
+              stage: Callable[[str, ca.SX], ca.SX] | None = None) -> ca.SX:
     """Joint torques (n, 1) from each body's force F and moment N about its origin (body frame):
-    the children's, carried to the parent, are added, then projected on the joint axis; plus armature * qdd."""
+    the children's, carried to the parent (`carries[i].to_parent`, origin `carries[i].p`), are added,
+    then projected on the joint axis; plus armature * qdd. stage: as `slotine_li_terms`'s."""
+    stage = stage or (lambda name, e: e)
     n = robot.n
     tau = [None] * n
     f_next = n_next = None
     for i in reversed(range(n)):
         f, nm = forces[i]
         if f_next is not None:
-            R1, p1 = frames[i + 1]
-            f = f + R1 @ f_next
-            nm = nm + R1 @ n_next + ca.cross(p1, R1 @ f_next)
+            X = carries[i + 1]
+            Rf = X.to_parent(f_next)
+            f = f + Rf
+            nm = nm + X.to_parent(n_next) + ca.cross(X.p, Rf)
+        f, nm = stage("backward pass", f), stage("backward pass", nm)
         joint = robot.joints[i]
         tau[i] = ca.dot(ca.DM(joint.axis), nm if joint.kind == "revolute" else f) + robot.armature[i] * qdd[i]
         f_next, n_next = f, nm
@@ -177,7 +192,7 @@ def inverse_dynamics(robot: Robot, q: ca.SX, qd: ca.SX, qdd: ca.SX, payload_scal
         Io = scale * ca.DM(origin_inertia(body))
         F = m * acc_i + ca.cross(domega_i, h) + ca.cross(omega_i, ca.cross(omega_i, h))
         N = Io @ domega_i + ca.cross(omega_i, Io @ omega_i) + ca.cross(h, acc_i)
-        frames.append((R, p))
+        frames.append(_Frame(R, p))
         forces.append((F, N))
         omega, domega, acc = omega_i, domega_i, acc_i
     return _backward(robot, frames, forces, qdd)
@@ -364,18 +379,4 @@ def slotine_li_terms(robot: Robot, B: np.ndarray, q: ca.SX, qd: ca.SX, a: ca.SX,
         N = ca.cross(h, ar) + Io @ dwr + ca.cross(S @ w, wr)
         carries.append(X)
         forces.append((stage("body forces (f, n)", F), stage("body forces (f, n)", N)))
-    n = robot.n
-    tau = [None] * n
-    f_next = n_next = None
-    for i in reversed(range(n)):
-        f, nm = forces[i]
-        if f_next is not None:
-            X = carries[i + 1]
-            Rf = X.to_parent(f_next)
-            f = f + Rf
-            nm = nm + X.to_parent(n_next) + ca.cross(X.p, Rf)
-        f, nm = stage("backward pass", f), stage("backward pass", nm)
-        joint = robot.joints[i]
-        tau[i] = ca.dot(ca.DM(joint.axis), nm if joint.kind == "revolute" else f) + robot.armature[i] * a[i]
-        f_next, n_next = f, nm
-    return ca.vertcat(*tau) + ca.DM(B) @ qd
+    return _backward(robot, carries, forces, a, stage) + ca.DM(B) @ qd

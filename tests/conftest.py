@@ -81,6 +81,18 @@ limits = { position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }
 link = { mass = 0.8, com = [0.05, 0.0, 0.02], inertia = [0.003, 0.002, 0.002, 0.0, 0.0005, 0.0] }
 """
 
+# the prismatic arm's variants that reach every path of the recursions (tests/test_control.py, tests/test_exact_limit.py):
+# the first joint prismatic too, and a placement that is not a signed permutation with an axis that is not a coordinate
+# axis (Rodrigues' matrix, a full 3x3 R_p)
+PRISMATIC_VARIANTS = {
+    "rp": PRISMATIC_ROBOT,
+    "pp": PRISMATIC_ROBOT.replace('name = "a"\ntype = "revolute"', 'name = "a"\ntype = "prismatic"')
+    .replace("position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0",
+             "position = [0.0, 0.5], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0"),
+    "tilted": PRISMATIC_ROBOT.replace("mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }",
+                                      'origin = { xyz = [0.1, 0.05, 0.0], rpy = [0.3, 0.4, 0.2] }\naxis = [0.0, 1.0, 1.0]'),
+}
+
 
 @pytest.fixture(scope="session", params=ROBOTS)
 def model(request):

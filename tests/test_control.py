@@ -2,7 +2,7 @@
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import PRISMATIC_ROBOT, ROBOTS, ROOT, dynamics_rounding, random_states, term_scale
+from conftest import PRISMATIC_ROBOT, PRISMATIC_VARIANTS, ROBOTS, ROOT, dynamics_rounding, random_states, term_scale
 
 import generator
 from firmware_sim.loop import simulate
@@ -287,12 +287,7 @@ def test_slotine_li_recursion_is_a_valid_factorisation(name):
 
 
 _VARIANTS = {  # the prismatic arm, and with the first joint prismatic, tilted, or gravity across its axis
-    "rp": PRISMATIC_ROBOT,
-    "pp": PRISMATIC_ROBOT.replace('name = "a"\ntype = "revolute"', 'name = "a"\ntype = "prismatic"')
-    .replace("position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0",
-             "position = [0.0, 0.5], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0"),
-    "tilted": PRISMATIC_ROBOT.replace("mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }",
-                                      'origin = { xyz = [0.1, 0.05, 0.0], rpy = [0.3, 0.4, 0.2] }\naxis = [0.0, 1.0, 1.0]'),
+    **PRISMATIC_VARIANTS,
     "gravity": PRISMATIC_ROBOT.replace("gravity = [0.0, 0.0, -9.81]", "gravity = [1.0, 2.0, -9.81]"),
 }
 

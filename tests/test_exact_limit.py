@@ -7,7 +7,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import LARGE_ROBOTS, PRISMATIC_ROBOT, ROBOTS, ROOT
+from conftest import LARGE_ROBOTS, PRISMATIC_ROBOT, PRISMATIC_VARIANTS, ROBOTS, ROOT
 from pinocchio_ref import pinocchio_model
 
 from generator import ir
@@ -24,12 +24,7 @@ ALL = ROBOTS + sorted(LARGE_ROBOTS)  # the recursion is cheap to build for the P
 # the carries' other paths: a negative coordinate axis, a prismatic joint (revolute-prismatic arm, and prismatic first), and an axis that is not a
 # coordinate axis behind a placement that is not a signed permutation (Rodrigues' matrix, a full 3x3 R_p)
 VARIANTS = {
-    "rp": PRISMATIC_ROBOT,
-    "pp": PRISMATIC_ROBOT.replace('name = "a"\ntype = "revolute"', 'name = "a"\ntype = "prismatic"')
-    .replace("position = [-3.0, 3.0], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0",
-             "position = [0.0, 0.5], velocity = 2.0, acceleration = 5.0 }\nlink = { mass = 2.0"),
-    "tilted": PRISMATIC_ROBOT.replace("mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }",
-                                      'origin = { xyz = [0.1, 0.05, 0.0], rpy = [0.3, 0.4, 0.2] }\naxis = [0.0, 1.0, 1.0]'),
+    **PRISMATIC_VARIANTS,
     # a joint turning about -y behind a placement of 90 deg (a signed permutation): the 2x2 carry turned the other way
     "flipped": PRISMATIC_ROBOT.replace("mdh = { a = 0.0, alpha = 0.0, d = 0.3, theta = 0.0 }",
                                        'origin = { xyz = [0.1, 0.0, 0.3], rpy = [1.5707963267948966, 0.0, 0.0] }\naxis = [0.0, -1.0, 0.0]'),
